@@ -1,1 +1,68 @@
-fn main() {}
+//! `rewsac`: the command line of rewsac.
+//!
+//! Working now: `rewsac tasks` (every task with its dimensions) and `rewsac rollout` (seeded
+//! random-policy episodes with their return and speed). Training, the multi-process launch,
+//! evaluation, experiments and reports arrive with their issues (DESIGN.md §7).
+
+mod rollout;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "rewsac", version, about = "ReW-PE-SAC and its baselines on MuJoCo")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List every task with its observation and action sizes, frame skip and horizon.
+    Tasks,
+    /// Run seeded random-policy episodes on a task and print their return and env steps/s.
+    Rollout(rollout::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Tasks => print_tasks(),
+        Command::Rollout(args) => rollout::run(&args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rewsac: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn print_tasks() -> anyhow::Result<()> {
+    println!(
+        "{:<20} {:<9} {:>7} {:>7} {:>10} {:>7} {:>8}  reward on observations",
+        "task", "family", "obs", "act", "frame_skip", "dt", "horizon"
+    );
+    for info in rewsac_common::env::task_infos()? {
+        let s = &info.spec;
+        println!(
+            "{:<20} {:<9} {:>7} {:>7} {:>10} {:>7.4} {:>8}  {}",
+            info.name,
+            info.family,
+            s.obs_dim,
+            s.act_dim,
+            s.frame_skip,
+            s.dt,
+            s.horizon,
+            if s.model_functions_exact { "exact" } else { "approximate" }
+        );
+    }
+    Ok(())
+}

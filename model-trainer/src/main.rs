@@ -1,1 +1,28 @@
-fn main() {}
+//! `rewsac-model-trainer`: the process that trains the bootstrapped ensemble and generates imaginary rollouts.
+//!
+//! Not implemented yet: the distributed pipeline is issue 7. Until then this binary parses its
+//! arguments and exits with status 2 and a message saying so.
+
+use clap::Parser;
+
+/// rewsac-model-trainer — NOT IMPLEMENTED YET (the multi-process pipeline is issue 7).
+///
+/// The process that trains the bootstrapped ensemble and generates imaginary rollouts.
+/// Today it only parses its arguments and exits with status 2; use `rewsac rollout`
+/// (and, once they land, `rewsac train` / `rewsac launch`).
+#[derive(Parser)]
+#[command(name = "rewsac-model-trainer", version, verbatim_doc_comment)]
+struct Args {
+    /// Run directory (written by the supervisor).
+    #[arg(long)]
+    run_dir: Option<std::path::PathBuf>,
+    /// Resolved run configuration (TOML).
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+}
+
+fn main() -> std::process::ExitCode {
+    let _args = Args::parse();
+    eprintln!("rewsac-model-trainer: not implemented yet (the multi-process pipeline is issue 7); nothing was run");
+    std::process::ExitCode::from(2)
+}

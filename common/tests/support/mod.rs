@@ -47,11 +47,6 @@ pub fn floats(bits: &[u64]) -> Vec<f64> {
     bits.iter().map(|b| f64::from_bits(*b)).collect()
 }
 
-/// Bit patterns of a float slice.
-pub fn bits(values: &[f64]) -> Vec<u64> {
-    values.iter().map(|v| v.to_bits()).collect()
-}
-
 /// Panics with the first differing index and both values unless the two agree bit for bit.
 pub fn assert_bits_eq(what: &str, rust: &[f64], python: &[u64]) {
     assert_eq!(
