@@ -96,7 +96,9 @@ fn main() {
     } else {
         task_names().into_iter().map(String::from).collect()
     };
-    println!("env steps/s, {steps} steps x {reps} reps, min / median; overhead = 1 - task/raw (medians)");
+    println!(
+        "env steps/s, {steps} steps x {reps} reps, min / median; overhead = 1 - task/raw (medians)"
+    );
     println!(
         "{:<20} {:>9} {:>19} {:>19} {:>9}",
         "task", "resets", "raw mj_step", "task.step", "overhead"

@@ -52,7 +52,8 @@ fn mix(mut z: u64) -> u64 {
 /// The stream of `role` number `id` in the run seeded with `seed`.
 pub fn stream(seed: u64, role: Role, id: u64) -> StdRng {
     let mut key = [0u8; 32];
-    let words = [mix(seed), mix(seed ^ mix(role.tag())), mix(id ^ mix(role.tag() << 32)), mix(seed ^ id)];
+    let words =
+        [mix(seed), mix(seed ^ mix(role.tag())), mix(id ^ mix(role.tag() << 32)), mix(seed ^ id)];
     for (chunk, word) in key.chunks_exact_mut(8).zip(words) {
         chunk.copy_from_slice(&word.to_le_bytes());
     }
@@ -76,6 +77,10 @@ mod tests {
         assert_ne!(base, first(2, Role::Actor, 0));
         assert_ne!(base, first(1, Role::Actor, 1));
         assert_ne!(base, first(1, Role::Learner, 0));
-        assert_ne!(first(0, Role::Reset, 1), first(1, Role::Reset, 0), "seed and id do not commute");
+        assert_ne!(
+            first(0, Role::Reset, 1),
+            first(1, Role::Reset, 0),
+            "seed and id do not commute"
+        );
     }
 }

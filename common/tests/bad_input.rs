@@ -33,7 +33,8 @@ fn out_of_range_actions_are_clipped_to_ctrlrange() {
         let mut wild = make_task(name).unwrap();
         let mut bounded = make_task(name).unwrap();
         let spec = wild.spec().clone();
-        let huge: Vec<f64> = (0..spec.act_dim).map(|i| if i % 2 == 0 { 1e6 } else { -1e6 }).collect();
+        let huge: Vec<f64> =
+            (0..spec.act_dim).map(|i| if i % 2 == 0 { 1e6 } else { -1e6 }).collect();
         let clipped: Vec<f64> = (0..spec.act_dim)
             .map(|i| if i % 2 == 0 { spec.action_high[i] } else { spec.action_low[i] })
             .collect();
@@ -51,7 +52,10 @@ fn out_of_range_actions_are_clipped_to_ctrlrange() {
 fn bad_states_are_rejected() {
     let mut t = make_task("HalfCheetah").unwrap();
     let err = t.reset_to(&[0.0; 3], &[0.0; 9]).unwrap_err();
-    assert_eq!(err.to_string(), "task HalfCheetah: qpos must have 9 finite values, got 3 (finite: true)");
+    assert_eq!(
+        err.to_string(),
+        "task HalfCheetah: qpos must have 9 finite values, got 3 (finite: true)"
+    );
     let err = t.reset_to(&[0.0; 9], &[f64::NAN; 9]).unwrap_err();
     assert!(matches!(err, EnvError::BadState { what: "qvel", finite: false, .. }), "{err:?}");
 }

@@ -36,33 +36,18 @@ struct StepRecord {
 const STEPS: usize = 1200;
 
 fn check_task(name: &str, seed: u64) {
-    let reference: Episodes = reference(
-        "episodes",
-        &[name.to_string(), seed.to_string(), STEPS.to_string()],
-        name,
-    );
+    let reference: Episodes =
+        reference("episodes", &[name.to_string(), seed.to_string(), STEPS.to_string()], name);
     let mut task = make_task(name).unwrap_or_else(|e| panic!("{e}"));
     let (mut steps, mut terminations, mut truncations) = (0, 0, 0);
     let exact = task.spec().model_functions_exact;
     for (e, segment) in reference.segments.iter().enumerate() {
-        let obs = task
-            .reset_to(&floats(&segment.qpos), &floats(&segment.qvel))
-            .unwrap();
-        assert_bits_eq(
-            &format!("{name} episode {e} reset observation"),
-            obs,
-            &segment.obs,
-        );
+        let obs = task.reset_to(&floats(&segment.qpos), &floats(&segment.qvel)).unwrap();
+        assert_bits_eq(&format!("{name} episode {e} reset observation"), obs, &segment.obs);
         for (t, record) in segment.steps.iter().enumerate() {
             let at = format!("{name} episode {e} step {t}");
-            let step = task
-                .step(&floats(&record.a))
-                .unwrap_or_else(|err| panic!("{at}: {err}"));
-            assert_bits_eq(
-                &format!("{at} observation"),
-                task.observation(),
-                &record.obs,
-            );
+            let step = task.step(&floats(&record.a)).unwrap_or_else(|err| panic!("{at}: {err}"));
+            assert_bits_eq(&format!("{at} observation"), task.observation(), &record.obs);
             assert_bits_eq(&format!("{at} reward"), &[step.reward], &[record.r]);
             assert_eq!(step.terminated, record.term, "{at}: terminated");
             assert_eq!(step.truncated, record.trunc, "{at}: truncated");
@@ -79,10 +64,7 @@ fn check_task(name: &str, seed: u64) {
         }
     }
     assert_eq!(steps, STEPS, "{name}: every reference step was replayed");
-    assert!(
-        terminations + truncations >= 1,
-        "{name}: the run must end at least one episode"
-    );
+    assert!(terminations + truncations >= 1, "{name}: the run must end at least one episode");
     eprintln!(
         "{name}: {steps} steps, {terminations} terminations, {truncations} truncations, bit-identical"
     );

@@ -44,7 +44,8 @@ fn physics_parity(name: &str, gym_env: &str, skip: usize, seed: u64) {
     let mut task = task(name);
     let spec = task.spec().clone();
     let xml = assets_dir().join(spec.xml).display().to_string();
-    let args = [gym_env.to_string(), xml, spec.frame_skip.to_string(), seed.to_string(), "1000".into()];
+    let args =
+        [gym_env.to_string(), xml, spec.frame_skip.to_string(), seed.to_string(), "1000".into()];
     let reference: Physics = reference("physics", &args, name);
     task.reset_to(&floats(&reference.qpos), &floats(&reference.qvel)).unwrap();
     for (t, record) in reference.steps.iter().enumerate() {
@@ -57,7 +58,11 @@ fn physics_parity(name: &str, gym_env: &str, skip: usize, seed: u64) {
             task.qpos()[skip..].iter().chain(task.qvel()).copied().collect();
         assert_eq!(task.observation(), &expected_obs[..], "{name} step {t}: observation layout");
         let r = task.reward(&s, &a, task.observation());
-        assert_eq!(step.reward.to_bits(), r.to_bits(), "{name} step {t}: step reward is r(s, a, s')");
+        assert_eq!(
+            step.reward.to_bits(),
+            r.to_bits(),
+            "{name} step {t}: step reward is r(s, a, s')"
+        );
         assert!(!step.terminated, "{name}: the paper's tasks never terminate early");
         assert_eq!(step.truncated, t + 1 == 1000, "{name} step {t}: truncation at the horizon");
     }
@@ -154,7 +159,9 @@ fn observation_layout_on_a_hand_built_state() {
 #[test]
 fn resets_are_seeded_and_within_the_noise_bounds() {
     // (task, qpos noise half-width) for the uniform-noise tasks
-    for (name, c) in [("Hopper", 0.005), ("Walker2d", 0.005), ("Swimmer", 0.1), ("SlimHumanoid", 0.01)] {
+    for (name, c) in
+        [("Hopper", 0.005), ("Walker2d", 0.005), ("Swimmer", 0.1), ("SlimHumanoid", 0.01)]
+    {
         let mut t = task(name);
         let init_q = t.qpos().to_vec();
         let init_v = t.qvel().to_vec();

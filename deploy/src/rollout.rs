@@ -58,7 +58,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     if args.episodes > 1 {
-        println!("total: {total_steps} env steps, {:.0} env steps/s", total_steps as f64 / total_secs);
+        println!(
+            "total: {total_steps} env steps, {:.0} env steps/s",
+            total_steps as f64 / total_secs
+        );
     }
     Ok(())
 }

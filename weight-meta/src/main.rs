@@ -23,6 +23,8 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let _args = Args::parse();
-    eprintln!("rewsac-weight-meta: not implemented yet (the multi-process pipeline is issue 7); nothing was run");
+    eprintln!(
+        "rewsac-weight-meta: not implemented yet (the multi-process pipeline is issue 7); nothing was run"
+    );
     std::process::ExitCode::from(2)
 }

@@ -8,6 +8,7 @@ fn says_it_is_not_implemented_and_fails() {
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("not implemented yet"), "{stderr}");
-    let help = Command::new(env!("CARGO_BIN_EXE_rewsac-weight-meta")).arg("--help").output().unwrap();
+    let help =
+        Command::new(env!("CARGO_BIN_EXE_rewsac-weight-meta")).arg("--help").output().unwrap();
     assert!(String::from_utf8_lossy(&help.stdout).contains("NOT IMPLEMENTED YET"));
 }

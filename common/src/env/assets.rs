@@ -14,19 +14,12 @@ pub fn assets_dir() -> PathBuf {
     }
     match option_env!("REWSAC_MUJOCO_ASSETS") {
         Some(dir) => PathBuf::from(dir),
-        None => PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../.deps/mujoco/assets"
-        )),
+        None => PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.deps/mujoco/assets")),
     }
 }
 
 /// The full path of one MJCF file, or [`EnvError::MissingAsset`] naming the fix.
 pub(crate) fn asset_path(file: &str) -> Result<PathBuf, EnvError> {
     let path = assets_dir().join(file);
-    if path.is_file() {
-        Ok(path)
-    } else {
-        Err(EnvError::MissingAsset { path })
-    }
+    if path.is_file() { Ok(path) } else { Err(EnvError::MissingAsset { path }) }
 }

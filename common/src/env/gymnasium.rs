@@ -39,10 +39,7 @@ fn observe_joints(sim: &Simulation, skip: usize, velocity_limit: Option<f64>, ob
     obs[..qpos.len()].copy_from_slice(qpos);
     let vel = &mut obs[qpos.len()..qpos.len() + qvel.len()];
     match velocity_limit {
-        Some(l) => vel
-            .iter_mut()
-            .zip(qvel)
-            .for_each(|(o, &v)| *o = clip(v, -l, l)),
+        Some(l) => vel.iter_mut().zip(qvel).for_each(|(o, &v)| *o = clip(v, -l, l)),
         None => vel.copy_from_slice(qvel),
     }
 }
@@ -358,10 +355,7 @@ impl HumanoidV5 {
     /// over bodies) divided by `body_mass.sum()` (NumPy's pairwise order).
     fn mass_center_x(sim: &Simulation) -> f64 {
         let mass = sim.model.body_mass();
-        let numerator = mass
-            .iter()
-            .zip(sim.data.xipos())
-            .fold(0.0, |acc, (m, x)| acc + m * x[0]);
+        let numerator = mass.iter().zip(sim.data.xipos()).fold(0.0, |acc, (m, x)| acc + m * x[0]);
         numerator / sum(mass)
     }
 

@@ -129,11 +129,7 @@ impl<D: Definition> MujocoTask<D> {
     /// `reset_to` from the scratch state, which is valid by construction.
     fn start_episode(&mut self) {
         let name = self.spec.name;
-        if self
-            .sim
-            .reset_to(name, &self.qpos_scratch, &self.qvel_scratch)
-            .is_err()
-        {
+        if self.sim.reset_to(name, &self.qpos_scratch, &self.qvel_scratch).is_err() {
             unreachable!("scratch state has the model's sizes and finite values");
         }
         self.definition.observe(&self.sim, &mut self.obs);
@@ -172,14 +168,9 @@ impl<D: Definition> Task for MujocoTask<D> {
         self.definition.observe(&self.sim, &mut self.obs);
         let applied = self.sim.data.ctrl();
         let (reward, terminated) =
-            self.definition
-                .outcome(before, &self.sim, &self.prev_obs, applied, &self.obs);
+            self.definition.outcome(before, &self.sim, &self.prev_obs, applied, &self.obs);
         self.elapsed += 1;
-        Ok(Step {
-            reward,
-            terminated,
-            truncated: self.elapsed >= self.spec.horizon,
-        })
+        Ok(Step { reward, terminated, truncated: self.elapsed >= self.spec.horizon })
     }
 
     fn observation(&self) -> &[f64] {

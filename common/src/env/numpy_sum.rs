@@ -31,11 +31,7 @@ pub fn sum_of_clipped_squares(values: &[f64], low: f64, high: f64) -> f64 {
 
 /// `np.clip(value, low, high)` for one float (NaN passes through, as in NumPy).
 pub fn clip(value: f64, low: f64, high: f64) -> f64 {
-    if value.is_nan() {
-        value
-    } else {
-        value.max(low).min(high)
-    }
+    if value.is_nan() { value } else { value.max(low).min(high) }
 }
 
 fn pairwise<F: Fn(usize) -> f64>(n: usize, value: &F, start: usize) -> f64 {
@@ -92,9 +88,7 @@ mod tests {
 
     #[test]
     fn long_arrays_split_at_a_multiple_of_eight() {
-        let v: Vec<f64> = (0..300)
-            .map(|i| ((i * 7919) % 1000) as f64 * 1.37e-3)
-            .collect();
+        let v: Vec<f64> = (0..300).map(|i| ((i * 7919) % 1000) as f64 * 1.37e-3).collect();
         let expect = 0.0 + pairwise(144, &|i| v[i], 0) + pairwise(156, &|i| v[144 + i], 0);
         assert_eq!(sum(&v), expect);
         assert!((sum(&v) - v.iter().sum::<f64>()).abs() < 1e-9);

@@ -27,9 +27,7 @@ const REGISTRY: &[(&str, &str, Constructor)] = &[
     ("Ant-v5", "gymnasium", || boxed(AntV5)),
     ("Swimmer-v5", "gymnasium", || boxed(SwimmerV5)),
     ("Humanoid-v5", "gymnasium", || boxed(HumanoidV5)),
-    ("InvertedPendulum-v5", "gymnasium", || {
-        boxed(InvertedPendulumV5)
-    }),
+    ("InvertedPendulum-v5", "gymnasium", || boxed(InvertedPendulumV5)),
 ];
 
 /// All registered task names, in a fixed order.
@@ -45,10 +43,7 @@ pub fn task_names() -> Vec<&'static str> {
 pub fn make_task(name: &str) -> Result<Box<dyn Task>, EnvError> {
     match REGISTRY.iter().find(|(n, _, _)| *n == name) {
         Some((_, _, make)) => make(),
-        None => Err(EnvError::UnknownTask {
-            name: name.to_string(),
-            valid: task_names(),
-        }),
+        None => Err(EnvError::UnknownTask { name: name.to_string(), valid: task_names() }),
     }
 }
 
@@ -67,12 +62,6 @@ pub struct TaskInfo {
 pub fn task_infos() -> Result<Vec<TaskInfo>, EnvError> {
     REGISTRY
         .iter()
-        .map(|(name, family, make)| {
-            Ok(TaskInfo {
-                name,
-                family,
-                spec: make()?.spec().clone(),
-            })
-        })
+        .map(|(name, family, make)| Ok(TaskInfo { name, family, spec: make()?.spec().clone() }))
         .collect()
 }

@@ -29,18 +29,12 @@ impl Simulation {
         rne_post_constraint: bool,
     ) -> Result<Self, EnvError> {
         let path = asset_path(xml)?;
-        let model = MjModel::from_xml(&path).map_err(|e| EnvError::ModelLoad {
-            path: path.clone(),
-            message: format!("{e:?}"),
-        })?;
+        let model = MjModel::from_xml(&path)
+            .map_err(|e| EnvError::ModelLoad { path: path.clone(), message: format!("{e:?}") })?;
         let model = Arc::new(model);
         let mut data = MjData::new(model.clone());
         data.reset();
-        let (ctrl_low, ctrl_high) = model
-            .actuator_ctrlrange()
-            .iter()
-            .map(|r| (r[0], r[1]))
-            .unzip();
+        let (ctrl_low, ctrl_high) = model.actuator_ctrlrange().iter().map(|r| (r[0], r[1])).unzip();
         let init_qpos = data.qpos().to_vec();
         let init_qvel = data.qvel().to_vec();
         Ok(Self {
@@ -86,11 +80,7 @@ impl Simulation {
     pub(crate) fn step(&mut self, task: &'static str, action: &[f64]) -> Result<(), EnvError> {
         let nu = self.nu();
         if action.len() != nu {
-            return Err(EnvError::ActionLength {
-                task,
-                expected: nu,
-                got: action.len(),
-            });
+            return Err(EnvError::ActionLength { task, expected: nu, got: action.len() });
         }
         if let Some((index, &value)) = action.iter().enumerate().find(|(_, a)| !a.is_finite()) {
             return Err(EnvError::NonFiniteAction { task, index, value });
@@ -117,13 +107,7 @@ fn check_state(
 ) -> Result<(), EnvError> {
     let finite = values.iter().all(|v| v.is_finite());
     if values.len() != expected || !finite {
-        return Err(EnvError::BadState {
-            task,
-            what,
-            expected,
-            got: values.len(),
-            finite,
-        });
+        return Err(EnvError::BadState { task, what, expected, got: values.len(), finite });
     }
     Ok(())
 }

@@ -19,10 +19,7 @@ fn python() -> PathBuf {
 
 /// Runs `gym_reference.py MODE ARGS... OUT` and parses the JSON it writes.
 pub fn reference<T: DeserializeOwned>(mode: &str, args: &[String], tag: &str) -> T {
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/reference/gym_reference.py"
-    );
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/reference/gym_reference.py");
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("gym-{mode}-{tag}-{}.json", std::process::id()));
     let status = Command::new(python())
@@ -32,10 +29,7 @@ pub fn reference<T: DeserializeOwned>(mode: &str, args: &[String], tag: &str) ->
         .arg(&out)
         .status()
         .unwrap_or_else(|e| panic!("could not start the Python reference: {e}"));
-    assert!(
-        status.success(),
-        "the Python reference failed ({status}) for {mode} {args:?}"
-    );
+    assert!(status.success(), "the Python reference failed ({status}) for {mode} {args:?}");
     let text = std::fs::read_to_string(&out)
         .unwrap_or_else(|e| panic!("no reference output at {}: {e}", out.display()));
     let _ = std::fs::remove_file(&out);
