@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what rewsac needs that a fresh machine lacks, into git-ignored folders of this repo:
 #   .deps/mujoco/lib/libmujoco.so.3.17.0 (+ libmujoco.so link)  from the PyPI wheel mujoco==3.17.0
+#   .deps/run-deploy-setup.sh -> mujoco/lib                     the folder .cargo/config.toml names
 #   .deps/mujoco/include/                                        MuJoCo headers from the same wheel
 #   .deps/mujoco/assets/*.xml                                    Gymnasium 1.4.0's MJCF assets
 #   .deps/venv/                                                  Python venv: gymnasium[mujoco]==1.4.0, mujoco==3.17.0
@@ -21,7 +22,7 @@ stamp_venv="$venv/.installed-$MUJOCO_VERSION-gym-$GYMNASIUM_VERSION"
 say() { echo "setup: $*" >&2; }
 need() { command -v "$1" >/dev/null 2>&1 || { say "'$1' is missing: $2"; exit 1; }; }
 
-if [ -f "$stamp_mj" ] && [ -f "$stamp_venv" ]; then
+if [ -f "$stamp_mj" ] && [ -f "$stamp_venv" ] && [ -e "$deps/run-deploy-setup.sh/libmujoco.so" ]; then
   exit 0
 fi
 
@@ -64,6 +65,8 @@ PY
   touch "$stamp_mj"
   say "MuJoCo $MUJOCO_VERSION library and Gymnasium assets in $mj"
 fi
+
+ln -sfn mujoco/lib "$deps/run-deploy-setup.sh"
 
 if [ ! -f "$stamp_venv" ]; then
   say "creating the parity-reference venv in $venv (gymnasium[mujoco]==$GYMNASIUM_VERSION, mujoco==$MUJOCO_VERSION)"

@@ -29,6 +29,7 @@
 mod assets;
 mod error;
 pub mod gymnasium;
+mod mujoco_log;
 mod mujoco_task;
 pub mod numpy_sum;
 pub mod paper;

@@ -29,6 +29,7 @@ impl Simulation {
         rne_post_constraint: bool,
     ) -> Result<Self, EnvError> {
         let path = asset_path(xml)?;
+        super::mujoco_log::route_to_tracing();
         let model = MjModel::from_xml(&path)
             .map_err(|e| EnvError::ModelLoad { path: path.clone(), message: format!("{e:?}") })?;
         let model = Arc::new(model);
