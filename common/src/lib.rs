@@ -4,4 +4,5 @@
 //! - [`rng`]: seeded random streams per role.
 
 pub mod env;
+pub mod nn;
 pub mod rng;

@@ -1,0 +1,71 @@
+//! Element-wise activations and their derivatives.
+//!
+//! | activation | f(z) | f'(z) |
+//! |---|---|---|
+//! | identity | z | 1 |
+//! | ReLU | max(z, 0) | [z > 0] |
+//! | SiLU | z·σ(z) | σ(z)·(1 + z·(1 − σ(z))) |
+//! | tanh | tanh z | 1 − tanh² z |
+//! | sigmoid | σ(z) = 1/(1 + e^{−z}) | σ(z)(1 − σ(z)) |
+
+use super::Real;
+
+/// An element-wise nonlinearity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// `f(z) = z`.
+    Identity,
+    /// `max(z, 0)`.
+    Relu,
+    /// `z · σ(z)` (swish).
+    Silu,
+    /// `tanh z`.
+    Tanh,
+    /// `σ(z)`.
+    Sigmoid,
+}
+
+/// The logistic function `1 / (1 + e^{−z})`, stable for large |z|.
+#[inline(always)]
+pub fn sigmoid<T: Real>(z: T) -> T {
+    if z >= T::zero() {
+        T::one() / (T::one() + (-z).exp())
+    } else {
+        let e = z.exp();
+        e / (T::one() + e)
+    }
+}
+
+impl Activation {
+    /// `y = f(z)` element-wise.
+    pub fn forward<T: Real>(self, z: &[T], y: &mut [T]) {
+        debug_assert_eq!(z.len(), y.len());
+        match self {
+            Activation::Identity => y.copy_from_slice(z),
+            Activation::Relu => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z.max(T::zero())),
+            Activation::Silu => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z * sigmoid(z)),
+            Activation::Tanh => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z.tanh()),
+            Activation::Sigmoid => y.iter_mut().zip(z).for_each(|(y, &z)| *y = sigmoid(z)),
+        }
+    }
+
+    /// In place: `d ← d · f'(z)`, given the pre-activation `z` and the output `y = f(z)`.
+    pub fn backward<T: Real>(self, z: &[T], y: &[T], d: &mut [T]) {
+        debug_assert!(z.len() == d.len() && y.len() == d.len());
+        match self {
+            Activation::Identity => {}
+            Activation::Relu => d.iter_mut().zip(z).for_each(|(d, &z)| {
+                if z <= T::zero() {
+                    *d = T::zero()
+                }
+            }),
+            Activation::Silu => d.iter_mut().zip(z).for_each(|(d, &z)| {
+                let s = sigmoid(z);
+                *d *= s * (T::one() + z * (T::one() - s));
+            }),
+            Activation::Tanh => d.iter_mut().zip(y).for_each(|(d, &y)| *d *= T::one() - y * y),
+            Activation::Sigmoid => d.iter_mut().zip(y).for_each(|(d, &y)| *d *= y * (T::one() - y)),
+        }
+    }
+}

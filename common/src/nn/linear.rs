@@ -1,0 +1,111 @@
+//! Fully connected layer: `y = W x + b`.
+//!
+//! Shapes (column-major, one column per sample): `x` is `in × n`, `W` is `out × in`, `b` is
+//! `out`, `y` is `out × n`. Backward, for an upstream gradient `dy`:
+//! `dW += dy · xᵀ`, `db += dy · 1`, `dx = Wᵀ · dy`.
+
+use super::Real;
+use super::params::{ParamKind, ParamLayout};
+use super::real::{Mat, MatMut, gemm};
+
+/// A linear layer: where its weight and bias sit in a flat parameter vector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Linear {
+    /// Input width.
+    pub in_dim: usize,
+    /// Output width.
+    pub out_dim: usize,
+    /// Offset of `W` (`out × in`, column-major).
+    pub w: usize,
+    /// Offset of `b`.
+    pub b: usize,
+}
+
+impl Linear {
+    /// Adds a layer's tensors (`{name}.weight`, `{name}.bias`) to `layout`.
+    pub fn new(
+        layout: &mut ParamLayout,
+        name: &str,
+        layer: usize,
+        in_dim: usize,
+        out_dim: usize,
+    ) -> Self {
+        let w = layout.push(
+            format!("{name}.weight"),
+            ParamKind::Weight,
+            &[out_dim, in_dim],
+            Some(layer),
+        );
+        let b = layout.push(format!("{name}.bias"), ParamKind::Bias, &[out_dim], Some(layer));
+        Self { in_dim, out_dim, w, b }
+    }
+
+    /// The weight matrix as a view into `p`.
+    pub fn weight<'a, T: Real>(&self, p: &'a [T]) -> Mat<'a, T> {
+        Mat::col_major(&p[self.w..self.w + self.out_dim * self.in_dim], self.out_dim, self.in_dim)
+    }
+
+    /// `y = W x + b` for `n` samples.
+    pub fn forward<T: Real>(&self, p: &[T], x: &[T], n: usize, y: &mut [T]) {
+        let bias = &p[self.b..self.b + self.out_dim];
+        let y = &mut y[..self.out_dim * n];
+        for col in y.chunks_exact_mut(self.out_dim) {
+            col.copy_from_slice(bias);
+        }
+        let x = Mat::col_major(x, self.in_dim, n);
+        gemm(T::one(), self.weight(p), x, T::one(), &mut MatMut::col_major(y, self.out_dim, n));
+    }
+
+    /// Accumulates `dW += dy xᵀ` and `db += Σ dy` into `g`, and writes `dx = Wᵀ dy` if asked.
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        dy: &[T],
+        n: usize,
+        g: &mut [T],
+        dx: Option<&mut [T]>,
+    ) {
+        let dy_m = Mat::col_major(dy, self.out_dim, n);
+        let x_m = Mat::col_major(x, self.in_dim, n);
+        let gw = &mut g[self.w..self.w + self.out_dim * self.in_dim];
+        gemm(
+            T::one(),
+            dy_m,
+            x_m.t(),
+            T::one(),
+            &mut MatMut::col_major(gw, self.out_dim, self.in_dim),
+        );
+        let gb = &mut g[self.b..self.b + self.out_dim];
+        for col in dy[..self.out_dim * n].chunks_exact(self.out_dim) {
+            for (g, &d) in gb.iter_mut().zip(col) {
+                *g += d;
+            }
+        }
+        if let Some(dx) = dx {
+            let dx = MatMut::col_major(&mut dx[..self.in_dim * n], self.in_dim, n);
+            let mut dx = dx;
+            gemm(T::one(), self.weight(p).t(), dy_m, T::zero(), &mut dx);
+        }
+    }
+
+    /// Per-sample `⟨∂L_r/∂θ, v⟩` of this layer, added into `out[r]`: with `δ = dy`,
+    /// `⟨δ_r x_rᵀ, V_W⟩ + ⟨δ_r, v_b⟩ = δ_rᵀ (V_W x_r + v_b)`. `scratch` holds `out × n` values.
+    pub fn sample_dots<T: Real>(
+        &self,
+        v: &[T],
+        x: &[T],
+        dy: &[T],
+        n: usize,
+        scratch: &mut [T],
+        out: &mut [T],
+    ) {
+        // scratch = V_W x + v_b: the layer's forward pass with v as its parameters.
+        self.forward(v, x, n, scratch);
+        for r in 0..n {
+            let s = &scratch[r * self.out_dim..(r + 1) * self.out_dim];
+            let d = &dy[r * self.out_dim..(r + 1) * self.out_dim];
+            out[r] += s.iter().zip(d).fold(T::zero(), |acc, (&s, &d)| acc + s * d);
+        }
+    }
+}

@@ -1,0 +1,201 @@
+//! Multi-layer perceptron: linear layers with a hidden activation between them.
+//!
+//! `a₀ = x`, `z_l = W_l a_l + b_l`, `a_{l+1} = f(z_l)` for hidden layers and
+//! `y = f_out(z_{L−1})`. The forward pass keeps every `z_l` and `a_l` in an [`MlpCache`] so
+//! the backward pass can run; its buffers grow to the largest batch seen and are reused, so a
+//! steady-state step allocates nothing.
+
+use rand::Rng;
+
+use super::Real;
+use super::activation::Activation;
+use super::init::Init;
+use super::linear::Linear;
+use super::params::ParamLayout;
+
+/// An MLP's structure; its parameters live in a flat vector laid out by [`Mlp::layout`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    layers: Vec<Linear>,
+    hidden: Activation,
+    output: Activation,
+    layout: ParamLayout,
+}
+
+/// Forward values of one batch, for the backward pass.
+#[derive(Debug, Clone, Default)]
+pub struct MlpCache<T> {
+    n: usize,
+    x: Vec<T>,
+    /// Pre-activations per layer.
+    z: Vec<Vec<T>>,
+    /// Post-activations per layer (the last is the output).
+    a: Vec<Vec<T>>,
+    /// Gradients w.r.t. the pre-activations per layer, after `backward`.
+    delta: Vec<Vec<T>>,
+}
+
+impl<T: Real> MlpCache<T> {
+    /// The batch size of the last forward pass.
+    pub fn batch(&self) -> usize {
+        self.n
+    }
+
+    /// The output of the last forward pass (`out × n`).
+    pub fn output(&self) -> &[T] {
+        self.a.last().map_or(&[][..], |a| &a[..])
+    }
+
+    /// `∂L/∂z_l` of every sample after `backward` (`out_l × n`).
+    pub fn delta(&self, layer: usize) -> &[T] {
+        &self.delta[layer]
+    }
+}
+
+fn fit<T: Real>(v: &mut Vec<T>, len: usize) {
+    v.resize(len, T::zero());
+}
+
+impl Mlp {
+    /// An MLP with widths `dims = [in, h₁, …, out]`; parameters named `layer{l}.weight/bias`.
+    ///
+    /// # Panics
+    /// If `dims` has fewer than two entries.
+    pub fn new(dims: &[usize], hidden: Activation, output: Activation) -> Self {
+        assert!(dims.len() >= 2, "an MLP needs at least input and output widths, got {dims:?}");
+        let mut layout = ParamLayout::new();
+        let layers = dims
+            .windows(2)
+            .enumerate()
+            .map(|(l, d)| Linear::new(&mut layout, &format!("layer{l}"), l, d[0], d[1]))
+            .collect();
+        Self { layers, hidden, output, layout }
+    }
+
+    /// Where every tensor sits in the flat parameter vector.
+    pub fn layout(&self) -> &ParamLayout {
+        &self.layout
+    }
+
+    /// Number of parameters.
+    pub fn num_params(&self) -> usize {
+        self.layout.len()
+    }
+
+    /// Input width.
+    pub fn in_dim(&self) -> usize {
+        self.layers[0].in_dim
+    }
+
+    /// Output width.
+    pub fn out_dim(&self) -> usize {
+        self.layers[self.layers.len() - 1].out_dim
+    }
+
+    /// The layers in order.
+    pub fn layers(&self) -> &[Linear] {
+        &self.layers
+    }
+
+    /// Multiply–adds of one forward pass for `n` samples (×2 for FLOPs).
+    pub fn forward_macs(&self, n: usize) -> usize {
+        self.layers.iter().map(|l| l.in_dim * l.out_dim * n).sum()
+    }
+
+    /// Draws fresh parameters; the last layer's bias is set to `last_bias` if given.
+    pub fn init<T: Real>(
+        &self,
+        p: &mut [T],
+        init: Init,
+        last_bias: Option<f64>,
+        rng: &mut dyn Rng,
+    ) {
+        for l in &self.layers {
+            let (w, rest) = p[l.w..].split_at_mut(l.out_dim * l.in_dim);
+            let b_start = l.b - (l.w + l.out_dim * l.in_dim);
+            init.fill(w, &mut rest[b_start..b_start + l.out_dim], l.in_dim, l.out_dim, rng);
+        }
+        if let (Some(v), Some(last)) = (last_bias, self.layers.last()) {
+            p[last.b..last.b + last.out_dim].fill(T::of(v));
+        }
+    }
+
+    fn activation(&self, layer: usize) -> Activation {
+        if layer + 1 == self.layers.len() { self.output } else { self.hidden }
+    }
+
+    /// Runs `n` samples (`x` is `in × n`, column-major) and returns the output (`out × n`).
+    pub fn forward<'c, T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        n: usize,
+        cache: &'c mut MlpCache<T>,
+    ) -> &'c [T] {
+        let layers = self.layers.len();
+        cache.n = n;
+        cache.z.resize_with(layers, Vec::new);
+        cache.a.resize_with(layers, Vec::new);
+        cache.delta.resize_with(layers, Vec::new);
+        fit(&mut cache.x, self.in_dim() * n);
+        cache.x.copy_from_slice(&x[..self.in_dim() * n]);
+        for (l, layer) in self.layers.iter().enumerate() {
+            fit(&mut cache.z[l], layer.out_dim * n);
+            fit(&mut cache.a[l], layer.out_dim * n);
+            let (done, rest) = cache.a.split_at_mut(l);
+            let input = if l == 0 { &cache.x[..] } else { &done[l - 1][..] };
+            layer.forward(p, input, n, &mut cache.z[l]);
+            self.activation(l).forward(&cache.z[l], &mut rest[0]);
+        }
+        cache.output()
+    }
+
+    /// Backpropagates `dy = ∂L/∂y` (`out × n`) through the last forward pass: accumulates
+    /// `∂L/∂θ` into `g` and writes `∂L/∂x` into `dx` if asked.
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        cache: &mut MlpCache<T>,
+        dy: &[T],
+        g: &mut [T],
+        dx: Option<&mut [T]>,
+    ) {
+        let n = cache.n;
+        let last = self.layers.len() - 1;
+        fit(&mut cache.delta[last], self.out_dim() * n);
+        cache.delta[last].copy_from_slice(&dy[..self.out_dim() * n]);
+        self.activation(last).backward(&cache.z[last], &cache.a[last], &mut cache.delta[last]);
+        let mut dx = dx;
+        for l in (0..=last).rev() {
+            let layer = &self.layers[l];
+            let input = if l == 0 { &cache.x[..] } else { &cache.a[l - 1][..] };
+            if l == 0 {
+                layer.backward(p, input, &cache.delta[0], n, g, dx.take());
+            } else {
+                let (below, above) = cache.delta.split_at_mut(l);
+                let d_below = &mut below[l - 1];
+                fit(d_below, layer.in_dim * n);
+                layer.backward(p, input, &above[0], n, g, Some(&mut d_below[..]));
+                self.activation(l - 1).backward(&cache.z[l - 1], &cache.a[l - 1], d_below);
+            }
+        }
+    }
+
+    /// Per-sample `⟨∂L_r/∂θ, v⟩` after `backward`, for a direction `v` in parameter space;
+    /// added into `out[r]`. `scratch` is resized as needed. This is the kernel of the
+    /// meta-gradient: per-set dot products without per-set gradients.
+    pub fn sample_dots<T: Real>(
+        &self,
+        v: &[T],
+        cache: &MlpCache<T>,
+        scratch: &mut Vec<T>,
+        out: &mut [T],
+    ) {
+        let n = cache.n;
+        for (l, layer) in self.layers.iter().enumerate() {
+            fit(scratch, layer.out_dim * n);
+            let input = if l == 0 { &cache.x[..] } else { &cache.a[l - 1][..] };
+            layer.sample_dots(v, input, &cache.delta[l], n, scratch, out);
+        }
+    }
+}

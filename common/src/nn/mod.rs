@@ -1,0 +1,35 @@
+//! Neural-network core: layers with hand-written backward passes over flat parameter vectors.
+//!
+//! Every network is a *structure* (shapes and offsets) plus a flat parameter slice `p: &[T]`;
+//! gradients are a slice of the same layout. Activations are column-major `features × batch`
+//! (each sample's features contiguous). Forward passes fill a cache; backward passes accumulate
+//! into the gradient slice with `+=`. Everything is generic over [`Real`] (`f32` for training,
+//! `f64` for the finite-difference tests).
+//!
+//! ```
+//! use rewsac_common::nn::{Activation, Init, Mlp, MlpCache};
+//! use rand::SeedableRng;
+//! let mlp = Mlp::new(&[3, 16, 2], Activation::Relu, Activation::Identity);
+//! let mut p = vec![0.0f32; mlp.num_params()];
+//! mlp.init(&mut p, Init::XavierUniform, None, &mut rand::rngs::StdRng::seed_from_u64(1));
+//! let mut cache = MlpCache::default();
+//! let y = mlp.forward(&p, &[0.1, 0.2, 0.3, 1.0, 0.0, -1.0], 2, &mut cache);
+//! assert_eq!(y.len(), 4); // 2 outputs × 2 samples
+//! ```
+
+mod activation;
+pub mod gradcheck;
+mod init;
+mod linear;
+mod loss;
+mod mlp;
+mod params;
+mod real;
+
+pub use activation::{Activation, sigmoid};
+pub use init::Init;
+pub use linear::Linear;
+pub use loss::{gaussian_nll, mse};
+pub use mlp::{Mlp, MlpCache};
+pub use params::{Param, ParamKind, ParamLayout};
+pub use real::{Mat, MatMut, Real, gemm};

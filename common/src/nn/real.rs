@@ -1,0 +1,235 @@
+//! [`Real`]: the scalar types networks run in (f32 for training, f64 for gradient checks), and
+//! strided matrix views with one GEMM entry point.
+//!
+//! Matrices are column-major views over slices with explicit row and column strides, so a
+//! transpose is a view (swap the strides), never a copy. The product goes straight to
+//! matrixmultiply (the kernel nalgebra itself uses for large `f32`/`f64` products), which takes
+//! strides and selects AVX-512 kernels at run time. nalgebra's own `gemm` would fall back to a
+//! naive loop whenever a dimension is ≤ 5 (a Q head's single output), and its `tr_mul` runs at
+//! 6 % of peak on this CPU (toolchain notes §3).
+
+use std::fmt::Debug;
+
+/// A floating-point scalar of the networks.
+pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'static {
+    /// `x` rounded to this type.
+    fn of(x: f64) -> Self;
+    /// This value as f64.
+    fn f64(self) -> f64;
+    /// `c = alpha · a · b + beta · c` on raw strided storage.
+    ///
+    /// # Safety
+    /// Every element addressed by the shapes and strides must lie inside the allocations, and
+    /// `c` must not alias `a` or `b`.
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn gemm_raw(
+        m: usize,
+        k: usize,
+        n: usize,
+        alpha: Self,
+        a: *const Self,
+        rsa: isize,
+        csa: isize,
+        b: *const Self,
+        rsb: isize,
+        csb: isize,
+        beta: Self,
+        c: *mut Self,
+        rsc: isize,
+        csc: isize,
+    );
+}
+
+macro_rules! impl_real {
+    ($t:ty, $gemm:path) => {
+        impl Real for $t {
+            #[inline(always)]
+            fn of(x: f64) -> Self {
+                x as $t
+            }
+            #[inline(always)]
+            fn f64(self) -> f64 {
+                self as f64
+            }
+            unsafe fn gemm_raw(
+                m: usize,
+                k: usize,
+                n: usize,
+                alpha: Self,
+                a: *const Self,
+                rsa: isize,
+                csa: isize,
+                b: *const Self,
+                rsb: isize,
+                csb: isize,
+                beta: Self,
+                c: *mut Self,
+                rsc: isize,
+                csc: isize,
+            ) {
+                // SAFETY: forwarded from the caller's contract.
+                unsafe { $gemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
+            }
+        }
+    };
+}
+
+impl_real!(f32, matrixmultiply::sgemm);
+impl_real!(f64, matrixmultiply::dgemm);
+
+/// A read-only `rows × cols` matrix over a slice: element `(i, j)` is `data[i·rs + j·cs]`.
+#[derive(Clone, Copy, Debug)]
+pub struct Mat<'a, T> {
+    data: &'a [T],
+    rows: usize,
+    cols: usize,
+    rs: usize,
+    cs: usize,
+}
+
+impl<'a, T: Real> Mat<'a, T> {
+    /// Column-major `rows × cols` (column `j` is `data[j·rows..(j+1)·rows]`).
+    ///
+    /// # Panics
+    /// If `data` is shorter than `rows · cols`.
+    pub fn col_major(data: &'a [T], rows: usize, cols: usize) -> Self {
+        assert!(
+            data.len() >= rows * cols,
+            "matrix {rows}x{cols} needs {} values, got {}",
+            rows * cols,
+            data.len()
+        );
+        Self { data, rows, cols, rs: 1, cs: rows }
+    }
+
+    /// The transpose, as a view.
+    pub fn t(self) -> Self {
+        Self { data: self.data, rows: self.cols, cols: self.rows, rs: self.cs, cs: self.rs }
+    }
+
+    /// Number of rows.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Number of columns.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// Element `(i, j)`.
+    pub fn at(&self, i: usize, j: usize) -> T {
+        self.data[i * self.rs + j * self.cs]
+    }
+}
+
+/// A writable column-major `rows × cols` matrix over a slice.
+#[derive(Debug)]
+pub struct MatMut<'a, T> {
+    data: &'a mut [T],
+    rows: usize,
+    cols: usize,
+}
+
+impl<'a, T: Real> MatMut<'a, T> {
+    /// Column-major `rows × cols` over the first `rows · cols` values of `data`.
+    ///
+    /// # Panics
+    /// If `data` is shorter than `rows · cols`.
+    pub fn col_major(data: &'a mut [T], rows: usize, cols: usize) -> Self {
+        assert!(
+            data.len() >= rows * cols,
+            "matrix {rows}x{cols} needs {} values, got {}",
+            rows * cols,
+            data.len()
+        );
+        Self { data, rows, cols }
+    }
+}
+
+/// `c = alpha · a · b + beta · c`. With `beta = 0`, `c` is not read (NaN-safe).
+///
+/// # Panics
+/// If the shapes do not match.
+pub fn gemm<T: Real>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut MatMut<'_, T>) {
+    assert_eq!(
+        a.cols, b.rows,
+        "gemm: inner dimensions {}x{} · {}x{}",
+        a.rows, a.cols, b.rows, b.cols
+    );
+    assert_eq!(
+        (a.rows, b.cols),
+        (c.rows, c.cols),
+        "gemm: output {}x{} for {}x{} · {}x{}",
+        c.rows,
+        c.cols,
+        a.rows,
+        a.cols,
+        b.rows,
+        b.cols
+    );
+    if c.rows == 0 || c.cols == 0 {
+        return;
+    }
+    if a.cols == 0 {
+        for x in &mut c.data[..c.rows * c.cols] {
+            *x = if beta == T::zero() { T::zero() } else { beta * *x };
+        }
+        return;
+    }
+    // SAFETY: the constructors checked that every (i, j) inside the shapes is in bounds; `c` is
+    // borrowed mutably, so it cannot alias `a` or `b`.
+    unsafe {
+        T::gemm_raw(
+            a.rows,
+            a.cols,
+            b.cols,
+            alpha,
+            a.data.as_ptr(),
+            a.rs as isize,
+            a.cs as isize,
+            b.data.as_ptr(),
+            b.rs as isize,
+            b.cs as isize,
+            beta,
+            c.data.as_mut_ptr(),
+            1,
+            c.rows as isize,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gemm_with_transposed_views_matches_the_definition() {
+        // a: 3x2, b: 3x4 -> a^T b: 2x4
+        let a: Vec<f64> = (0..6).map(|i| i as f64 + 1.0).collect();
+        let b: Vec<f64> = (0..12).map(|i| (i as f64) * 0.5 - 2.0).collect();
+        let (am, bm) = (Mat::col_major(&a, 3, 2), Mat::col_major(&b, 3, 4));
+        let mut c = vec![1.0; 8];
+        gemm(2.0, am.t(), bm, 0.5, &mut MatMut::col_major(&mut c, 2, 4));
+        for i in 0..2 {
+            for j in 0..4 {
+                let dot: f64 = (0..3).map(|k| am.at(k, i) * bm.at(k, j)).sum();
+                assert!((c[i + 2 * j] - (2.0 * dot + 0.5)).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn beta_zero_ignores_nan_in_the_output() {
+        let a = [1.0f32; 4];
+        let mut c = [f32::NAN; 4];
+        gemm(
+            1.0,
+            Mat::col_major(&a, 2, 2),
+            Mat::col_major(&a, 2, 2),
+            0.0,
+            &mut MatMut::col_major(&mut c, 2, 2),
+        );
+        assert_eq!(c, [2.0; 4]);
+    }
+}
