@@ -23,13 +23,16 @@ mod init;
 mod linear;
 mod loss;
 mod mlp;
+mod optim;
 mod params;
 mod real;
+pub mod snapshot;
 
 pub use activation::{Activation, sigmoid};
 pub use init::Init;
 pub use linear::Linear;
 pub use loss::{gaussian_nll, mse};
 pub use mlp::{Mlp, MlpCache};
+pub use optim::{Adam, AdamConfig, WeightDecay, polyak, sgd_step};
 pub use params::{Param, ParamKind, ParamLayout};
 pub use real::{Mat, MatMut, Real, gemm};

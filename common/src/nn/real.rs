@@ -16,6 +16,12 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
     fn of(x: f64) -> Self;
     /// This value as f64.
     fn f64(self) -> f64;
+    /// Size in bytes, and the tag snapshots record (4 or 8).
+    const BYTES: usize;
+    /// Appends the little-endian bytes.
+    fn put_le(self, out: &mut Vec<u8>);
+    /// Reads from the first `BYTES` little-endian bytes.
+    fn get_le(bytes: &[u8]) -> Self;
     /// `c = alpha · a · b + beta · c` on raw strided storage.
     ///
     /// # Safety
@@ -50,6 +56,15 @@ macro_rules! impl_real {
             #[inline(always)]
             fn f64(self) -> f64 {
                 self as f64
+            }
+            const BYTES: usize = std::mem::size_of::<$t>();
+            fn put_le(self, out: &mut Vec<u8>) {
+                out.extend_from_slice(&self.to_le_bytes());
+            }
+            fn get_le(bytes: &[u8]) -> Self {
+                let mut b = [0u8; std::mem::size_of::<$t>()];
+                b.copy_from_slice(&bytes[..std::mem::size_of::<$t>()]);
+                <$t>::from_le_bytes(b)
             }
             unsafe fn gemm_raw(
                 m: usize,
