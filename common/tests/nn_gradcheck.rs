@@ -154,3 +154,107 @@ fn per_group_dots_equal_brute_force_per_group_gradients() {
         );
     }
 }
+
+#[test]
+fn gaussian_head_soft_bounds_gradients() {
+    use rewsac_common::nn::{GaussianHead, ParamLayout};
+    let mut rng = StdRng::seed_from_u64(9);
+    let (d, n) = (3, 4);
+    let mut layout = ParamLayout::new();
+    let head = GaussianHead::new(&mut layout, d);
+    let mut p = vec![0.0; layout.len()];
+    head.init(&mut p);
+    for v in p.iter_mut() {
+        *v += 0.3 * rng.random_range(-1.0..1.0);
+    }
+    // Raw log-variances inside, above (ρ ≫ max) and below (ρ ≪ min) the bounds.
+    let mut raw: Vec<f64> = randn(&mut rng, 2 * d * n);
+    raw[d] = 2.5;
+    raw[2 * d + d + 1] = -13.0;
+    let target = randn(&mut rng, d * n);
+    let run = |p: &[f64], raw: &[f64], grads: Option<(&mut [f64], &mut [f64])>| -> f64 {
+        let (mut mean, mut logvar) = (vec![0.0; d * n], vec![0.0; d * n]);
+        head.forward(p, raw, n, &mut mean, &mut logvar);
+        let (mut gm, mut gl) = (vec![0.0; d * n], vec![0.0; d * n]);
+        let nll = gaussian_nll(&mean, &logvar, &target, &mut gm, &mut gl);
+        let mut gp = vec![0.0; p.len()];
+        let penalty = head.bound_penalty(p, 0.01, &mut gp);
+        if let Some((g, d_raw)) = grads {
+            head.backward(p, raw, n, &gm, &gl, &mut gp, d_raw);
+            g.copy_from_slice(&gp);
+        }
+        nll + penalty
+    };
+    let (mut g, mut d_raw) = (vec![0.0; p.len()], vec![0.0; raw.len()]);
+    run(&p, &raw, Some((&mut g, &mut d_raw)));
+    assert_gradient("Gaussian head d(max, min)", &mut |q| run(q, &raw, None), &p, &g, TOL);
+    assert_gradient("Gaussian head d raw", &mut |r| run(&p, r, None), &raw, &d_raw, TOL);
+    // Extreme raw values land at the bounds: at least min (equal once softplus underflows), at most e^-(max-min) above max.
+    let (mut mean, mut logvar) = (vec![0.0; d * n], vec![0.0; d * n]);
+    head.forward(&p, &[0.0, 0.0, 0.0, 1e3, -1e3, 0.0], 1, &mut mean, &mut logvar);
+    assert!((logvar[0] - p[head.max]).abs() < 1e-3, "{logvar:?}");
+    assert!(logvar[1] >= p[head.min + 1] && logvar[1] - p[head.min + 1] < 1e-3, "{logvar:?}");
+}
+
+#[test]
+fn tanh_gaussian_log_prob_and_reparameterised_sample_gradients() {
+    use rewsac_common::nn::TanhGaussian;
+    let mut rng = StdRng::seed_from_u64(10);
+    let (a_dim, n) = (3, 4);
+    let policy = TanhGaussian { act_dim: a_dim };
+    let raw: Vec<f64> = (0..2 * a_dim * n)
+        .map(|i| {
+            if (i / a_dim) % 2 == 1 {
+                rng.random_range(-1.5..0.5)
+            } else {
+                rng.random_range(-1.0..1.0)
+            }
+        })
+        .collect();
+    let eps = randn(&mut rng, a_dim * n);
+    let (ca, cl) = (randn(&mut rng, a_dim * n), randn(&mut rng, n));
+    for temperature in [1.0, 10.0] {
+        let objective = |r: &[f64]| {
+            let (mut a, mut lp) = (vec![0.0; a_dim * n], vec![0.0; n]);
+            policy.sample(r, &eps, n, temperature, &mut a, &mut lp);
+            a.iter().zip(&ca).map(|(a, c)| a * c).sum::<f64>()
+                + lp.iter().zip(&cl).map(|(l, c)| l * c).sum::<f64>()
+        };
+        let mut d_raw = vec![0.0; raw.len()];
+        policy.backward(&raw, &eps, n, temperature, &ca, &cl, &mut d_raw);
+        assert_gradient(
+            &format!("policy λ={temperature}"),
+            &mut |r| objective(r),
+            &raw,
+            &d_raw,
+            TOL,
+        );
+        // log π against the change-of-variables formula written naively.
+        let (mut a, mut lp) = (vec![0.0; a_dim * n], vec![0.0; n]);
+        policy.sample(&raw, &eps, n, temperature, &mut a, &mut lp);
+        for r in 0..n {
+            let mut expected = 0.0;
+            for i in 0..a_dim {
+                let (mu, ls, e) =
+                    (raw[r * 2 * a_dim + i], raw[r * 2 * a_dim + a_dim + i], eps[r * a_dim + i]);
+                let std = temperature.sqrt() * ls.exp();
+                let u = mu + std * e;
+                let gauss = -0.5 * ((u - mu) / std).powi(2)
+                    - std.ln()
+                    - 0.5 * (2.0 * std::f64::consts::PI).ln();
+                expected += gauss - (1.0 - u.tanh().powi(2)).ln();
+                assert_eq!(a[r * a_dim + i], u.tanh());
+            }
+            assert!((lp[r] - expected).abs() < 1e-10, "log π {} vs {expected}", lp[r]);
+        }
+    }
+    // A clamped log-std passes no gradient; the mode is tanh μ.
+    let mut raw_clamped = raw.clone();
+    raw_clamped[a_dim] = 5.0;
+    let mut d_raw = vec![0.0; raw.len()];
+    policy.backward(&raw_clamped, &eps, n, 1.0, &ca, &cl, &mut d_raw);
+    assert_eq!(d_raw[a_dim], 0.0);
+    let mut mode = vec![0.0; a_dim * n];
+    policy.mode(&raw, n, &mut mode);
+    assert_eq!(mode[0], raw[0].tanh());
+}

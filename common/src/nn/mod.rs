@@ -18,6 +18,7 @@
 //! ```
 
 mod activation;
+mod gaussian;
 pub mod gradcheck;
 mod init;
 mod linear;
@@ -25,14 +26,17 @@ mod loss;
 mod mlp;
 mod optim;
 mod params;
+mod policy;
 mod real;
 pub mod snapshot;
 
 pub use activation::{Activation, sigmoid};
+pub use gaussian::{GaussianHead, softplus};
 pub use init::Init;
 pub use linear::Linear;
 pub use loss::{gaussian_nll, mse};
 pub use mlp::{Mlp, MlpCache};
 pub use optim::{Adam, AdamConfig, WeightDecay, polyak, sgd_step};
 pub use params::{Param, ParamKind, ParamLayout};
+pub use policy::{LOG_STD_MAX, LOG_STD_MIN, TanhGaussian};
 pub use real::{Mat, MatMut, Real, gemm};

@@ -1,0 +1,104 @@
+//! Gaussian output head with soft-bounded log-variance (PETS/MBPO ensembles).
+//!
+//! A network's raw output per sample is `[μ (D), ρ (D)]`. The log-variance is squashed between
+//! learned bounds with softplus, which keeps gradients alive near the bounds:
+//! `ℓ₁ = max − softplus(max − ρ)`, `logvar = min + softplus(ℓ₁ − min)`.
+//! The bounds start at `max = 0.5`, `min = −10` and are trained with the penalty
+//! `c · (Σ max − Σ min)` ([`GaussianHead::bound_penalty`]), which pulls them towards the data.
+
+use super::Real;
+use super::activation::sigmoid;
+use super::params::{ParamKind, ParamLayout};
+
+/// `softplus(x) = ln(1 + eˣ)`, stable for large |x|.
+#[inline(always)]
+pub fn softplus<T: Real>(x: T) -> T {
+    if x > T::of(20.0) { x } else { x.exp().ln_1p() }
+}
+
+/// The head: dimension `D` and where its learned bounds sit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GaussianHead {
+    /// Output dimension `D`.
+    pub dim: usize,
+    /// Offset of `max` (D values).
+    pub max: usize,
+    /// Offset of `min` (D values).
+    pub min: usize,
+}
+
+impl GaussianHead {
+    /// Initial upper bound of the log-variance.
+    pub const INIT_MAX: f64 = 0.5;
+    /// Initial lower bound of the log-variance.
+    pub const INIT_MIN: f64 = -10.0;
+
+    /// Adds `max_logvar` and `min_logvar` to `layout`.
+    pub fn new(layout: &mut ParamLayout, dim: usize) -> Self {
+        let max = layout.push("max_logvar", ParamKind::Other, &[dim], None);
+        let min = layout.push("min_logvar", ParamKind::Other, &[dim], None);
+        Self { dim, max, min }
+    }
+
+    /// Sets the bounds to their initial values.
+    pub fn init<T: Real>(&self, p: &mut [T]) {
+        p[self.max..self.max + self.dim].fill(T::of(Self::INIT_MAX));
+        p[self.min..self.min + self.dim].fill(T::of(Self::INIT_MIN));
+    }
+
+    /// Splits raw outputs (`2D × n`) into `mean` and bounded `logvar` (each `D × n`).
+    pub fn forward<T: Real>(&self, p: &[T], raw: &[T], n: usize, mean: &mut [T], logvar: &mut [T]) {
+        let d = self.dim;
+        let (max, min) = (&p[self.max..self.max + d], &p[self.min..self.min + d]);
+        for r in 0..n {
+            let col = &raw[r * 2 * d..(r + 1) * 2 * d];
+            mean[r * d..(r + 1) * d].copy_from_slice(&col[..d]);
+            for i in 0..d {
+                let l1 = max[i] - softplus(max[i] - col[d + i]);
+                logvar[r * d + i] = min[i] + softplus(l1 - min[i]);
+            }
+        }
+    }
+
+    /// Given `∂L/∂mean` and `∂L/∂logvar`, writes `∂L/∂raw` and accumulates the bounds'
+    /// gradients into `g`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        raw: &[T],
+        n: usize,
+        d_mean: &[T],
+        d_logvar: &[T],
+        g: &mut [T],
+        d_raw: &mut [T],
+    ) {
+        let d = self.dim;
+        for r in 0..n {
+            let col = &raw[r * 2 * d..(r + 1) * 2 * d];
+            let out = &mut d_raw[r * 2 * d..(r + 1) * 2 * d];
+            out[..d].copy_from_slice(&d_mean[r * d..(r + 1) * d]);
+            for i in 0..d {
+                let (max, min) = (p[self.max + i], p[self.min + i]);
+                let s_upper = sigmoid(max - col[d + i]);
+                let l1 = max - softplus(max - col[d + i]);
+                let s_lower = sigmoid(l1 - min);
+                let gl = d_logvar[r * d + i];
+                out[d + i] = gl * s_lower * s_upper;
+                g[self.max + i] += gl * s_lower * (T::one() - s_upper);
+                g[self.min + i] += gl * (T::one() - s_lower);
+            }
+        }
+    }
+
+    /// `coef · (Σ max − Σ min)`, its gradient accumulated into `g`.
+    pub fn bound_penalty<T: Real>(&self, p: &[T], coef: T, g: &mut [T]) -> T {
+        let mut sum = T::zero();
+        for i in 0..self.dim {
+            sum += p[self.max + i] - p[self.min + i];
+            g[self.max + i] += coef;
+            g[self.min + i] -= coef;
+        }
+        coef * sum
+    }
+}
