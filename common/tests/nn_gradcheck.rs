@@ -258,3 +258,97 @@ fn tanh_gaussian_log_prob_and_reparameterised_sample_gradients() {
     policy.mode(&raw, n, &mut mode);
     assert_eq!(mode[0], raw[0].tanh());
 }
+
+#[test]
+fn gru_gradients_through_time() {
+    use rewsac_common::nn::{Gru, GruCache, ParamLayout};
+    let mut rng = StdRng::seed_from_u64(11);
+    let (i_dim, h_dim, n, steps) = (3, 4, 3, 5);
+    let mut layout = ParamLayout::new();
+    let gru = Gru::new(&mut layout, "gru", 0, i_dim, h_dim);
+    let mut p = vec![0.0; layout.len()];
+    let mut init_rng = StdRng::seed_from_u64(12);
+    gru.init(&mut p, &mut init_rng);
+    for v in p.iter_mut() {
+        *v *= 2.0; // larger weights: saturating gates and a longer memory get exercised
+    }
+    let x = randn(&mut rng, i_dim * n * steps);
+    let c = randn(&mut rng, h_dim * n * steps);
+    let objective = |p: &[f64], x: &[f64]| {
+        let mut cache = GruCache::default();
+        gru.forward(p, x, n, steps, &mut cache);
+        cache.hidden_states().iter().zip(&c).map(|(h, c)| h * c).sum::<f64>()
+    };
+    let mut cache = GruCache::default();
+    gru.forward(&p, &x, n, steps, &mut cache);
+    let (mut g, mut dx) = (vec![0.0; p.len()], vec![0.0; x.len()]);
+    gru.backward(&p, &mut cache, &c, &mut g, Some(&mut dx));
+    assert_gradient("GRU dθ", &mut |q| objective(q, &x), &p, &g, TOL);
+    assert_gradient("GRU dx", &mut |xx| objective(&p, xx), &x, &dx, TOL);
+    // Only the last step's output: the gradient still reaches the first input (through time).
+    let mut c_last = vec![0.0; c.len()];
+    c_last[(steps - 1) * h_dim * n..].copy_from_slice(&c[(steps - 1) * h_dim * n..]);
+    let mut dx_last = vec![0.0; x.len()];
+    gru.backward(&p, &mut cache, &c_last, &mut vec![0.0; p.len()], Some(&mut dx_last));
+    assert!(dx_last[..i_dim * n].iter().any(|d| d.abs() > 1e-6), "no gradient through time");
+}
+
+#[test]
+fn ensemble_gradients_and_indexed_evaluation() {
+    use rewsac_common::nn::{Ensemble, GaussianMlp, IndexedScratch};
+    let mut rng = StdRng::seed_from_u64(13);
+    let member = GaussianMlp::new(4, &[6, 5], 2, Activation::Silu);
+    let ens = Ensemble::new(member, 3);
+    let mut p = vec![0.0; ens.num_params()];
+    ens.init(&mut p, Init::XavierUniform, &mut StdRng::seed_from_u64(14));
+    let counts = [2, 3, 1];
+    let x = randn(&mut rng, 4 * 6);
+    let target = randn(&mut rng, 2 * 6);
+    let objective = |p: &[f64], grads: Option<&mut [f64]>| {
+        let mut caches = Vec::new();
+        ens.forward_grouped(p, &x, &counts, &mut caches);
+        let (mut at, mut total) = (0, 0.0);
+        let (mut dm, mut dl) = (Vec::new(), Vec::new());
+        let mut g = vec![0.0; p.len()];
+        for (b, &n) in counts.iter().enumerate() {
+            let (mut gm, mut gl) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+            total += gaussian_nll(
+                &caches[b].mean,
+                &caches[b].logvar,
+                &target[2 * at..2 * (at + n)],
+                &mut gm,
+                &mut gl,
+            );
+            let r = ens.range(b);
+            total += ens.member().head().bound_penalty(&p[r.clone()], 0.01, &mut g[r]);
+            dm.push(gm);
+            dl.push(gl);
+            at += n;
+        }
+        if let Some(out) = grads {
+            ens.backward_grouped(p, &mut caches, &dm, &dl, &mut g);
+            out.copy_from_slice(&g);
+        }
+        total
+    };
+    let mut g = vec![0.0; p.len()];
+    objective(&p, Some(&mut g));
+    assert_gradient("ensemble dθ", &mut |q| objective(q, None), &p, &g, TOL);
+    // Indexed evaluation: row r by member_of_row[r] equals each member run on that row alone.
+    let member_of_row = [2, 0, 1, 0, 2, 1];
+    let (mut mean, mut logvar) = (vec![0.0; 12], vec![0.0; 12]);
+    ens.forward_indexed(
+        &p,
+        &x,
+        &member_of_row,
+        &mut mean,
+        &mut logvar,
+        &mut IndexedScratch::default(),
+    );
+    for (r, &b) in member_of_row.iter().enumerate() {
+        let mut cache = Default::default();
+        ens.member().forward(&p[ens.range(b)], &x[4 * r..4 * r + 4], 1, &mut cache);
+        assert_eq!(&mean[2 * r..2 * r + 2], &cache.mean[..], "row {r}");
+        assert_eq!(&logvar[2 * r..2 * r + 2], &cache.logvar[..], "row {r}");
+    }
+}

@@ -18,8 +18,10 @@
 //! ```
 
 mod activation;
+mod ensemble;
 mod gaussian;
 pub mod gradcheck;
+mod gru;
 mod init;
 mod linear;
 mod loss;
@@ -31,7 +33,9 @@ mod real;
 pub mod snapshot;
 
 pub use activation::{Activation, sigmoid};
+pub use ensemble::{Ensemble, GaussianCache, GaussianMlp, IndexedScratch};
 pub use gaussian::{GaussianHead, softplus};
+pub use gru::{Gru, GruCache};
 pub use init::Init;
 pub use linear::Linear;
 pub use loss::{gaussian_nll, mse};

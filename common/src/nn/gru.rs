@@ -1,0 +1,246 @@
+//! Gated recurrent unit over a sequence, with backpropagation through time.
+//!
+//! PyTorch's convention (Cho et al. 2014), per step with input `x_t` and state `h_{t−1}`:
+//! `r = σ(W_ir x + b_ir + W_hr h + b_hr)`,
+//! `z = σ(W_iz x + b_iz + W_hz h + b_hz)`,
+//! `n = tanh(W_in x + b_in + r ⊙ (W_hn h + b_hn))`,
+//! `h_t = (1 − z) ⊙ n + z ⊙ h_{t−1}`, with `h_{−1} = 0`.
+//! `W_i` is `3H × I` and `W_h` is `3H × H`, gates stacked as `[r; z; n]`.
+//! A batch of `n` sequences of length `T` has inputs `x` laid out step-major: step `t` is the
+//! `I × n` block `x[t·I·n..]`.
+
+use rand::{Rng, RngExt};
+
+use super::Real;
+use super::activation::sigmoid;
+use super::params::{ParamKind, ParamLayout};
+use super::real::{Mat, MatMut, gemm};
+
+/// A GRU's shape and where its tensors sit in a flat parameter vector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Gru {
+    /// Input width `I`.
+    pub in_dim: usize,
+    /// Hidden width `H`.
+    pub hidden: usize,
+    w_i: usize,
+    w_h: usize,
+    b_i: usize,
+    b_h: usize,
+}
+
+/// Forward values of one batch of sequences.
+#[derive(Debug, Clone, Default)]
+pub struct GruCache<T> {
+    n: usize,
+    steps: usize,
+    x: Vec<T>,
+    /// `h_t` for t = 0..T (`H × n` per step).
+    h: Vec<T>,
+    /// `r, z, n` per step (`3H × n`).
+    gates: Vec<T>,
+    /// `W_hn h + b_hn` per step (`H × n`).
+    hn: Vec<T>,
+    gi: Vec<T>,
+    gh: Vec<T>,
+    d_gi: Vec<T>,
+    d_gh: Vec<T>,
+    dh: Vec<T>,
+}
+
+impl<T: Real> GruCache<T> {
+    /// All hidden states, step-major (`T` blocks of `H × n`).
+    pub fn hidden_states(&self) -> &[T] {
+        &self.h
+    }
+}
+
+impl Gru {
+    /// Adds `{name}.weight_ih` (`3H × I`), `.weight_hh` (`3H × H`), `.bias_ih`, `.bias_hh`.
+    pub fn new(
+        layout: &mut ParamLayout,
+        name: &str,
+        layer: usize,
+        in_dim: usize,
+        hidden: usize,
+    ) -> Self {
+        let h3 = 3 * hidden;
+        let w_i =
+            layout.push(format!("{name}.weight_ih"), ParamKind::Weight, &[h3, in_dim], Some(layer));
+        let w_h =
+            layout.push(format!("{name}.weight_hh"), ParamKind::Weight, &[h3, hidden], Some(layer));
+        let b_i = layout.push(format!("{name}.bias_ih"), ParamKind::Bias, &[h3], Some(layer));
+        let b_h = layout.push(format!("{name}.bias_hh"), ParamKind::Bias, &[h3], Some(layer));
+        Self { in_dim, hidden, w_i, w_h, b_i, b_h }
+    }
+
+    /// PyTorch's initialisation: every tensor `U(±1/√H)`.
+    pub fn init<T: Real>(&self, p: &mut [T], rng: &mut dyn Rng) {
+        let bound = 1.0 / (self.hidden as f64).sqrt();
+        let end = self.b_h + 3 * self.hidden;
+        for v in &mut p[self.w_i..end] {
+            *v = T::of(rng.random_range(-bound..bound));
+        }
+    }
+
+    fn w_i<'a, T: Real>(&self, p: &'a [T]) -> Mat<'a, T> {
+        Mat::col_major(&p[self.w_i..], 3 * self.hidden, self.in_dim)
+    }
+
+    fn w_h<'a, T: Real>(&self, p: &'a [T]) -> Mat<'a, T> {
+        Mat::col_major(&p[self.w_h..], 3 * self.hidden, self.hidden)
+    }
+
+    /// Runs `n` sequences of `steps` inputs (`x` step-major, `I × n` per step); the hidden
+    /// states are `cache.hidden_states()`.
+    pub fn forward<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        n: usize,
+        steps: usize,
+        cache: &mut GruCache<T>,
+    ) {
+        let (hd, h3) = (self.hidden, 3 * self.hidden);
+        cache.n = n;
+        cache.steps = steps;
+        let fit = |v: &mut Vec<T>, len| v.resize(len, T::zero());
+        fit(&mut cache.x, self.in_dim * n * steps);
+        cache.x.copy_from_slice(&x[..self.in_dim * n * steps]);
+        fit(&mut cache.h, hd * n * steps);
+        fit(&mut cache.gates, h3 * n * steps);
+        fit(&mut cache.hn, hd * n * steps);
+        fit(&mut cache.gi, h3 * n);
+        fit(&mut cache.gh, h3 * n);
+        for t in 0..steps {
+            let xt = &cache.x[t * self.in_dim * n..(t + 1) * self.in_dim * n];
+            // gi = W_i x + b_i, gh = W_h h + b_h (gh = b_h at t = 0, where h = 0).
+            for (col_i, col_h) in cache.gi.chunks_exact_mut(h3).zip(cache.gh.chunks_exact_mut(h3)) {
+                col_i.copy_from_slice(&p[self.b_i..self.b_i + h3]);
+                col_h.copy_from_slice(&p[self.b_h..self.b_h + h3]);
+            }
+            gemm(
+                T::one(),
+                self.w_i(p),
+                Mat::col_major(xt, self.in_dim, n),
+                T::one(),
+                &mut MatMut::col_major(&mut cache.gi, h3, n),
+            );
+            let (before, now) = cache.h.split_at_mut(t * hd * n);
+            if t > 0 {
+                let h_prev = Mat::col_major(&before[(t - 1) * hd * n..], hd, n);
+                gemm(
+                    T::one(),
+                    self.w_h(p),
+                    h_prev,
+                    T::one(),
+                    &mut MatMut::col_major(&mut cache.gh, h3, n),
+                );
+            }
+            let gates = &mut cache.gates[t * h3 * n..(t + 1) * h3 * n];
+            let hn = &mut cache.hn[t * hd * n..(t + 1) * hd * n];
+            for s in 0..n {
+                for j in 0..hd {
+                    let (gi, gh) = (&cache.gi[s * h3..], &cache.gh[s * h3..]);
+                    let r = sigmoid(gi[j] + gh[j]);
+                    let z = sigmoid(gi[hd + j] + gh[hd + j]);
+                    let cand = (gi[2 * hd + j] + r * gh[2 * hd + j]).tanh();
+                    let h_prev =
+                        if t > 0 { before[(t - 1) * hd * n + s * hd + j] } else { T::zero() };
+                    gates[s * h3 + j] = r;
+                    gates[s * h3 + hd + j] = z;
+                    gates[s * h3 + 2 * hd + j] = cand;
+                    hn[s * hd + j] = gh[2 * hd + j];
+                    now[s * hd + j] = (T::one() - z) * cand + z * h_prev;
+                }
+            }
+        }
+    }
+
+    /// Backpropagation through time: `dh_out` is `∂L/∂h_t` for every step (step-major, like
+    /// the hidden states); accumulates `∂L/∂θ` into `g` and writes `∂L/∂x` if asked.
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        cache: &mut GruCache<T>,
+        dh_out: &[T],
+        g: &mut [T],
+        mut dx: Option<&mut [T]>,
+    ) {
+        let (hd, h3, n, steps) = (self.hidden, 3 * self.hidden, cache.n, cache.steps);
+        cache.d_gi.resize(h3 * n, T::zero());
+        cache.d_gh.resize(h3 * n, T::zero());
+        cache.dh.clear();
+        cache.dh.resize(hd * n, T::zero()); // ∂L/∂h_t flowing back from step t + 1
+        for t in (0..steps).rev() {
+            let gates = &cache.gates[t * h3 * n..(t + 1) * h3 * n];
+            let hn = &cache.hn[t * hd * n..(t + 1) * hd * n];
+            for s in 0..n {
+                for j in 0..hd {
+                    let dh = cache.dh[s * hd + j] + dh_out[t * hd * n + s * hd + j];
+                    let (r, z, cand) =
+                        (gates[s * h3 + j], gates[s * h3 + hd + j], gates[s * h3 + 2 * hd + j]);
+                    let h_prev =
+                        if t > 0 { cache.h[(t - 1) * hd * n + s * hd + j] } else { T::zero() };
+                    let d_cand = dh * (T::one() - z);
+                    let d_z = dh * (h_prev - cand);
+                    let d_an = d_cand * (T::one() - cand * cand);
+                    let d_r = d_an * hn[s * hd + j];
+                    let d_ar = d_r * r * (T::one() - r);
+                    let d_az = d_z * z * (T::one() - z);
+                    cache.d_gi[s * h3 + j] = d_ar;
+                    cache.d_gi[s * h3 + hd + j] = d_az;
+                    cache.d_gi[s * h3 + 2 * hd + j] = d_an;
+                    cache.d_gh[s * h3 + j] = d_ar;
+                    cache.d_gh[s * h3 + hd + j] = d_az;
+                    cache.d_gh[s * h3 + 2 * hd + j] = d_an * r;
+                    // The direct path h_{t−1} → h_t; the W_h path is added below.
+                    cache.dh[s * hd + j] = dh * z;
+                }
+            }
+            let d_gi = Mat::col_major(&cache.d_gi, h3, n);
+            let d_gh = Mat::col_major(&cache.d_gh, h3, n);
+            let xt = Mat::col_major(&cache.x[t * self.in_dim * n..], self.in_dim, n);
+            gemm(
+                T::one(),
+                d_gi,
+                xt.t(),
+                T::one(),
+                &mut MatMut::col_major(&mut g[self.w_i..], h3, self.in_dim),
+            );
+            for s in 0..n {
+                for k in 0..h3 {
+                    g[self.b_i + k] += cache.d_gi[s * h3 + k];
+                    g[self.b_h + k] += cache.d_gh[s * h3 + k];
+                }
+            }
+            if let Some(dx) = dx.as_deref_mut() {
+                let out = &mut dx[t * self.in_dim * n..(t + 1) * self.in_dim * n];
+                gemm(
+                    T::one(),
+                    self.w_i(p).t(),
+                    d_gi,
+                    T::zero(),
+                    &mut MatMut::col_major(out, self.in_dim, n),
+                );
+            }
+            if t > 0 {
+                let h_prev = Mat::col_major(&cache.h[(t - 1) * hd * n..], hd, n);
+                gemm(
+                    T::one(),
+                    d_gh,
+                    h_prev.t(),
+                    T::one(),
+                    &mut MatMut::col_major(&mut g[self.w_h..], h3, hd),
+                );
+                gemm(
+                    T::one(),
+                    self.w_h(p).t(),
+                    d_gh,
+                    T::one(),
+                    &mut MatMut::col_major(&mut cache.dh, hd, n),
+                );
+            }
+        }
+    }
+}
