@@ -246,8 +246,8 @@ impl Ensemble {
         }
         let counts = std::mem::take(&mut scratch.counts);
         self.forward_grouped(p, &scratch.x, &counts, &mut scratch.caches);
-        for b in 0..self.members {
-            for k in 0..counts[b] {
+        for (b, &count) in counts.iter().enumerate() {
+            for k in 0..count {
                 let r = scratch.order[scratch.start[b] + k];
                 mean[r * d..(r + 1) * d]
                     .copy_from_slice(&scratch.caches[b].mean[k * d..(k + 1) * d]);

@@ -20,6 +20,7 @@
 mod activation;
 mod ensemble;
 mod gaussian;
+mod gemm;
 pub mod gradcheck;
 mod gru;
 mod init;

@@ -2,13 +2,15 @@
 //! strided matrix views with one GEMM entry point.
 //!
 //! Matrices are column-major views over slices with explicit row and column strides, so a
-//! transpose is a view (swap the strides), never a copy. The product goes straight to
-//! matrixmultiply (the kernel nalgebra itself uses for large `f32`/`f64` products), which takes
-//! strides and selects AVX-512 kernels at run time. nalgebra's own `gemm` would fall back to a
-//! naive loop whenever a dimension is ≤ 5 (a Q head's single output), and its `tr_mul` runs at
-//! 6 % of peak on this CPU (toolchain notes §3).
+//! transpose is a view (swap the strides), never a copy. The product is rewsac's own blocked
+//! GEMM ([`super::gemm`]), whose packing buffers live for the thread: matrixmultiply (what
+//! nalgebra calls for large products) allocates them on every call, nalgebra's own `gemm`
+//! falls back to a naive loop whenever a dimension is ≤ 5 (a Q head's single output), and its
+//! `tr_mul` runs at 6 % of peak on this CPU (toolchain notes §3).
 
 use std::fmt::Debug;
+
+use super::gemm::Operand;
 
 /// A floating-point scalar of the networks.
 pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'static {
@@ -82,15 +84,18 @@ macro_rules! impl_real {
                 rsc: isize,
                 csc: isize,
             ) {
+                assert_eq!(rsc, 1, "the output of gemm must be column-major");
+                let (a, b) =
+                    (Operand { ptr: a, rs: rsa, cs: csa }, Operand { ptr: b, rs: rsb, cs: csb });
                 // SAFETY: forwarded from the caller's contract.
-                unsafe { $gemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
+                unsafe { $gemm(m, k, n, alpha, a, b, beta, c, csc as usize) }
             }
         }
     };
 }
 
-impl_real!(f32, matrixmultiply::sgemm);
-impl_real!(f64, matrixmultiply::dgemm);
+impl_real!(f32, super::gemm::gemm_f32);
+impl_real!(f64, super::gemm::gemm_f64);
 
 /// A read-only `rows × cols` matrix over a slice: element `(i, j)` is `data[i·rs + j·cs]`.
 #[derive(Clone, Copy, Debug)]

@@ -1,0 +1,396 @@
+//! Blocked matrix multiplication with packing buffers that live for the thread, so a
+//! steady-state product allocates nothing (matrixmultiply and the `gemm` crate allocate their
+//! packing buffers on every call).
+//!
+//! The structure is the BLIS/GotoBLAS one: `C += α · A · B` is cut into `KC`-deep slabs of `B`
+//! packed into `NR`-wide column panels and `MC × KC` blocks of `A` packed into `MR`-tall row
+//! panels (zero-padded at the edges), and a register-blocked micro-kernel multiplies one `A`
+//! panel by one `B` panel into an `MR × NR` tile of `C`. For f32 on AVX-512 the micro-kernel
+//! is 32 × 12: 24 zmm accumulators, two vector loads of `A` and twelve broadcasts of `B` per
+//! step. Other cases (f64, CPUs without AVX-512) use a portable 8 × 4 kernel that the compiler
+//! vectorises.
+
+use std::cell::RefCell;
+
+use super::Real;
+
+/// Depth of a packed slab (`k` per pass).
+const KC: usize = 256;
+/// Rows of `A` packed per block.
+const MC: usize = 192;
+/// Columns of `B` packed per slab.
+const NC: usize = 3072;
+
+/// Strided read-only operand: element `(i, j)` at `ptr[i·rs + j·cs]`.
+#[derive(Clone, Copy)]
+pub(crate) struct Operand<T> {
+    pub(crate) ptr: *const T,
+    pub(crate) rs: isize,
+    pub(crate) cs: isize,
+}
+
+/// A register-blocked micro-kernel: `C[0..rows, 0..cols] += α · Ā · B̄` for one packed `A`
+/// panel (`kc × MR`, step-major) and one packed `B` panel (`kc × NR`, step-major).
+pub(crate) trait MicroKernel<T: Real> {
+    const MR: usize;
+    const NR: usize;
+    /// # Safety
+    /// `a` holds `kc · MR` and `b` holds `kc · NR` values; `c` addresses a column-major tile
+    /// with column stride `csc` of at least `rows × cols` (≤ `MR × NR`).
+    unsafe fn run(
+        kc: usize,
+        alpha: T,
+        a: *const T,
+        b: *const T,
+        c: *mut T,
+        csc: usize,
+        rows: usize,
+        cols: usize,
+    );
+}
+
+/// The portable kernel.
+pub(crate) struct Portable;
+
+impl<T: Real> MicroKernel<T> for Portable {
+    const MR: usize = 8;
+    const NR: usize = 4;
+    unsafe fn run(
+        kc: usize,
+        alpha: T,
+        a: *const T,
+        b: *const T,
+        c: *mut T,
+        csc: usize,
+        rows: usize,
+        cols: usize,
+    ) {
+        let mut acc = [[T::zero(); 8]; 4];
+        for p in 0..kc {
+            // SAFETY: p < kc, so the panel reads are in bounds (caller's contract).
+            let (ap, bp) = unsafe {
+                (
+                    std::slice::from_raw_parts(a.add(p * 8), 8),
+                    std::slice::from_raw_parts(b.add(p * 4), 4),
+                )
+            };
+            for j in 0..4 {
+                for i in 0..8 {
+                    acc[j][i] += ap[i] * bp[j];
+                }
+            }
+        }
+        for (j, col) in acc.iter().enumerate().take(cols) {
+            for (i, &v) in col.iter().enumerate().take(rows) {
+                // SAFETY: i < rows, j < cols: inside the tile.
+                unsafe { *c.add(i + j * csc) += alpha * v };
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    use super::MicroKernel;
+
+    /// The 32 × 12 f32 kernel for AVX-512F.
+    pub(crate) struct Avx512;
+
+    impl MicroKernel<f32> for Avx512 {
+        const MR: usize = 32;
+        const NR: usize = 12;
+        unsafe fn run(
+            kc: usize,
+            alpha: f32,
+            a: *const f32,
+            b: *const f32,
+            c: *mut f32,
+            csc: usize,
+            rows: usize,
+            cols: usize,
+        ) {
+            // SAFETY: only selected after `is_x86_feature_detected!("avx512f")`.
+            unsafe { kernel(kc, alpha, a, b, c, csc, rows, cols) }
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn kernel(
+        kc: usize,
+        alpha: f32,
+        a: *const f32,
+        b: *const f32,
+        c: *mut f32,
+        csc: usize,
+        rows: usize,
+        cols: usize,
+    ) {
+        // SAFETY (whole body): panel reads stay within kc·32 and kc·12 values; tile writes
+        // stay within rows × cols of the caller's tile, or go to the local buffer.
+        unsafe {
+            let mut acc = [[_mm512_setzero_ps(); 2]; 12];
+            for p in 0..kc {
+                let a0 = _mm512_loadu_ps(a.add(p * 32));
+                let a1 = _mm512_loadu_ps(a.add(p * 32 + 16));
+                let bp = b.add(p * 12);
+                for (j, acc) in acc.iter_mut().enumerate() {
+                    let bj = _mm512_set1_ps(*bp.add(j));
+                    acc[0] = _mm512_fmadd_ps(a0, bj, acc[0]);
+                    acc[1] = _mm512_fmadd_ps(a1, bj, acc[1]);
+                }
+            }
+            let va = _mm512_set1_ps(alpha);
+            if rows == 32 && cols == 12 {
+                for (j, acc) in acc.iter().enumerate() {
+                    let col = c.add(j * csc);
+                    _mm512_storeu_ps(col, _mm512_fmadd_ps(acc[0], va, _mm512_loadu_ps(col)));
+                    let col = col.add(16);
+                    _mm512_storeu_ps(col, _mm512_fmadd_ps(acc[1], va, _mm512_loadu_ps(col)));
+                }
+            } else {
+                let mut tile = [0.0f32; 32 * 12];
+                for (j, acc) in acc.iter().enumerate() {
+                    _mm512_storeu_ps(tile.as_mut_ptr().add(j * 32), acc[0]);
+                    _mm512_storeu_ps(tile.as_mut_ptr().add(j * 32 + 16), acc[1]);
+                }
+                for j in 0..cols {
+                    for i in 0..rows {
+                        *c.add(i + j * csc) += alpha * tile[i + j * 32];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The thread's packing buffers for one scalar type; they grow to the largest block seen.
+pub(crate) struct PackBuffers<T> {
+    a: Vec<T>,
+    b: Vec<T>,
+}
+
+impl<T: Real> PackBuffers<T> {
+    const fn new() -> Self {
+        Self { a: Vec::new(), b: Vec::new() }
+    }
+}
+
+thread_local! {
+    static PACK_F32: RefCell<PackBuffers<f32>> = const { RefCell::new(PackBuffers::new()) };
+    static PACK_F64: RefCell<PackBuffers<f64>> = const { RefCell::new(PackBuffers::new()) };
+}
+
+/// `C = α · A · B + β · C` (`m × k` times `k × n`), `C` column-major with column stride `csc`.
+///
+/// # Safety
+/// The operands address valid memory for their shapes; `c` does not alias them.
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe fn gemm_f32(
+    m: usize,
+    k: usize,
+    n: usize,
+    alpha: f32,
+    a: Operand<f32>,
+    b: Operand<f32>,
+    beta: f32,
+    c: *mut f32,
+    csc: usize,
+) {
+    PACK_F32.with(|buf| {
+        let mut buf = buf.borrow_mut();
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: forwarded; the kernel's CPU feature was just detected.
+            return unsafe {
+                blocked::<f32, avx512::Avx512>(m, k, n, alpha, a, b, beta, c, csc, &mut buf)
+            };
+        }
+        // SAFETY: forwarded.
+        unsafe { blocked::<f32, Portable>(m, k, n, alpha, a, b, beta, c, csc, &mut buf) }
+    })
+}
+
+/// The f64 product (used by the gradient checks), with the portable kernel.
+///
+/// # Safety
+/// As [`gemm_f32`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe fn gemm_f64(
+    m: usize,
+    k: usize,
+    n: usize,
+    alpha: f64,
+    a: Operand<f64>,
+    b: Operand<f64>,
+    beta: f64,
+    c: *mut f64,
+    csc: usize,
+) {
+    PACK_F64.with(|buf| {
+        // SAFETY: forwarded.
+        unsafe {
+            blocked::<f64, Portable>(m, k, n, alpha, a, b, beta, c, csc, &mut buf.borrow_mut())
+        }
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+unsafe fn blocked<T: Real, K: MicroKernel<T>>(
+    m: usize,
+    k: usize,
+    n: usize,
+    alpha: T,
+    a: Operand<T>,
+    b: Operand<T>,
+    beta: T,
+    c: *mut T,
+    csc: usize,
+    buf: &mut PackBuffers<T>,
+) {
+    // SAFETY (whole body): every index below stays inside the shapes the caller vouched for.
+    unsafe {
+        // β first, once: then every kernel call only accumulates.
+        for j in 0..n {
+            let col = c.add(j * csc);
+            for i in 0..m {
+                *col.add(i) = if beta == T::zero() { T::zero() } else { beta * *col.add(i) };
+            }
+        }
+        if k == 0 || alpha == T::zero() {
+            return;
+        }
+        let (mr, nr) = (K::MR, K::NR);
+        for jc in (0..n).step_by(NC) {
+            let nc = NC.min(n - jc);
+            let b_panels = nc.div_ceil(nr);
+            for pc in (0..k).step_by(KC) {
+                let kc = KC.min(k - pc);
+                let b_len = b_panels * nr * kc;
+                if buf.b.len() < b_len {
+                    buf.b.resize(b_len, T::zero());
+                }
+                pack(&mut buf.b[..b_len], b, pc, jc, kc, nc, nr, false);
+                for ic in (0..m).step_by(MC) {
+                    let mc = MC.min(m - ic);
+                    let a_panels = mc.div_ceil(mr);
+                    let a_len = a_panels * mr * kc;
+                    if buf.a.len() < a_len {
+                        buf.a.resize(a_len, T::zero());
+                    }
+                    pack(&mut buf.a[..a_len], a, ic, pc, kc, mc, mr, true);
+                    for jp in 0..b_panels {
+                        let cols = nr.min(nc - jp * nr);
+                        let bp = buf.b.as_ptr().add(jp * nr * kc);
+                        for ip in 0..a_panels {
+                            let rows = mr.min(mc - ip * mr);
+                            let ap = buf.a.as_ptr().add(ip * mr * kc);
+                            let tile = c.add(ic + ip * mr + (jc + jp * nr) * csc);
+                            K::run(kc, alpha, ap, bp, tile, csc, rows, cols);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Packs a block into step-major panels of width `w`, zero-padded.
+///
+/// For `A` (`rows_of_a = true`): the block is rows `r0..r0+len`, depth `d0..d0+kc`; panel `q`
+/// holds, for each depth step `p`, the `w` rows `q·w..`. For `B`: the block is depth
+/// `r0..r0+kc` (here `r0` is the depth start) and columns `d0..d0+len`.
+#[allow(clippy::too_many_arguments)]
+unsafe fn pack<T: Real>(
+    dst: &mut [T],
+    src: Operand<T>,
+    r0: usize,
+    d0: usize,
+    kc: usize,
+    len: usize,
+    w: usize,
+    rows_of_a: bool,
+) {
+    let panels = len.div_ceil(w);
+    for q in 0..panels {
+        let panel = &mut dst[q * w * kc..(q + 1) * w * kc];
+        let width = w.min(len - q * w);
+        for p in 0..kc {
+            let out = &mut panel[p * w..(p + 1) * w];
+            for (x, o) in out.iter_mut().enumerate() {
+                *o = if x < width {
+                    let (i, j) =
+                        if rows_of_a { (r0 + q * w + x, d0 + p) } else { (r0 + p, d0 + q * w + x) };
+                    // SAFETY: (i, j) is inside the operand's shape.
+                    unsafe { *src.ptr.offset(i as isize * src.rs + j as isize * src.cs) }
+                } else {
+                    T::zero()
+                };
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
+    use crate::nn::{Mat, MatMut, Real, gemm};
+
+    fn check<T: Real>(
+        m: usize,
+        k: usize,
+        n: usize,
+        transpose_a: bool,
+        transpose_b: bool,
+        beta: f64,
+        rng: &mut StdRng,
+    ) {
+        let a: Vec<T> = (0..m * k).map(|_| T::of(rng.random_range(-1.0..1.0))).collect();
+        let b: Vec<T> = (0..k * n).map(|_| T::of(rng.random_range(-1.0..1.0))).collect();
+        let c0: Vec<T> = (0..m * n).map(|_| T::of(rng.random_range(-1.0..1.0))).collect();
+        let am = if transpose_a { Mat::col_major(&a, k, m).t() } else { Mat::col_major(&a, m, k) };
+        let bm = if transpose_b { Mat::col_major(&b, n, k).t() } else { Mat::col_major(&b, k, n) };
+        let mut c = c0.clone();
+        gemm(T::of(0.75), am, bm, T::of(beta), &mut MatMut::col_major(&mut c, m, n));
+        let tol = if T::BYTES == 4 { 1e-5 } else { 1e-13 } * (k as f64).max(1.0);
+        for j in 0..n {
+            for i in 0..m {
+                let dot: f64 = (0..k).map(|p| am.at(i, p).f64() * bm.at(p, j).f64()).sum();
+                let expected = 0.75 * dot + beta * c0[i + j * m].f64();
+                let got = c[i + j * m].f64();
+                assert!(
+                    (got - expected).abs() <= tol,
+                    "{m}x{k}x{n} tA={transpose_a} tB={transpose_b} β={beta} at ({i},{j}): {got} vs {expected}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn blocked_gemm_matches_the_definition_on_edge_shapes() {
+        let mut rng = StdRng::seed_from_u64(1);
+        let sizes = [1, 3, 12, 13, 31, 32, 33, 65];
+        for &m in &sizes {
+            for &n in &sizes {
+                for &k in &[1, 7, 33] {
+                    let (ta, tb) = ((m + n) % 2 == 0, (m + k) % 3 == 0);
+                    check::<f32>(m, k, n, ta, tb, [0.0, 1.0, 0.5][(m + n + k) % 3], &mut rng);
+                    check::<f64>(m, k, n, tb, ta, [0.0, 1.0, 0.5][(m * n + k) % 3], &mut rng);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn blocked_gemm_crosses_every_block_boundary() {
+        // k > KC, m > MC, and n > NC exercise the slab, block and panel loops together.
+        let mut rng = StdRng::seed_from_u64(2);
+        check::<f32>(200, 300, 40, false, true, 1.0, &mut rng);
+        check::<f32>(40, 520, 3100, true, false, 0.0, &mut rng);
+        check::<f64>(197, 261, 29, true, true, 0.5, &mut rng);
+    }
+}

@@ -1,0 +1,180 @@
+//! Steady-state training steps allocate nothing, and networks learn what they should.
+//!
+//! A counting global allocator tallies this thread's allocations; after a warm-up step has
+//! sized every buffer, a full step of each network kind must not allocate.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rewsac_common::nn::*;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+// SAFETY: forwards to the system allocator; the counter is a const-initialised thread local.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_during(f: &mut dyn FnMut()) -> usize {
+    f(); // warm-up: buffers take their sizes
+    let before = ALLOCATIONS.with(|a| a.get());
+    f();
+    f();
+    ALLOCATIONS.with(|a| a.get()) - before
+}
+
+fn uniform(rng: &mut StdRng, n: usize) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+}
+
+#[test]
+fn training_steps_allocate_nothing_after_warm_up() {
+    let mut rng = StdRng::seed_from_u64(1);
+    // MLP + MSE + Adam.
+    let mlp = Mlp::new(&[14, 64, 64, 1], Activation::Relu, Activation::Identity);
+    let mut p = vec![0.0f32; mlp.num_params()];
+    mlp.init(&mut p, Init::XavierUniform, None, &mut rng);
+    let mut adam = Adam::new(AdamConfig::default(), p.len());
+    let (x, y) = (uniform(&mut rng, 14 * 32), uniform(&mut rng, 32));
+    let (mut cache, mut g, mut dy, mut dx) =
+        (MlpCache::default(), vec![0.0; p.len()], vec![0.0; 32], vec![0.0; 14 * 32]);
+    let (mut v_scratch, mut dots) = (Vec::new(), vec![0.0; 32]);
+    let v = p.clone();
+    let n = allocations_during(&mut || {
+        let out = mlp.forward(&p, &x, 32, &mut cache);
+        mse(out, &y, &mut dy);
+        g.fill(0.0);
+        mlp.backward(&p, &mut cache, &dy, &mut g, Some(&mut dx));
+        mlp.sample_dots(&v, &cache, &mut v_scratch, &mut dots);
+        adam.step(&mut p, &g);
+    });
+    assert_eq!(n, 0, "MLP step allocated {n} times");
+
+    // Ensemble of Gaussian MLPs: grouped and indexed.
+    let ens = Ensemble::new(GaussianMlp::new(8, &[32, 32], 6, Activation::Silu), 3);
+    let mut pe = vec![0.0f32; ens.num_params()];
+    ens.init(&mut pe, Init::XavierUniform, &mut rng);
+    let xe = uniform(&mut rng, 8 * 30);
+    let te = uniform(&mut rng, 6 * 30);
+    let counts = [10, 10, 10];
+    let (mut caches, mut ge) = (Vec::new(), vec![0.0; pe.len()]);
+    let (mut dm, mut dl) = (vec![vec![0.0; 60]; 3], vec![vec![0.0; 60]; 3]);
+    let members: Vec<usize> = (0..30).map(|r| (r * 7) % 3).collect();
+    let (mut mean, mut logvar, mut scratch) =
+        (vec![0.0; 180], vec![0.0; 180], IndexedScratch::default());
+    let n = allocations_during(&mut || {
+        ens.forward_grouped(&pe, &xe, &counts, &mut caches);
+        for b in 0..3 {
+            gaussian_nll(
+                &caches[b].mean,
+                &caches[b].logvar,
+                &te[60 * b..60 * (b + 1)],
+                &mut dm[b],
+                &mut dl[b],
+            );
+        }
+        ge.fill(0.0);
+        ens.backward_grouped(&pe, &mut caches, &dm, &dl, &mut ge);
+        ens.forward_indexed(&pe, &xe, &members, &mut mean, &mut logvar, &mut scratch);
+    });
+    assert_eq!(n, 0, "ensemble step allocated {n} times");
+
+    // GRU through time, and the policy head.
+    let mut layout = ParamLayout::new();
+    let gru = Gru::new(&mut layout, "gru", 0, 10, 16);
+    let mut pg = vec![0.0f32; layout.len()];
+    gru.init(&mut pg, &mut rng);
+    let xg = uniform(&mut rng, 10 * 8 * 5);
+    let dh = uniform(&mut rng, 16 * 8 * 5);
+    let (mut gcache, mut gg) = (GruCache::default(), vec![0.0; pg.len()]);
+    let policy = TanhGaussian { act_dim: 3 };
+    let (raw, eps) = (uniform(&mut rng, 6 * 16), uniform(&mut rng, 3 * 16));
+    let (mut a, mut lp, mut d_raw) = (vec![0.0; 48], vec![0.0; 16], vec![0.0; 96]);
+    let n = allocations_during(&mut || {
+        gru.forward(&pg, &xg, 8, 5, &mut gcache);
+        gru.backward(&pg, &mut gcache, &dh, &mut gg, None);
+        policy.sample(&raw, &eps, 16, 1.0, &mut a, &mut lp);
+        policy.backward(&raw, &eps, 16, 1.0, &a, &lp, &mut d_raw);
+    });
+    assert_eq!(n, 0, "GRU and policy steps allocated {n} times");
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    let n = allocations_during(&mut || {
+        std::hint::black_box(vec![1u8; 10]);
+    });
+    assert_eq!(n, 2, "two calls after the warm-up, one Vec each");
+}
+
+#[test]
+fn a_two_by_256_mlp_learns_a_known_regression() {
+    // y = sin(2 x₀) + x₁ x₂ − 0.5 x₃² on U(−1, 1)⁴; f32 training, Adam 1e-3, batch 128.
+    let target = |x: &[f32]| (2.0 * x[0]).sin() + x[1] * x[2] - 0.5 * x[3] * x[3];
+    let mut rng = StdRng::seed_from_u64(7);
+    let mlp = Mlp::new(&[4, 256, 256, 1], Activation::Relu, Activation::Identity);
+    let mut p = vec![0.0f32; mlp.num_params()];
+    mlp.init(&mut p, Init::XavierUniform, None, &mut rng);
+    let mut adam = Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, p.len());
+    let (mut cache, mut g, mut dy) = (MlpCache::default(), vec![0.0; p.len()], vec![0.0; 128]);
+    let (mut x, mut y) = (vec![0.0; 4 * 128], vec![0.0; 128]);
+    let mut batch = |rng: &mut StdRng, x: &mut [f32], y: &mut [f32]| {
+        for r in 0..128 {
+            for v in &mut x[4 * r..4 * r + 4] {
+                *v = rng.random_range(-1.0..1.0);
+            }
+            y[r] = target(&x[4 * r..4 * r + 4]);
+        }
+    };
+    let mut first_loss = None;
+    for _ in 0..1500 {
+        batch(&mut rng, &mut x, &mut y);
+        let out = mlp.forward(&p, &x, 128, &mut cache);
+        let loss = mse(out, &y, &mut dy);
+        first_loss.get_or_insert(loss);
+        g.fill(0.0);
+        mlp.backward(&p, &mut cache, &dy, &mut g, None);
+        adam.step(&mut p, &g);
+    }
+    // Held-out error against the variance of y (≈ 0.6).
+    batch(&mut StdRng::seed_from_u64(99), &mut x, &mut y);
+    let out = mlp.forward(&p, &x, 128, &mut cache);
+    let test_mse = mse(out, &y, &mut dy);
+    assert!(test_mse < 0.01, "held-out MSE {test_mse} (first training loss {first_loss:?})");
+}
+
+#[test]
+fn f32_and_f64_networks_agree() {
+    let mut rng = StdRng::seed_from_u64(3);
+    let mlp = Mlp::new(&[6, 32, 32, 4], Activation::Silu, Activation::Tanh);
+    let mut p64 = vec![0.0f64; mlp.num_params()];
+    mlp.init(&mut p64, Init::XavierUniform, Some(0.1), &mut rng);
+    let p32: Vec<f32> = p64.iter().map(|&v| v as f32).collect();
+    let x32 = uniform(&mut rng, 6 * 10);
+    let x64: Vec<f64> = x32.iter().map(|&v| v as f64).collect();
+    let (mut c32, mut c64) = (MlpCache::default(), MlpCache::default());
+    let y32 = mlp.forward(&p32, &x32, 10, &mut c32).to_vec();
+    let y64 = mlp.forward(&p64, &x64, 10, &mut c64).to_vec();
+    for (a, b) in y32.iter().zip(&y64) {
+        assert!((*a as f64 - b).abs() < 1e-5, "{a} vs {b}");
+    }
+}
