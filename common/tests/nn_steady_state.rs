@@ -137,7 +137,7 @@ fn a_two_by_256_mlp_learns_a_known_regression() {
     let mut adam = Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, p.len());
     let (mut cache, mut g, mut dy) = (MlpCache::default(), vec![0.0; p.len()], vec![0.0; 128]);
     let (mut x, mut y) = (vec![0.0; 4 * 128], vec![0.0; 128]);
-    let mut batch = |rng: &mut StdRng, x: &mut [f32], y: &mut [f32]| {
+    let batch = |rng: &mut StdRng, x: &mut [f32], y: &mut [f32]| {
         for r in 0..128 {
             for v in &mut x[4 * r..4 * r + 4] {
                 *v = rng.random_range(-1.0..1.0);
