@@ -34,6 +34,8 @@ pub(crate) struct Operand<T> {
 pub(crate) trait MicroKernel<T: Real> {
     const MR: usize;
     const NR: usize;
+    /// Panel height for the last rows of a block (`MR` unless a narrower kernel exists).
+    const MR_TAIL: usize = Self::MR;
     /// # Safety
     /// `a` holds `kc · MR` and `b` holds `kc · NR` values; `c` addresses a column-major tile
     /// with column stride `csc` of at least `rows × cols` (≤ `MR × NR`).
@@ -42,11 +44,36 @@ pub(crate) trait MicroKernel<T: Real> {
         alpha: T,
         a: *const T,
         b: *const T,
+        beta: T,
         c: *mut T,
         csc: usize,
         rows: usize,
         cols: usize,
     );
+    /// The kernel for a tail panel `MR_TAIL` tall (`rows ≤ MR_TAIL`).
+    ///
+    /// # Safety
+    /// As [`MicroKernel::run`], with `a` holding `kc · MR_TAIL` values.
+    unsafe fn run_tail(
+        kc: usize,
+        alpha: T,
+        a: *const T,
+        b: *const T,
+        beta: T,
+        c: *mut T,
+        csc: usize,
+        rows: usize,
+        cols: usize,
+    ) {
+        // SAFETY: forwarded; without a narrower kernel the tail panel is MR tall.
+        unsafe { Self::run(kc, alpha, a, b, beta, c, csc, rows, cols) }
+    }
+}
+
+/// `c ← α·v + β·c`, not reading `c` when `β = 0`.
+#[inline(always)]
+fn update<T: Real>(c: &mut T, v: T, alpha: T, beta: T) {
+    *c = if beta == T::zero() { alpha * v } else { alpha * v + beta * *c };
 }
 
 /// The portable kernel.
@@ -60,6 +87,7 @@ impl<T: Real> MicroKernel<T> for Portable {
         alpha: T,
         a: *const T,
         b: *const T,
+        beta: T,
         c: *mut T,
         csc: usize,
         rows: usize,
@@ -83,7 +111,7 @@ impl<T: Real> MicroKernel<T> for Portable {
         for (j, col) in acc.iter().enumerate().take(cols) {
             for (i, &v) in col.iter().enumerate().take(rows) {
                 // SAFETY: i < rows, j < cols: inside the tile.
-                unsafe { *c.add(i + j * csc) += alpha * v };
+                update(unsafe { &mut *c.add(i + j * csc) }, v, alpha, beta);
             }
         }
     }
@@ -95,70 +123,105 @@ mod avx512 {
 
     use super::MicroKernel;
 
-    /// The 32 × 12 f32 kernel for AVX-512F.
+    /// The f32 kernels for AVX-512F: 32 × 12 (24 accumulators), and 16 × 12 for the last
+    /// rows of a block when at most 16 are left.
     pub(crate) struct Avx512;
 
     impl MicroKernel<f32> for Avx512 {
         const MR: usize = 32;
         const NR: usize = 12;
+        const MR_TAIL: usize = 16;
         unsafe fn run(
             kc: usize,
             alpha: f32,
             a: *const f32,
             b: *const f32,
+            beta: f32,
             c: *mut f32,
             csc: usize,
             rows: usize,
             cols: usize,
         ) {
             // SAFETY: only selected after `is_x86_feature_detected!("avx512f")`.
-            unsafe { kernel(kc, alpha, a, b, c, csc, rows, cols) }
+            unsafe { kernel::<2>(kc, alpha, a, b, beta, c, csc, rows, cols) }
+        }
+        unsafe fn run_tail(
+            kc: usize,
+            alpha: f32,
+            a: *const f32,
+            b: *const f32,
+            beta: f32,
+            c: *mut f32,
+            csc: usize,
+            rows: usize,
+            cols: usize,
+        ) {
+            // SAFETY: as `run`.
+            unsafe { kernel::<1>(kc, alpha, a, b, beta, c, csc, rows, cols) }
         }
     }
 
+    /// `H` zmm registers (16 rows each) per column of the 12-column tile.
     #[target_feature(enable = "avx512f")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn kernel(
+    #[inline]
+    unsafe fn kernel<const H: usize>(
         kc: usize,
         alpha: f32,
         a: *const f32,
         b: *const f32,
+        beta: f32,
         c: *mut f32,
         csc: usize,
         rows: usize,
         cols: usize,
     ) {
-        // SAFETY (whole body): panel reads stay within kc·32 and kc·12 values; tile writes
+        // SAFETY (whole body): panel reads stay within kc·16H and kc·12 values; tile writes
         // stay within rows × cols of the caller's tile, or go to the local buffer.
         unsafe {
-            let mut acc = [[_mm512_setzero_ps(); 2]; 12];
-            for p in 0..kc {
-                let a0 = _mm512_loadu_ps(a.add(p * 32));
-                let a1 = _mm512_loadu_ps(a.add(p * 32 + 16));
-                let bp = b.add(p * 12);
-                for (j, acc) in acc.iter_mut().enumerate() {
-                    let bj = _mm512_set1_ps(*bp.add(j));
-                    acc[0] = _mm512_fmadd_ps(a0, bj, acc[0]);
-                    acc[1] = _mm512_fmadd_ps(a1, bj, acc[1]);
+            let mut acc = [[_mm512_setzero_ps(); H]; 12];
+            let (mut ap, mut bp) = (a, b);
+            for _ in 0..kc {
+                let mut av = [_mm512_setzero_ps(); H];
+                for (h, v) in av.iter_mut().enumerate() {
+                    *v = _mm512_loadu_ps(ap.add(16 * h));
                 }
+                macro_rules! column {
+                    ($($j:literal)*) => {$(
+                        let bj = _mm512_set1_ps(*bp.add($j));
+                        for h in 0..H {
+                            acc[$j][h] = _mm512_fmadd_ps(av[h], bj, acc[$j][h]);
+                        }
+                    )*};
+                }
+                column!(0 1 2 3 4 5 6 7 8 9 10 11);
+                ap = ap.add(16 * H);
+                bp = bp.add(12);
             }
             let va = _mm512_set1_ps(alpha);
-            if rows == 32 && cols == 12 {
+            if rows == 16 * H && cols == 12 {
+                let vb = _mm512_set1_ps(beta);
                 for (j, acc) in acc.iter().enumerate() {
                     let col = c.add(j * csc);
-                    _mm512_storeu_ps(col, _mm512_fmadd_ps(acc[0], va, _mm512_loadu_ps(col)));
-                    let col = col.add(16);
-                    _mm512_storeu_ps(col, _mm512_fmadd_ps(acc[1], va, _mm512_loadu_ps(col)));
+                    for (h, &v) in acc.iter().enumerate() {
+                        let at = col.add(16 * h);
+                        let out = if beta == 0.0 {
+                            _mm512_mul_ps(v, va)
+                        } else {
+                            _mm512_fmadd_ps(v, va, _mm512_mul_ps(vb, _mm512_loadu_ps(at)))
+                        };
+                        _mm512_storeu_ps(at, out);
+                    }
                 }
             } else {
                 let mut tile = [0.0f32; 32 * 12];
                 for (j, acc) in acc.iter().enumerate() {
-                    _mm512_storeu_ps(tile.as_mut_ptr().add(j * 32), acc[0]);
-                    _mm512_storeu_ps(tile.as_mut_ptr().add(j * 32 + 16), acc[1]);
+                    for (h, &v) in acc.iter().enumerate() {
+                        _mm512_storeu_ps(tile.as_mut_ptr().add(j * 16 * H + 16 * h), v);
+                    }
                 }
                 for j in 0..cols {
                     for i in 0..rows {
-                        *c.add(i + j * csc) += alpha * tile[i + j * 32];
+                        super::update(&mut *c.add(i + j * csc), tile[i + j * 16 * H], alpha, beta);
                     }
                 }
             }
@@ -252,14 +315,13 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
 ) {
     // SAFETY (whole body): every index below stays inside the shapes the caller vouched for.
     unsafe {
-        // β first, once: then every kernel call only accumulates.
-        for j in 0..n {
-            let col = c.add(j * csc);
-            for i in 0..m {
-                *col.add(i) = if beta == T::zero() { T::zero() } else { beta * *col.add(i) };
-            }
-        }
         if k == 0 || alpha == T::zero() {
+            for j in 0..n {
+                for i in 0..m {
+                    let x = &mut *c.add(i + j * csc);
+                    *x = if beta == T::zero() { T::zero() } else { beta * *x };
+                }
+            }
             return;
         }
         let (mr, nr) = (K::MR, K::NR);
@@ -268,27 +330,65 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
             let b_panels = nc.div_ceil(nr);
             for pc in (0..k).step_by(KC) {
                 let kc = KC.min(k - pc);
+                // The first slab applies β; later slabs accumulate onto it.
+                let beta_here = if pc == 0 { beta } else { T::one() };
                 let b_len = b_panels * nr * kc;
                 if buf.b.len() < b_len {
                     buf.b.resize(b_len, T::zero());
                 }
-                pack(&mut buf.b[..b_len], b, pc, jc, kc, nc, nr, false);
+                pack_width(nr, &mut buf.b[..b_len], b, pc, jc, kc, nc, false);
                 for ic in (0..m).step_by(MC) {
                     let mc = MC.min(m - ic);
-                    let a_panels = mc.div_ceil(mr);
-                    let a_len = a_panels * mr * kc;
+                    let (full, rest) = (mc / mr, mc % mr);
+                    // The last rows go into one narrower panel when they fit in one.
+                    let tail_w = match rest {
+                        0 => 0,
+                        r if r <= K::MR_TAIL => K::MR_TAIL,
+                        _ => mr,
+                    };
+                    let (a_full, a_len) = (full * mr * kc, (full * mr + tail_w) * kc);
                     if buf.a.len() < a_len {
                         buf.a.resize(a_len, T::zero());
                     }
-                    pack(&mut buf.a[..a_len], a, ic, pc, kc, mc, mr, true);
+                    pack_width(mr, &mut buf.a[..a_full], a, ic, pc, kc, full * mr, true);
+                    if rest > 0 {
+                        pack_width(
+                            tail_w,
+                            &mut buf.a[a_full..a_len],
+                            a,
+                            ic + full * mr,
+                            pc,
+                            kc,
+                            rest,
+                            true,
+                        );
+                    }
                     for jp in 0..b_panels {
                         let cols = nr.min(nc - jp * nr);
                         let bp = buf.b.as_ptr().add(jp * nr * kc);
-                        for ip in 0..a_panels {
-                            let rows = mr.min(mc - ip * mr);
+                        let col0 = (jc + jp * nr) * csc;
+                        for ip in 0..full {
                             let ap = buf.a.as_ptr().add(ip * mr * kc);
-                            let tile = c.add(ic + ip * mr + (jc + jp * nr) * csc);
-                            K::run(kc, alpha, ap, bp, tile, csc, rows, cols);
+                            K::run(
+                                kc,
+                                alpha,
+                                ap,
+                                bp,
+                                beta_here,
+                                c.add(ic + ip * mr + col0),
+                                csc,
+                                mr,
+                                cols,
+                            );
+                        }
+                        if rest > 0 {
+                            let (ap, tile) =
+                                (buf.a.as_ptr().add(a_full), c.add(ic + full * mr + col0));
+                            if tail_w == mr {
+                                K::run(kc, alpha, ap, bp, beta_here, tile, csc, rest, cols);
+                            } else {
+                                K::run_tail(kc, alpha, ap, bp, beta_here, tile, csc, rest, cols);
+                            }
                         }
                     }
                 }
@@ -297,37 +397,84 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
     }
 }
 
-/// Packs a block into step-major panels of width `w`, zero-padded.
-///
-/// For `A` (`rows_of_a = true`): the block is rows `r0..r0+len`, depth `d0..d0+kc`; panel `q`
-/// holds, for each depth step `p`, the `w` rows `q·w..`. For `B`: the block is depth
-/// `r0..r0+kc` (here `r0` is the depth start) and columns `d0..d0+len`.
+/// Packs into panels `w` wide (a kernel's `MR`, `MR_TAIL` or `NR`), `w` made a constant.
 #[allow(clippy::too_many_arguments)]
-unsafe fn pack<T: Real>(
+unsafe fn pack_width<T: Real>(
+    w: usize,
     dst: &mut [T],
     src: Operand<T>,
     r0: usize,
     d0: usize,
     kc: usize,
     len: usize,
-    w: usize,
     rows_of_a: bool,
 ) {
-    let panels = len.div_ceil(w);
-    for q in 0..panels {
-        let panel = &mut dst[q * w * kc..(q + 1) * w * kc];
-        let width = w.min(len - q * w);
-        for p in 0..kc {
-            let out = &mut panel[p * w..(p + 1) * w];
-            for (x, o) in out.iter_mut().enumerate() {
-                *o = if x < width {
-                    let (i, j) =
-                        if rows_of_a { (r0 + q * w + x, d0 + p) } else { (r0 + p, d0 + q * w + x) };
-                    // SAFETY: (i, j) is inside the operand's shape.
-                    unsafe { *src.ptr.offset(i as isize * src.rs + j as isize * src.cs) }
-                } else {
-                    T::zero()
-                };
+    // SAFETY: forwarded.
+    unsafe {
+        match w {
+            4 => pack::<T, 4>(dst, src, r0, d0, kc, len, rows_of_a),
+            8 => pack::<T, 8>(dst, src, r0, d0, kc, len, rows_of_a),
+            12 => pack::<T, 12>(dst, src, r0, d0, kc, len, rows_of_a),
+            16 => pack::<T, 16>(dst, src, r0, d0, kc, len, rows_of_a),
+            32 => pack::<T, 32>(dst, src, r0, d0, kc, len, rows_of_a),
+            _ => unreachable!("no kernel has panels {w} wide"),
+        }
+    }
+}
+
+/// Packs a block into step-major panels of width `W`, zero-padded.
+///
+/// For `A` (`rows_of_a = true`): the block is rows `r0..r0+len`, depth `d0..d0+kc`; panel `q`
+/// holds, for each depth step `p`, the `W` rows `q·W..`. For `B`: the block is depth
+/// `r0..r0+kc` (here `r0` is the depth start) and columns `d0..d0+len`.
+#[allow(clippy::too_many_arguments)]
+unsafe fn pack<T: Real, const W: usize>(
+    dst: &mut [T],
+    src: Operand<T>,
+    r0: usize,
+    d0: usize,
+    kc: usize,
+    len: usize,
+    rows_of_a: bool,
+) {
+    // In panel coordinates: x runs across the panel's width, p along the depth.
+    let base = r0 as isize * src.rs + d0 as isize * src.cs;
+    let (sx, sp) = if rows_of_a { (src.rs, src.cs) } else { (src.cs, src.rs) };
+    let panels = len.div_ceil(W);
+    assert!(dst.len() >= panels * W * kc, "packing buffer too small");
+    let out = dst.as_mut_ptr();
+    // SAFETY (whole body): x < width ≤ W and p < kc address the operand's block, which the
+    // caller vouched for; writes stay below panels · W · kc, checked above.
+    unsafe {
+        for q in 0..panels {
+            let panel = out.add(q * W * kc);
+            let width = W.min(len - q * W);
+            let from = src.ptr.offset(base + (q * W) as isize * sx);
+            if width == W && sx == 1 {
+                for p in 0..kc {
+                    std::ptr::copy_nonoverlapping(
+                        from.offset(p as isize * sp),
+                        panel.add(p * W),
+                        W,
+                    );
+                }
+            } else if width == W {
+                for p in 0..kc {
+                    let row = from.offset(p as isize * sp);
+                    let to = panel.add(p * W);
+                    for x in 0..W {
+                        *to.add(x) = *row.offset(x as isize * sx);
+                    }
+                }
+            } else {
+                for p in 0..kc {
+                    let row = from.offset(p as isize * sp);
+                    let to = panel.add(p * W);
+                    for x in 0..W {
+                        *to.add(x) =
+                            if x < width { *row.offset(x as isize * sx) } else { T::zero() };
+                    }
+                }
             }
         }
     }

@@ -1,0 +1,226 @@
+//! Speed of the network core (criterion). Throughput is in FLOPs, so criterion's `elem/s` is
+//! FLOP/s; `peak/fma` measures this core's fp32 FMA peak in the same run (16 independent
+//! 512-bit FMA chains), the denominator of the "% of peak" in the closing notes.
+//!
+//! `cargo bench -p rewsac-common --bench nn` (pin with `taskset -c 1`).
+
+use std::hint::black_box;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rewsac_common::nn::*;
+
+fn uniform(rng: &mut StdRng, n: usize) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn fma_chains(iters: usize) -> f32 {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm512_set1_ps(1.0); 16];
+    let (a, b) = (_mm512_set1_ps(0.999_999), _mm512_set1_ps(1e-7));
+    for _ in 0..iters {
+        for x in acc.iter_mut() {
+            *x = _mm512_fmadd_ps(*x, a, b);
+        }
+    }
+    let mut total = _mm512_setzero_ps();
+    for x in acc {
+        total = _mm512_add_ps(total, x);
+    }
+    _mm512_reduce_add_ps(total)
+}
+
+fn peak(c: &mut Criterion) {
+    let mut g = c.benchmark_group("peak");
+    let iters = 100_000;
+    g.throughput(Throughput::Elements((iters * 16 * 16 * 2) as u64));
+    // SAFETY: the CPU of this project has AVX-512F (toolchain notes); checked here anyway.
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        g.bench_function("fma", |b| b.iter(|| unsafe { fma_chains(black_box(iters)) }));
+    }
+    g.finish();
+}
+
+fn gemm_shapes(c: &mut Criterion) {
+    let mut rng = StdRng::seed_from_u64(1);
+    let mut g = c.benchmark_group("gemm");
+    for (m, k, n) in
+        [(256, 256, 256), (200, 200, 256), (200, 200, 1024), (256, 14, 256), (14, 256, 256)]
+    {
+        let (a, b) = (uniform(&mut rng, m * k), uniform(&mut rng, k * n));
+        let mut out = vec![0.0f32; m * n];
+        g.throughput(Throughput::Elements((2 * m * k * n) as u64));
+        g.bench_function(format!("rewsac {m}x{k}x{n}"), |bch| {
+            bch.iter(|| {
+                gemm(
+                    1.0,
+                    Mat::col_major(&a, m, k),
+                    Mat::col_major(&b, k, n),
+                    0.0,
+                    &mut MatMut::col_major(&mut out, m, n),
+                )
+            })
+        });
+        g.bench_function(format!("matrixmultiply {m}x{k}x{n}"), |bch| {
+            bch.iter(|| unsafe {
+                matrixmultiply::sgemm(
+                    m,
+                    k,
+                    n,
+                    1.0,
+                    a.as_ptr(),
+                    1,
+                    m as isize,
+                    b.as_ptr(),
+                    1,
+                    k as isize,
+                    0.0,
+                    out.as_mut_ptr(),
+                    1,
+                    m as isize,
+                )
+            })
+        });
+    }
+    g.finish();
+}
+
+/// FLOPs of one forward + backward pass of an MLP (forward, dW and dx GEMMs; no dx at layer 0).
+fn train_flops(mlp: &Mlp, n: usize) -> u64 {
+    let fwd = 2 * mlp.forward_macs(n);
+    let first = 2 * mlp.layers()[0].in_dim * mlp.layers()[0].out_dim * n;
+    (3 * fwd - first) as u64
+}
+
+fn networks(c: &mut Criterion) {
+    let mut rng = StdRng::seed_from_u64(2);
+    let mut g = c.benchmark_group("nn");
+
+    // SAC critic: 2×256 ReLU on [s, a] (14 inputs), batch 256, forward + backward + Adam.
+    let mlp = Mlp::new(&[14, 256, 256, 1], Activation::Relu, Activation::Identity);
+    let mut p = vec![0.0f32; mlp.num_params()];
+    mlp.init(&mut p, Init::XavierUniform, None, &mut rng);
+    let (x, y) = (uniform(&mut rng, 14 * 256), uniform(&mut rng, 256));
+    let (mut cache, mut grad, mut dy) = (MlpCache::default(), vec![0.0; p.len()], vec![0.0; 256]);
+    let mut adam = Adam::new(AdamConfig::default(), p.len());
+    g.throughput(Throughput::Elements(train_flops(&mlp, 256)));
+    g.bench_function("mlp 2x256 relu in14 b256 fwd+bwd", |b| {
+        b.iter(|| {
+            let out = mlp.forward(&p, &x, 256, &mut cache);
+            mse(out, &y, &mut dy);
+            grad.fill(0.0);
+            mlp.backward(&p, &mut cache, &dy, &mut grad, None);
+        })
+    });
+    g.bench_function("mlp 2x256 relu in14 b256 fwd+bwd+adam", |b| {
+        b.iter(|| {
+            let out = mlp.forward(&p, &x, 256, &mut cache);
+            mse(out, &y, &mut dy);
+            grad.fill(0.0);
+            mlp.backward(&p, &mut cache, &dy, &mut grad, None);
+            adam.step(&mut p, &grad);
+        })
+    });
+    // The same step's GEMMs alone: the rest of the step is the non-GEMM share.
+    let dims = [14, 256, 256, 1];
+    let mut bufs: Vec<Vec<f32>> = dims.iter().map(|d| vec![0.5; d * 256]).collect();
+    let weights: Vec<Vec<f32>> = dims.windows(2).map(|d| vec![0.01; d[0] * d[1]]).collect();
+    let mut gw: Vec<Vec<f32>> = weights.clone();
+    g.bench_function("mlp 2x256 relu in14 b256 gemms only", |b| {
+        b.iter(|| {
+            for l in 0..3 {
+                let (lo, hi) = bufs.split_at_mut(l + 1);
+                gemm(
+                    1.0,
+                    Mat::col_major(&weights[l], dims[l + 1], dims[l]),
+                    Mat::col_major(&lo[l], dims[l], 256),
+                    0.0,
+                    &mut MatMut::col_major(&mut hi[0], dims[l + 1], 256),
+                );
+            }
+            for l in (0..3).rev() {
+                let (lo, hi) = bufs.split_at_mut(l + 1);
+                let x = Mat::col_major(&lo[l], dims[l], 256);
+                gemm(
+                    1.0,
+                    Mat::col_major(&hi[0], dims[l + 1], 256),
+                    x.t(),
+                    1.0,
+                    &mut MatMut::col_major(&mut gw[l], dims[l + 1], dims[l]),
+                );
+                if l > 0 {
+                    gemm(
+                        1.0,
+                        Mat::col_major(&weights[l], dims[l + 1], dims[l]).t(),
+                        Mat::col_major(&hi[0], dims[l + 1], 256),
+                        0.0,
+                        &mut MatMut::col_major(&mut lo[l], dims[l], 256),
+                    );
+                }
+            }
+        })
+    });
+
+    // Ensemble: 7 members of 4×200 SiLU Gaussian MLPs (23 → 2×18), batch 256 per member.
+    let ens = Ensemble::new(GaussianMlp::new(23, &[200, 200, 200, 200], 18, Activation::Silu), 7);
+    let mut pe = vec![0.0f32; ens.num_params()];
+    ens.init(&mut pe, Init::XavierUniform, &mut rng);
+    let xe = uniform(&mut rng, 23 * 256 * 7);
+    let te = uniform(&mut rng, 18 * 256 * 7);
+    let counts = [256; 7];
+    let (mut caches, mut ge) = (Vec::new(), vec![0.0; pe.len()]);
+    let (mut dm, mut dl) = (vec![vec![0.0; 18 * 256]; 7], vec![vec![0.0; 18 * 256]; 7]);
+    let mut adam_e = Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, pe.len());
+    g.throughput(Throughput::Elements(7 * train_flops(ens.member().mlp(), 256)));
+    g.bench_function("ensemble 7x(4x200 silu) b256 fwd+bwd+adam", |b| {
+        b.iter(|| {
+            ens.forward_grouped(&pe, &xe, &counts, &mut caches);
+            for m in 0..7 {
+                gaussian_nll(
+                    &caches[m].mean,
+                    &caches[m].logvar,
+                    &te[18 * 256 * m..18 * 256 * (m + 1)],
+                    &mut dm[m],
+                    &mut dl[m],
+                );
+            }
+            ge.fill(0.0);
+            ens.backward_grouped(&pe, &mut caches, &dm, &dl, &mut ge);
+            adam_e.step(&mut pe, &ge);
+        })
+    });
+
+    // Ensemble forward of 100 000 inputs split across the 7 members.
+    let n_total = 100_000;
+    let x_big = uniform(&mut rng, 23 * n_total);
+    let split: Vec<usize> = (0..7).map(|b| n_total / 7 + usize::from(b < n_total % 7)).collect();
+    g.throughput(Throughput::Elements((2 * ens.member().mlp().forward_macs(n_total)) as u64));
+    g.sample_size(20);
+    g.bench_function("ensemble forward 100k split over 7", |b| {
+        b.iter(|| ens.forward_grouped(&pe, &x_big, &split, &mut caches))
+    });
+
+    // GRU weight network body: 26 features, 64 hidden, 5 steps, 256 rollouts, fwd + bwd.
+    let mut layout = ParamLayout::new();
+    let gru = Gru::new(&mut layout, "gru", 0, 26, 64);
+    let mut pg = vec![0.0f32; layout.len()];
+    gru.init(&mut pg, &mut rng);
+    let (xg, dh) = (uniform(&mut rng, 26 * 256 * 5), uniform(&mut rng, 64 * 256 * 5));
+    let (mut gcache, mut gg) = (GruCache::default(), vec![0.0; pg.len()]);
+    let gru_macs = 5 * 256 * 3 * 64 * (26 + 64);
+    g.throughput(Throughput::Elements((3 * 2 * gru_macs) as u64));
+    g.sample_size(50);
+    g.bench_function("gru 26->64 T5 b256 fwd+bwd", |b| {
+        b.iter(|| {
+            gru.forward(&pg, &xg, 256, 5, &mut gcache);
+            gru.backward(&pg, &mut gcache, &dh, &mut gg, None);
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, peak, gemm_shapes, networks);
+criterion_main!(benches);
