@@ -199,8 +199,12 @@ fn networks(c: &mut Criterion) {
     let split: Vec<usize> = (0..7).map(|b| n_total / 7 + usize::from(b < n_total % 7)).collect();
     g.throughput(Throughput::Elements((2 * ens.member().mlp().forward_macs(n_total)) as u64));
     g.sample_size(20);
-    g.bench_function("ensemble forward 100k split over 7", |b| {
-        b.iter(|| ens.forward_grouped(&pe, &x_big, &split, &mut caches))
+    let (mut mean, mut logvar) = (vec![0.0f32; 18 * n_total], vec![0.0f32; 18 * n_total]);
+    let (mut scratch, mut raw) = (PredictScratch::default(), Vec::new());
+    g.bench_function("ensemble predict 100k split over 7", |b| {
+        b.iter(|| {
+            ens.predict_grouped(&pe, &x_big, &split, &mut mean, &mut logvar, &mut scratch, &mut raw)
+        })
     });
 
     // GRU weight network body: 26 features, 64 hidden, 5 steps, 256 rollouts, fwd + bwd.

@@ -334,6 +334,16 @@ fn ensemble_gradients_and_indexed_evaluation() {
     let mut g = vec![0.0; p.len()];
     objective(&p, Some(&mut g));
     assert_gradient("ensemble dθ", &mut |q| objective(q, None), &p, &g, TOL);
+    // Inference (chunked, no cache) gives exactly the training forward's outputs.
+    let mut caches = Vec::new();
+    ens.forward_grouped(&p, &x, &counts, &mut caches);
+    let (mut pm, mut pl) = (vec![0.0; 12], vec![0.0; 12]);
+    let (mut scratch, mut raw) = (Default::default(), Vec::new());
+    ens.predict_grouped(&p, &x, &counts, &mut pm, &mut pl, &mut scratch, &mut raw);
+    let grouped_mean: Vec<f64> = caches.iter().flat_map(|c| c.mean.clone()).collect();
+    let grouped_logvar: Vec<f64> = caches.iter().flat_map(|c| c.logvar.clone()).collect();
+    assert_eq!(pm, grouped_mean);
+    assert_eq!(pl, grouped_logvar);
     // Indexed evaluation: row r by member_of_row[r] equals each member run on that row alone.
     let member_of_row = [2, 0, 1, 0, 2, 1];
     let (mut mean, mut logvar) = (vec![0.0; 12], vec![0.0; 12]);

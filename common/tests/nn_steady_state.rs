@@ -81,6 +81,7 @@ fn training_steps_allocate_nothing_after_warm_up() {
     let members: Vec<usize> = (0..30).map(|r| (r * 7) % 3).collect();
     let (mut mean, mut logvar, mut scratch) =
         (vec![0.0; 180], vec![0.0; 180], IndexedScratch::default());
+    let (mut predict, mut raw) = (PredictScratch::default(), Vec::new());
     let n = allocations_during(&mut || {
         ens.forward_grouped(&pe, &xe, &counts, &mut caches);
         for b in 0..3 {
@@ -95,6 +96,7 @@ fn training_steps_allocate_nothing_after_warm_up() {
         ge.fill(0.0);
         ens.backward_grouped(&pe, &mut caches, &dm, &dl, &mut ge);
         ens.forward_indexed(&pe, &xe, &members, &mut mean, &mut logvar, &mut scratch);
+        ens.predict_grouped(&pe, &xe, &counts, &mut mean, &mut logvar, &mut predict, &mut raw);
     });
     assert_eq!(n, 0, "ensemble step allocated {n} times");
 
@@ -173,6 +175,9 @@ fn f32_and_f64_networks_agree() {
     let x64: Vec<f64> = x32.iter().map(|&v| v as f64).collect();
     let (mut c32, mut c64) = (MlpCache::default(), MlpCache::default());
     let y32 = mlp.forward(&p32, &x32, 10, &mut c32).to_vec();
+    let mut predicted = vec![0.0f32; 40];
+    mlp.predict(&p32, &x32, 10, &mut predicted, &mut PredictScratch::default());
+    assert_eq!(predicted, y32, "predict is the forward pass without its cache");
     let y64 = mlp.forward(&p64, &x64, 10, &mut c64).to_vec();
     for (a, b) in y32.iter().zip(&y64) {
         assert!((*a as f64 - b).abs() < 1e-5, "{a} vs {b}");

@@ -9,6 +9,8 @@
 //! | sigmoid | σ(z) = 1/(1 + e^{−z}) | σ(z)(1 − σ(z)) |
 
 use super::Real;
+use super::fast_f32;
+use super::real::{as_f32, as_f32_mut};
 
 /// An element-wise nonlinearity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -26,13 +28,14 @@ pub enum Activation {
     Sigmoid,
 }
 
-/// The logistic function `1 / (1 + e^{−z})`, stable for large |z|.
+/// The logistic function `1 / (1 + e^{−z})`, stable for large |z| (f32 uses the
+/// vectorisable exponential of [`super::fast_f32`]).
 #[inline(always)]
 pub fn sigmoid<T: Real>(z: T) -> T {
     if z >= T::zero() {
-        T::one() / (T::one() + (-z).exp())
+        T::one() / (T::one() + (-z).fast_exp())
     } else {
-        let e = z.exp();
+        let e = z.fast_exp();
         e / (T::one() + e)
     }
 }
@@ -41,11 +44,20 @@ impl Activation {
     /// `y = f(z)` element-wise.
     pub fn forward<T: Real>(self, z: &[T], y: &mut [T]) {
         debug_assert_eq!(z.len(), y.len());
+        if let (Some(z), Some(y)) = (as_f32(z), as_f32_mut(y)) {
+            return match self {
+                Activation::Identity => y.copy_from_slice(z),
+                Activation::Relu => fast_f32::relu_forward(z, y),
+                Activation::Silu => fast_f32::silu_forward(z, y),
+                Activation::Tanh => fast_f32::tanh_forward(z, y),
+                Activation::Sigmoid => fast_f32::sigmoid_forward(z, y),
+            };
+        }
         match self {
             Activation::Identity => y.copy_from_slice(z),
             Activation::Relu => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z.max(T::zero())),
             Activation::Silu => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z * sigmoid(z)),
-            Activation::Tanh => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z.tanh()),
+            Activation::Tanh => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z.fast_tanh()),
             Activation::Sigmoid => y.iter_mut().zip(z).for_each(|(y, &z)| *y = sigmoid(z)),
         }
     }
@@ -53,6 +65,15 @@ impl Activation {
     /// In place: `d ← d · f'(z)`, given the pre-activation `z` and the output `y = f(z)`.
     pub fn backward<T: Real>(self, z: &[T], y: &[T], d: &mut [T]) {
         debug_assert!(z.len() == d.len() && y.len() == d.len());
+        if let (Some(z), Some(y), Some(d)) = (as_f32(z), as_f32(y), as_f32_mut(d)) {
+            return match self {
+                Activation::Identity => {}
+                Activation::Relu => fast_f32::relu_backward(z, d),
+                Activation::Silu => fast_f32::silu_backward(z, d),
+                Activation::Tanh => fast_f32::tanh_backward(y, d),
+                Activation::Sigmoid => fast_f32::sigmoid_backward(y, d),
+            };
+        }
         match self {
             Activation::Identity => {}
             Activation::Relu => d.iter_mut().zip(z).for_each(|(d, &z)| {

@@ -14,7 +14,7 @@ use super::Real;
 use super::activation::Activation;
 use super::gaussian::GaussianHead;
 use super::init::Init;
-use super::mlp::{Mlp, MlpCache};
+use super::mlp::{Mlp, MlpCache, PredictScratch};
 use super::params::ParamLayout;
 
 /// An MLP with a Gaussian output head: `x ↦ (μ, logvar)`, each `D` wide.
@@ -91,6 +91,22 @@ impl GaussianMlp {
         cache.logvar.resize(d * n, T::zero());
         let raw = self.mlp.forward(p, x, n, &mut cache.mlp);
         self.head.forward(p, raw, n, &mut cache.mean, &mut cache.logvar);
+    }
+
+    /// Inference: `μ` and `logvar` (each `D × n`) of `n` samples, without a backward cache.
+    pub fn predict<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        n: usize,
+        mean: &mut [T],
+        logvar: &mut [T],
+        scratch: &mut PredictScratch<T>,
+        raw: &mut Vec<T>,
+    ) {
+        raw.resize(2 * self.out_dim() * n, T::zero());
+        self.mlp.predict(p, x, n, raw, scratch);
+        self.head.forward(p, raw, n, mean, logvar);
     }
 
     /// Backpropagates `∂L/∂μ`, `∂L/∂logvar` (each `D × n`) into `g`.
@@ -179,6 +195,36 @@ impl Ensemble {
                 &x[at * in_dim..(at + n) * in_dim],
                 n,
                 &mut caches[b],
+            );
+            at += n;
+        }
+    }
+
+    /// Inference of member `b` on `counts[b]` rows each (rows grouped by member, as in
+    /// [`Ensemble::forward_grouped`]); `mean` and `logvar` (`D × Σ counts`) follow the rows.
+    pub fn predict_grouped<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        counts: &[usize],
+        mean: &mut [T],
+        logvar: &mut [T],
+        scratch: &mut PredictScratch<T>,
+        raw: &mut Vec<T>,
+    ) {
+        assert_eq!(counts.len(), self.members, "one row count per member");
+        let (in_dim, d) = (self.member.in_dim(), self.member.out_dim());
+        let mut at = 0;
+        for (b, &n) in counts.iter().enumerate() {
+            let rows = at..at + n;
+            self.member.predict(
+                &p[self.range(b)],
+                &x[rows.start * in_dim..rows.end * in_dim],
+                n,
+                &mut mean[rows.start * d..rows.end * d],
+                &mut logvar[rows.start * d..rows.end * d],
+                scratch,
+                raw,
             );
             at += n;
         }

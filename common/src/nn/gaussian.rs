@@ -13,7 +13,7 @@ use super::params::{ParamKind, ParamLayout};
 /// `softplus(x) = ln(1 + eˣ)`, stable for large |x|.
 #[inline(always)]
 pub fn softplus<T: Real>(x: T) -> T {
-    if x > T::of(20.0) { x } else { x.exp().ln_1p() }
+    if x > T::of(20.0) { x } else { x.fast_exp().ln_1p() }
 }
 
 /// The head: dimension `D` and where its learned bounds sit.

@@ -144,7 +144,7 @@ impl Gru {
                     let (gi, gh) = (&cache.gi[s * h3..], &cache.gh[s * h3..]);
                     let r = sigmoid(gi[j] + gh[j]);
                     let z = sigmoid(gi[hd + j] + gh[hd + j]);
-                    let cand = (gi[2 * hd + j] + r * gh[2 * hd + j]).tanh();
+                    let cand = (gi[2 * hd + j] + r * gh[2 * hd + j]).fast_tanh();
                     let h_prev =
                         if t > 0 { before[(t - 1) * hd * n + s * hd + j] } else { T::zero() };
                     gates[s * h3 + j] = r;

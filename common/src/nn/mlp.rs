@@ -52,6 +52,14 @@ impl<T: Real> MlpCache<T> {
     }
 }
 
+/// Reusable buffers of [`Mlp::predict`].
+#[derive(Debug, Clone, Default)]
+pub struct PredictScratch<T> {
+    z: Vec<T>,
+    a: Vec<T>,
+    b: Vec<T>,
+}
+
 fn fit<T: Real>(v: &mut Vec<T>, len: usize) {
     v.resize(len, T::zero());
 }
@@ -177,6 +185,44 @@ impl Mlp {
                 fit(d_below, layer.in_dim * n);
                 layer.backward(p, input, &above[0], n, g, Some(&mut d_below[..]));
                 self.activation(l - 1).backward(&cache.z[l - 1], &cache.a[l - 1], d_below);
+            }
+        }
+    }
+
+    /// Inference without a backward pass: the batch is cut into chunks that stay in cache, and
+    /// no pre-activations are kept. Writes `out × n` outputs into `out`.
+    pub fn predict<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        n: usize,
+        out: &mut [T],
+        scratch: &mut PredictScratch<T>,
+    ) {
+        const CHUNK: usize = 256;
+        let widest = self.layers.iter().map(|l| l.out_dim).max().unwrap_or(0);
+        for b in [&mut scratch.z, &mut scratch.a, &mut scratch.b] {
+            fit(b, widest * CHUNK);
+        }
+        let (in_dim, out_dim) = (self.in_dim(), self.out_dim());
+        for start in (0..n).step_by(CHUNK) {
+            let c = CHUNK.min(n - start);
+            let mut input_is_x = true;
+            for (l, layer) in self.layers.iter().enumerate() {
+                let z = &mut scratch.z[..layer.out_dim * c];
+                if input_is_x {
+                    layer.forward(p, &x[start * in_dim..(start + c) * in_dim], c, z);
+                } else {
+                    layer.forward(p, &scratch.a[..layer.in_dim * c], c, z);
+                }
+                let dst = if l + 1 == self.layers.len() {
+                    &mut out[start * out_dim..(start + c) * out_dim]
+                } else {
+                    &mut scratch.b[..layer.out_dim * c]
+                };
+                self.activation(l).forward(z, dst);
+                std::mem::swap(&mut scratch.a, &mut scratch.b);
+                input_is_x = false;
             }
         }
     }

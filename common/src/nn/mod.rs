@@ -19,6 +19,7 @@
 
 mod activation;
 mod ensemble;
+pub mod fast_f32;
 mod gaussian;
 mod gemm;
 pub mod gradcheck;
@@ -40,7 +41,7 @@ pub use gru::{Gru, GruCache};
 pub use init::Init;
 pub use linear::Linear;
 pub use loss::{gaussian_nll, mse};
-pub use mlp::{Mlp, MlpCache};
+pub use mlp::{Mlp, MlpCache, PredictScratch};
 pub use optim::{Adam, AdamConfig, WeightDecay, polyak, sgd_step};
 pub use params::{Param, ParamKind, ParamLayout};
 pub use policy::{LOG_STD_MAX, LOG_STD_MIN, TanhGaussian};

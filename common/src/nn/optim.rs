@@ -4,7 +4,9 @@
 use std::ops::Range;
 
 use super::Real;
+use super::fast_f32;
 use super::params::{ParamKind, ParamLayout};
+use super::real::{as_f32, as_f32_mut};
 
 /// Adam's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -103,6 +105,22 @@ impl<T: Real> Adam<T> {
         let eps = T::of(c.eps);
         let n = p.len();
         let mut update = |range: Range<usize>, l2: T, decoupled: T| {
+            if let (Some(p), Some(g), Some(m), Some(v)) = (
+                as_f32_mut(&mut p[range.clone()]),
+                as_f32(&g[range.clone()]),
+                as_f32_mut(&mut self.m[range.clone()]),
+                as_f32_mut(&mut self.v[range.clone()]),
+            ) {
+                let s = fast_f32::AdamStep {
+                    beta: (c.beta1 as f32, c.beta2 as f32),
+                    step_size: step_size.f64() as f32,
+                    bias2_sqrt: bias2_sqrt.f64() as f32,
+                    eps: c.eps as f32,
+                    l2: l2.f64() as f32,
+                    decoupled: decoupled.f64() as f32,
+                };
+                return fast_f32::adam_update(p, g, m, v, s);
+            }
             for i in range {
                 let gi = g[i] + l2 * p[i];
                 self.m[i] = b1 * self.m[i] + (T::one() - b1) * gi;

@@ -18,6 +18,10 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
     fn of(x: f64) -> Self;
     /// This value as f64.
     fn f64(self) -> f64;
+    /// `eˣ`: exact for f64; for f32 the vectorisable [`super::fast_f32::exp`].
+    fn fast_exp(self) -> Self;
+    /// `tanh x`: exact for f64; for f32 [`super::fast_f32::tanh`].
+    fn fast_tanh(self) -> Self;
     /// Size in bytes, and the tag snapshots record (4 or 8).
     const BYTES: usize;
     /// Appends the little-endian bytes.
@@ -49,7 +53,7 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
 }
 
 macro_rules! impl_real {
-    ($t:ty, $gemm:path) => {
+    ($t:ty, $gemm:path, $exp:expr, $tanh:expr) => {
         impl Real for $t {
             #[inline(always)]
             fn of(x: f64) -> Self {
@@ -58,6 +62,14 @@ macro_rules! impl_real {
             #[inline(always)]
             fn f64(self) -> f64 {
                 self as f64
+            }
+            #[inline(always)]
+            fn fast_exp(self) -> Self {
+                $exp(self)
+            }
+            #[inline(always)]
+            fn fast_tanh(self) -> Self {
+                $tanh(self)
             }
             const BYTES: usize = std::mem::size_of::<$t>();
             fn put_le(self, out: &mut Vec<u8>) {
@@ -94,8 +106,28 @@ macro_rules! impl_real {
     };
 }
 
-impl_real!(f32, super::gemm::gemm_f32);
-impl_real!(f64, super::gemm::gemm_f64);
+impl_real!(f32, super::gemm::gemm_f32, super::fast_f32::exp, super::fast_f32::tanh);
+impl_real!(f64, super::gemm::gemm_f64, f64::exp, f64::tanh);
+
+/// `x` as an f32 slice when `T` is f32 (to call the vectorised kernels).
+pub(crate) fn as_f32<T: Real>(x: &[T]) -> Option<&[f32]> {
+    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
+        // SAFETY: T is f32, so the slice has that type.
+        Some(unsafe { &*(x as *const [T] as *const [f32]) })
+    } else {
+        None
+    }
+}
+
+/// `x` as a mutable f32 slice when `T` is f32.
+pub(crate) fn as_f32_mut<T: Real>(x: &mut [T]) -> Option<&mut [f32]> {
+    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
+        // SAFETY: T is f32, so the slice has that type.
+        Some(unsafe { &mut *(x as *mut [T] as *mut [f32]) })
+    } else {
+        None
+    }
+}
 
 /// A read-only `rows × cols` matrix over a slice: element `(i, j)` is `data[i·rs + j·cs]`.
 #[derive(Clone, Copy, Debug)]

@@ -1,0 +1,218 @@
+//! Vectorised f32 element-wise kernels: activations and their derivatives, and the Adam update.
+//!
+//! The library is built for baseline x86-64 (SSE2), so loops the compiler vectorises are 4
+//! wide at best, and `f32::exp` is a scalar libm call (~7 ns). Here each kernel is written once
+//! as plain branch-free arithmetic (`exp` by Cody–Waite range reduction and Cephes' degree-6
+//! polynomial, relative error < 2e-7), compiled twice — for AVX-512F and for the baseline —
+//! and picked at run time. The f64 path (gradient checks) keeps the exact `std` functions.
+
+/// `eˣ` for f32, branch-free: `x = k ln 2 + r`, `eʳ` by polynomial, `2ᵏ` by exponent bits.
+/// Inputs are clamped to [−87.3, 88.3], so `2ᵏ` stays a normal f32 (e^88.3 ≈ 2.1e38).
+#[inline(always)]
+pub fn exp(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const C1: f32 = 0.693_359_4;
+    const C2: f32 = -2.121_944_4e-4;
+    let x = x.max(-87.3).min(88.3);
+    // Round x·log2(e) to the nearest integer with the 1.5·2²³ trick: the sum's low mantissa
+    // bits are the integer, so both k as f32 and as i32 come without conversion instructions.
+    const MAGIC: f32 = 12_582_912.0;
+    let shifted = x * LOG2E + MAGIC;
+    let k = shifted - MAGIC;
+    let k_int = shifted.to_bits() as i32 - MAGIC.to_bits() as i32;
+    let r = x - k * C1 - k * C2;
+    let mut p = 1.987_569_1e-4;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 5.000_000_1e-1;
+    let e_r = p * r * r + r + 1.0;
+    let scale = f32::from_bits(((k_int + 127) as u32) << 23);
+    e_r * scale
+}
+
+/// `σ(z) = 1 / (1 + e^{−z})`.
+#[inline(always)]
+pub fn sigmoid(z: f32) -> f32 {
+    1.0 / (1.0 + exp(-z))
+}
+
+/// `tanh z = 1 − 2 / (e^{2z} + 1)`.
+#[inline(always)]
+pub fn tanh(z: f32) -> f32 {
+    1.0 - 2.0 / (exp(2.0 * z) + 1.0)
+}
+
+/// Declares a slice kernel with a baseline and an AVX-512F build, dispatched at run time.
+macro_rules! kernel {
+    ($(#[$doc:meta])* $name:ident($($arg:ident: $ty:ty),*) $body:block) => {
+        $(#[$doc])*
+        pub fn $name($($arg: $ty),*) {
+            #[inline(always)]
+            fn body($($arg: $ty),*) $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                unsafe fn wide($($arg: $ty),*) {
+                    body($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU supports AVX-512F (just checked).
+                    return unsafe { wide($($arg),*) };
+                }
+            }
+            body($($arg),*)
+        }
+    };
+}
+
+kernel!(
+    /// `y = max(z, 0)`.
+    relu_forward(z: &[f32], y: &mut [f32]) {
+        for (y, &z) in y.iter_mut().zip(z) {
+            *y = if z > 0.0 { z } else { 0.0 };
+        }
+    }
+);
+
+kernel!(
+    /// `d ← d · [z > 0]`.
+    relu_backward(z: &[f32], d: &mut [f32]) {
+        for (d, &z) in d.iter_mut().zip(z) {
+            *d = if z > 0.0 { *d } else { 0.0 };
+        }
+    }
+);
+
+kernel!(
+    /// `y = z σ(z)`.
+    silu_forward(z: &[f32], y: &mut [f32]) {
+        for (y, &z) in y.iter_mut().zip(z) {
+            *y = z * sigmoid(z);
+        }
+    }
+);
+
+kernel!(
+    /// `d ← d · σ(z)(1 + z(1 − σ(z)))`.
+    silu_backward(z: &[f32], d: &mut [f32]) {
+        for (d, &z) in d.iter_mut().zip(z) {
+            let s = sigmoid(z);
+            *d *= s * (1.0 + z * (1.0 - s));
+        }
+    }
+);
+
+kernel!(
+    /// `y = tanh z`.
+    tanh_forward(z: &[f32], y: &mut [f32]) {
+        for (y, &z) in y.iter_mut().zip(z) {
+            *y = tanh(z);
+        }
+    }
+);
+
+kernel!(
+    /// `y = σ(z)`.
+    sigmoid_forward(z: &[f32], y: &mut [f32]) {
+        for (y, &z) in y.iter_mut().zip(z) {
+            *y = sigmoid(z);
+        }
+    }
+);
+
+kernel!(
+    /// `d ← d (1 − y²)` (tanh, from its output).
+    tanh_backward(y: &[f32], d: &mut [f32]) {
+        for (d, &y) in d.iter_mut().zip(y) {
+            *d *= 1.0 - y * y;
+        }
+    }
+);
+
+kernel!(
+    /// `d ← d y (1 − y)` (sigmoid, from its output).
+    sigmoid_backward(y: &[f32], d: &mut [f32]) {
+        for (d, &y) in d.iter_mut().zip(y) {
+            *d *= y * (1.0 - y);
+        }
+    }
+);
+
+/// Constants of one Adam step (see [`super::Adam`]).
+#[derive(Clone, Copy)]
+pub struct AdamStep {
+    /// β₁, β₂.
+    pub beta: (f32, f32),
+    /// `lr / (1 − β₁ᵗ)`.
+    pub step_size: f32,
+    /// `√(1 − β₂ᵗ)`.
+    pub bias2_sqrt: f32,
+    /// ε.
+    pub eps: f32,
+    /// L2 coefficient added to the gradient.
+    pub l2: f32,
+    /// Decoupled decay factor `lr · λ`.
+    pub decoupled: f32,
+}
+
+kernel!(
+    /// One Adam update of a range (PyTorch's order of operations).
+    adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], s: AdamStep) {
+        let (b1, b2) = s.beta;
+        for i in 0..p.len().min(g.len()).min(m.len()).min(v.len()) {
+            let gi = g[i] + s.l2 * p[i];
+            m[i] = b1 * m[i] + (1.0 - b1) * gi;
+            v[i] = b2 * v[i] + (1.0 - b2) * gi * gi;
+            let denom = v[i].sqrt() / s.bias2_sqrt + s.eps;
+            p[i] = p[i] * (1.0 - s.decoupled) - s.step_size * m[i] / denom;
+        }
+    }
+);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn max_rel_error(f: impl Fn(f32) -> f32, exact: impl Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
+        (0..200_001)
+            .map(|i| {
+                let x = (lo + (hi - lo) * i as f64 / 200_000.0) as f32;
+                let e = exact(x as f64);
+                ((f(x) as f64 - e) / e.abs().max(1e-30)).abs()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn exp_sigmoid_tanh_are_accurate_to_f32_precision() {
+        let exp_err = max_rel_error(exp, f64::exp, -87.0, 88.3);
+        assert!(exp_err < 3e-7, "exp relative error {exp_err:e}");
+        let sig_err = max_rel_error(sigmoid, |z| 1.0 / (1.0 + (-z).exp()), -80.0, 80.0);
+        assert!(sig_err < 4e-7, "sigmoid relative error {sig_err:e}");
+        // tanh near 0 loses relative precision through 1 − 2/(e^{2z}+1); absolute error instead.
+        let tanh_abs = (0..200_001)
+            .map(|i| {
+                let z = -20.0 + 40.0 * i as f64 / 200_000.0;
+                (tanh(z as f32) as f64 - (z as f32 as f64).tanh()).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(tanh_abs < 3e-7, "tanh absolute error {tanh_abs:e}");
+        assert_eq!(exp(-200.0), exp(-87.3));
+        assert!(exp(200.0).is_finite() && sigmoid(-200.0) >= 0.0 && sigmoid(200.0) == 1.0);
+    }
+
+    #[test]
+    fn slice_kernels_match_their_scalar_definitions() {
+        let z: Vec<f32> = (0..1000).map(|i| (i as f32 - 500.0) / 50.0).collect();
+        let mut y = vec![0.0; z.len()];
+        silu_forward(&z, &mut y);
+        for (y, &z) in y.iter().zip(&z) {
+            assert!((*y as f64 - z as f64 / (1.0 + (-z as f64).exp())).abs() < 1e-5);
+        }
+        let mut d = vec![1.0; z.len()];
+        relu_backward(&z, &mut d);
+        assert!(d.iter().zip(&z).all(|(d, z)| *d == if *z > 0.0 { 1.0 } else { 0.0 }));
+    }
+}
