@@ -13,7 +13,7 @@ pub fn exp(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
     const C1: f32 = 0.693_359_4;
     const C2: f32 = -2.121_944_4e-4;
-    let x = x.max(-87.3).min(88.3);
+    let x = x.clamp(-87.3, 88.3);
     // Round x·log2(e) to the nearest integer with the 1.5·2²³ trick: the sum's low mantissa
     // bits are the integer, so both k as f32 and as i32 come without conversion instructions.
     const MAGIC: f32 = 12_582_912.0;
@@ -26,7 +26,7 @@ pub fn exp(x: f32) -> f32 {
     p = p * r + 8.333_452e-3;
     p = p * r + 4.166_579_6e-2;
     p = p * r + 1.666_666_5e-1;
-    p = p * r + 5.000_000_1e-1;
+    p = p * r + 0.5;
     let e_r = p * r * r + r + 1.0;
     let scale = f32::from_bits(((k_int + 127) as u32) << 23);
     e_r * scale
