@@ -88,6 +88,48 @@ fn gemm_shapes(c: &mut Criterion) {
     g.finish();
 }
 
+/// The GEMMs of one MLP training step (forward, dW, dx except at the input), nothing else.
+struct GemmSequence {
+    dims: Vec<usize>,
+    n: usize,
+    acts: Vec<Vec<f32>>,
+    weights: Vec<Vec<f32>>,
+    grads: Vec<Vec<f32>>,
+}
+
+impl GemmSequence {
+    fn new(dims: &[usize], n: usize) -> Self {
+        let acts = dims.iter().map(|d| vec![0.5; d * n]).collect();
+        let weights: Vec<Vec<f32>> = dims.windows(2).map(|d| vec![0.01; d[0] * d[1]]).collect();
+        Self { dims: dims.to_vec(), n, acts, grads: weights.clone(), weights }
+    }
+
+    fn run(&mut self) {
+        let (d, n, layers) = (&self.dims, self.n, self.dims.len() - 1);
+        for l in 0..layers {
+            let (lo, hi) = self.acts.split_at_mut(l + 1);
+            let w = Mat::col_major(&self.weights[l], d[l + 1], d[l]);
+            gemm(
+                1.0,
+                w,
+                Mat::col_major(&lo[l], d[l], n),
+                0.0,
+                &mut MatMut::col_major(&mut hi[0], d[l + 1], n),
+            );
+        }
+        for l in (0..layers).rev() {
+            let (lo, hi) = self.acts.split_at_mut(l + 1);
+            let x = Mat::col_major(&lo[l], d[l], n);
+            let dy = Mat::col_major(&hi[0], d[l + 1], n);
+            gemm(1.0, dy, x.t(), 1.0, &mut MatMut::col_major(&mut self.grads[l], d[l + 1], d[l]));
+            if l > 0 {
+                let w = Mat::col_major(&self.weights[l], d[l + 1], d[l]);
+                gemm(1.0, w.t(), dy, 0.0, &mut MatMut::col_major(&mut lo[l], d[l], n));
+            }
+        }
+    }
+}
+
 /// FLOPs of one forward + backward pass of an MLP (forward, dW and dx GEMMs; no dx at layer 0).
 fn train_flops(mlp: &Mlp, n: usize) -> u64 {
     let fwd = 2 * mlp.forward_macs(n);
@@ -125,44 +167,8 @@ fn networks(c: &mut Criterion) {
         })
     });
     // The same step's GEMMs alone: the rest of the step is the non-GEMM share.
-    let dims = [14, 256, 256, 1];
-    let mut bufs: Vec<Vec<f32>> = dims.iter().map(|d| vec![0.5; d * 256]).collect();
-    let weights: Vec<Vec<f32>> = dims.windows(2).map(|d| vec![0.01; d[0] * d[1]]).collect();
-    let mut gw: Vec<Vec<f32>> = weights.clone();
-    g.bench_function("mlp 2x256 relu in14 b256 gemms only", |b| {
-        b.iter(|| {
-            for l in 0..3 {
-                let (lo, hi) = bufs.split_at_mut(l + 1);
-                gemm(
-                    1.0,
-                    Mat::col_major(&weights[l], dims[l + 1], dims[l]),
-                    Mat::col_major(&lo[l], dims[l], 256),
-                    0.0,
-                    &mut MatMut::col_major(&mut hi[0], dims[l + 1], 256),
-                );
-            }
-            for l in (0..3).rev() {
-                let (lo, hi) = bufs.split_at_mut(l + 1);
-                let x = Mat::col_major(&lo[l], dims[l], 256);
-                gemm(
-                    1.0,
-                    Mat::col_major(&hi[0], dims[l + 1], 256),
-                    x.t(),
-                    1.0,
-                    &mut MatMut::col_major(&mut gw[l], dims[l + 1], dims[l]),
-                );
-                if l > 0 {
-                    gemm(
-                        1.0,
-                        Mat::col_major(&weights[l], dims[l + 1], dims[l]).t(),
-                        Mat::col_major(&hi[0], dims[l + 1], 256),
-                        0.0,
-                        &mut MatMut::col_major(&mut lo[l], dims[l], 256),
-                    );
-                }
-            }
-        })
-    });
+    let mut mlp_gemms = GemmSequence::new(&[14, 256, 256, 1], 256);
+    g.bench_function("mlp 2x256 relu in14 b256 gemms only", |b| b.iter(|| mlp_gemms.run()));
 
     // Ensemble: 7 members of 4×200 SiLU Gaussian MLPs (23 → 2×18), batch 256 per member.
     let ens = Ensemble::new(GaussianMlp::new(23, &[200, 200, 200, 200], 18, Activation::Silu), 7);
@@ -175,6 +181,10 @@ fn networks(c: &mut Criterion) {
     let (mut dm, mut dl) = (vec![vec![0.0; 18 * 256]; 7], vec![vec![0.0; 18 * 256]; 7]);
     let mut adam_e = Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, pe.len());
     g.throughput(Throughput::Elements(7 * train_flops(ens.member().mlp(), 256)));
+    let mut member_gemms = GemmSequence::new(&[23, 200, 200, 200, 200, 36], 256);
+    g.bench_function("ensemble 7x(4x200 silu) b256 gemms only", |b| {
+        b.iter(|| (0..7).for_each(|_| member_gemms.run()))
+    });
     g.bench_function("ensemble 7x(4x200 silu) b256 fwd+bwd+adam", |b| {
         b.iter(|| {
             ens.forward_grouped(&pe, &xe, &counts, &mut caches);

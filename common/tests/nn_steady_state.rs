@@ -165,6 +165,39 @@ fn a_two_by_256_mlp_learns_a_known_regression() {
 }
 
 #[test]
+fn the_vectorised_f32_gaussian_head_matches_the_f64_one() {
+    let mut rng = StdRng::seed_from_u64(4);
+    let (d, n) = (18, 37);
+    let mut layout = ParamLayout::new();
+    let head = GaussianHead::new(&mut layout, d);
+    let mut p64 = vec![0.0f64; layout.len()];
+    head.init(&mut p64);
+    let raw32: Vec<f32> = (0..2 * d * n).map(|_| rng.random_range(-12.0..3.0)).collect();
+    let dm32 = uniform(&mut rng, d * n);
+    let dl32 = uniform(&mut rng, d * n);
+    let p32: Vec<f32> = p64.iter().map(|&v| v as f32).collect();
+    let widen = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+    let (raw64, dm64, dl64) = (widen(&raw32), widen(&dm32), widen(&dl32));
+    let (mut m32, mut l32, mut m64, mut l64) =
+        (vec![0.0f32; d * n], vec![0.0f32; d * n], vec![0.0; d * n], vec![0.0; d * n]);
+    head.forward(&p32, &raw32, n, &mut m32, &mut l32);
+    head.forward(&p64, &raw64, n, &mut m64, &mut l64);
+    let (mut g32, mut r32, mut g64, mut r64) = (
+        vec![0.0f32; p32.len()],
+        vec![0.0f32; 2 * d * n],
+        vec![0.0; p64.len()],
+        vec![0.0; 2 * d * n],
+    );
+    head.backward(&p32, &raw32, n, &dm32, &dl32, &mut g32, &mut r32);
+    head.backward(&p64, &raw64, n, &dm64, &dl64, &mut g64, &mut r64);
+    let close = |a: &[f32], b: &[f64], tol: f64| {
+        a.iter().zip(b).all(|(x, y)| (*x as f64 - y).abs() <= tol * (1.0 + y.abs()))
+    };
+    assert!(close(&m32, &m64, 0.0) && close(&l32, &l64, 1e-6), "forward");
+    assert!(close(&r32, &r64, 1e-5) && close(&g32, &g64, 1e-5), "backward");
+}
+
+#[test]
 fn f32_and_f64_networks_agree() {
     let mut rng = StdRng::seed_from_u64(3);
     let mlp = Mlp::new(&[6, 32, 32, 4], Activation::Silu, Activation::Tanh);

@@ -69,7 +69,7 @@ impl Activation {
             return match self {
                 Activation::Identity => {}
                 Activation::Relu => fast_f32::relu_backward(z, d),
-                Activation::Silu => fast_f32::silu_backward(z, d),
+                Activation::Silu => fast_f32::silu_backward(z, y, d),
                 Activation::Tanh => fast_f32::tanh_backward(y, d),
                 Activation::Sigmoid => fast_f32::sigmoid_backward(y, d),
             };

@@ -32,6 +32,43 @@ pub fn exp(x: f32) -> f32 {
     e_r * scale
 }
 
+/// `ln x` for positive normal f32, branch-free (Cephes `logf`): `x = 2ᵉ · m` with
+/// `m ∈ [√½, √2)`, `ln m` by a degree-9 polynomial in `m − 1`.
+#[inline(always)]
+pub fn ln(x: f32) -> f32 {
+    let bits = x.to_bits() as i32;
+    let mut e = ((bits >> 23) & 0xFF) - 126;
+    // m ∈ [0.5, 1)
+    let mut m = f32::from_bits(((bits & 0x007F_FFFF) | 0x3F00_0000) as u32);
+    let small = m < std::f32::consts::FRAC_1_SQRT_2;
+    e -= small as i32;
+    m = if small { m + m - 1.0 } else { m - 1.0 };
+    let z = m * m;
+    let mut y = 7.037_683_6e-2;
+    y = y * m - 1.151_461e-1;
+    y = y * m + 1.167_699_9e-1;
+    y = y * m - 1.242_014_1e-1;
+    y = y * m + 1.424_932_3e-1;
+    y = y * m - 1.666_805_7e-1;
+    y = y * m + 2.000_071_4e-1;
+    y = y * m - 2.499_999_4e-1;
+    y = y * m + 3.333_333e-1;
+    y *= m * z;
+    let ef = e as f32;
+    y += -2.121_944_4e-4 * ef;
+    y += -0.5 * z;
+    m + y + 0.693_359_4 * ef
+}
+
+/// `ln(1 + u)` for `u > −1`, accurate for small `u`: `ln(w) · u / (w − 1)` with `w = 1 + u`
+/// (the rounding of `w` cancels).
+#[inline(always)]
+pub fn ln_1p(u: f32) -> f32 {
+    let w = 1.0 + u;
+    let d = w - 1.0;
+    if d == 0.0 { u } else { ln(w) * (u / d) }
+}
+
 /// `σ(z) = 1 / (1 + e^{−z})`.
 #[inline(always)]
 pub fn sigmoid(z: f32) -> f32 {
@@ -95,10 +132,11 @@ kernel!(
 );
 
 kernel!(
-    /// `d ← d · σ(z)(1 + z(1 − σ(z)))`.
-    silu_backward(z: &[f32], d: &mut [f32]) {
-        for (d, &z) in d.iter_mut().zip(z) {
-            let s = sigmoid(z);
+    /// `d ← d · σ(z)(1 + z(1 − σ(z)))`, with `σ(z) = y / z` recovered from the forward output
+    /// `y = z σ(z)` (one division instead of an exponential; `σ(0) = ½`).
+    silu_backward(z: &[f32], y: &[f32], d: &mut [f32]) {
+        for ((d, &z), &y) in d.iter_mut().zip(z).zip(y) {
+            let s = if z == 0.0 { 0.5 } else { y / z };
             *d *= s * (1.0 + z * (1.0 - s));
         }
     }
@@ -136,6 +174,49 @@ kernel!(
     sigmoid_backward(y: &[f32], d: &mut [f32]) {
         for (d, &y) in d.iter_mut().zip(y) {
             *d *= y * (1.0 - y);
+        }
+    }
+);
+
+/// `softplus(x) = ln(1 + eˣ)`, branch-free.
+#[inline(always)]
+pub fn softplus(x: f32) -> f32 {
+    // max(x, 0) + ln(1 + e^{−|x|}): no overflow for large x, exact limit for small.
+    x.max(0.0) + ln_1p(exp(-x.abs()))
+}
+
+kernel!(
+    /// The Gaussian head's bounded log-variance for every sample (see [`super::GaussianHead`]):
+    /// per column `r` and dimension `i`, `ℓ₁ = max − softplus(max − ρ)`,
+    /// `logvar = min + softplus(ℓ₁ − min)`, with `ρ = raw[r·2D + D + i]`.
+    head_forward(max: &[f32], min: &[f32], raw: &[f32], mean: &mut [f32], logvar: &mut [f32]) {
+        let d = max.len();
+        for ((col, mean), logvar) in raw.chunks_exact(2 * d).zip(mean.chunks_exact_mut(d)).zip(logvar.chunks_exact_mut(d)) {
+            mean.copy_from_slice(&col[..d]);
+            for i in 0..d {
+                let l1 = max[i] - softplus(max[i] - col[d + i]);
+                logvar[i] = min[i] + softplus(l1 - min[i]);
+            }
+        }
+    }
+);
+
+kernel!(
+    /// The head's backward pass (see [`super::GaussianHead::backward`]): writes `∂L/∂raw` and
+    /// accumulates the bounds' gradients into `g_max`, `g_min`.
+    head_backward(max: &[f32], min: &[f32], raw: &[f32], d_mean: &[f32], d_logvar: &[f32], d_raw: &mut [f32], g_max: &mut [f32], g_min: &mut [f32]) {
+        let d = max.len();
+        let columns = raw.chunks_exact(2 * d).zip(d_raw.chunks_exact_mut(2 * d));
+        for (((col, out), dm), dl) in columns.zip(d_mean.chunks_exact(d)).zip(d_logvar.chunks_exact(d)) {
+            out[..d].copy_from_slice(dm);
+            for i in 0..d {
+                let s_upper = sigmoid(max[i] - col[d + i]);
+                let l1 = max[i] - softplus(max[i] - col[d + i]);
+                let s_lower = sigmoid(l1 - min[i]);
+                out[d + i] = dl[i] * s_lower * s_upper;
+                g_max[i] += dl[i] * s_lower * (1.0 - s_upper);
+                g_min[i] += dl[i] * (1.0 - s_lower);
+            }
         }
     }
 );
@@ -199,6 +280,14 @@ mod tests {
             })
             .fold(0.0, f64::max);
         assert!(tanh_abs < 3e-7, "tanh absolute error {tanh_abs:e}");
+        let ln_err = max_rel_error(ln, f64::ln, 1e-30, 1e30);
+        assert!(ln_err < 3e-7, "ln relative error {ln_err:e}");
+        let ln_err_unit = max_rel_error(ln, f64::ln, 0.5, 2.0);
+        assert!(ln_err_unit < 3e-6, "ln relative error near 1: {ln_err_unit:e}");
+        let l1p = max_rel_error(ln_1p, f64::ln_1p, -0.9, 30.0);
+        assert!(l1p < 3e-7, "ln_1p relative error {l1p:e}");
+        let l1p_small = max_rel_error(ln_1p, f64::ln_1p, 1e-9, 1e-3);
+        assert!(l1p_small < 3e-7, "ln_1p relative error for small u {l1p_small:e}");
         assert_eq!(exp(-200.0), exp(-87.3));
         assert!(exp(200.0).is_finite() && sigmoid(-200.0) >= 0.0 && sigmoid(200.0) == 1.0);
     }
@@ -210,6 +299,12 @@ mod tests {
         silu_forward(&z, &mut y);
         for (y, &z) in y.iter().zip(&z) {
             assert!((*y as f64 - z as f64 / (1.0 + (-z as f64).exp())).abs() < 1e-5);
+        }
+        let mut d = vec![1.0; z.len()];
+        silu_backward(&z, &y, &mut d);
+        for (d, &z) in d.iter().zip(&z) {
+            let s = 1.0 / (1.0 + (-z as f64).exp());
+            assert!((*d as f64 - s * (1.0 + z as f64 * (1.0 - s))).abs() < 1e-5, "silu' at {z}");
         }
         let mut d = vec![1.0; z.len()];
         relu_backward(&z, &mut d);

@@ -8,12 +8,14 @@
 
 use super::Real;
 use super::activation::sigmoid;
+use super::fast_f32;
 use super::params::{ParamKind, ParamLayout};
+use super::real::{as_f32, as_f32_mut};
 
 /// `softplus(x) = ln(1 + eˣ)`, stable for large |x|.
 #[inline(always)]
 pub fn softplus<T: Real>(x: T) -> T {
-    if x > T::of(20.0) { x } else { x.fast_exp().ln_1p() }
+    if x > T::of(20.0) { x } else { x.fast_exp().fast_ln_1p() }
 }
 
 /// The head: dimension `D` and where its learned bounds sit.
@@ -49,6 +51,13 @@ impl GaussianHead {
     /// Splits raw outputs (`2D × n`) into `mean` and bounded `logvar` (each `D × n`).
     pub fn forward<T: Real>(&self, p: &[T], raw: &[T], n: usize, mean: &mut [T], logvar: &mut [T]) {
         let d = self.dim;
+        if let (Some(p), Some(raw), Some(mean), Some(logvar)) =
+            (as_f32(p), as_f32(raw), as_f32_mut(mean), as_f32_mut(logvar))
+        {
+            let (max, min) = (&p[self.max..self.max + d], &p[self.min..self.min + d]);
+            let (raw, mean, logvar) = (&raw[..2 * d * n], &mut mean[..d * n], &mut logvar[..d * n]);
+            return fast_f32::head_forward(max, min, raw, mean, logvar);
+        }
         let (max, min) = (&p[self.max..self.max + d], &p[self.min..self.min + d]);
         for r in 0..n {
             let col = &raw[r * 2 * d..(r + 1) * 2 * d];
@@ -74,6 +83,22 @@ impl GaussianHead {
         d_raw: &mut [T],
     ) {
         let d = self.dim;
+        if let (true, Some(p), Some(raw), Some(dm), Some(dl), Some(g), Some(d_raw)) = (
+            self.min == self.max + d,
+            as_f32(p),
+            as_f32(raw),
+            as_f32(d_mean),
+            as_f32(d_logvar),
+            as_f32_mut(g),
+            as_f32_mut(d_raw),
+        ) {
+            let (max, min) = (&p[self.max..self.max + d], &p[self.min..self.min + d]);
+            // max and min are adjacent in the layout (see `new`): split the gradient there.
+            let (g_max, g_min) = g[self.max..self.min + d].split_at_mut(d);
+            let (raw, dm, dl, d_raw) =
+                (&raw[..2 * d * n], &dm[..d * n], &dl[..d * n], &mut d_raw[..2 * d * n]);
+            return fast_f32::head_backward(max, min, raw, dm, dl, d_raw, g_max, g_min);
+        }
         for r in 0..n {
             let col = &raw[r * 2 * d..(r + 1) * 2 * d];
             let out = &mut d_raw[r * 2 * d..(r + 1) * 2 * d];

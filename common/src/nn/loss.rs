@@ -31,7 +31,7 @@ pub fn gaussian_nll<T: Real>(
     let mut loss = T::zero();
     for i in 0..mean.len() {
         let e = mean[i] - target[i];
-        let inv_var = (-logvar[i]).exp();
+        let inv_var = (-logvar[i]).fast_exp();
         loss += e * e * inv_var + logvar[i];
         grad_mean[i] = T::of(2.0) * e * inv_var / n;
         grad_logvar[i] = (T::one() - e * e * inv_var) / n;

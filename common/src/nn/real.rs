@@ -22,6 +22,8 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
     fn fast_exp(self) -> Self;
     /// `tanh x`: exact for f64; for f32 [`super::fast_f32::tanh`].
     fn fast_tanh(self) -> Self;
+    /// `ln(1 + x)`: exact for f64; for f32 [`super::fast_f32::ln_1p`].
+    fn fast_ln_1p(self) -> Self;
     /// Size in bytes, and the tag snapshots record (4 or 8).
     const BYTES: usize;
     /// Appends the little-endian bytes.
@@ -53,7 +55,7 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
 }
 
 macro_rules! impl_real {
-    ($t:ty, $gemm:path, $exp:expr, $tanh:expr) => {
+    ($t:ty, $gemm:path, $exp:expr, $tanh:expr, $ln_1p:expr) => {
         impl Real for $t {
             #[inline(always)]
             fn of(x: f64) -> Self {
@@ -70,6 +72,10 @@ macro_rules! impl_real {
             #[inline(always)]
             fn fast_tanh(self) -> Self {
                 $tanh(self)
+            }
+            #[inline(always)]
+            fn fast_ln_1p(self) -> Self {
+                $ln_1p(self)
             }
             const BYTES: usize = std::mem::size_of::<$t>();
             fn put_le(self, out: &mut Vec<u8>) {
@@ -106,8 +112,14 @@ macro_rules! impl_real {
     };
 }
 
-impl_real!(f32, super::gemm::gemm_f32, super::fast_f32::exp, super::fast_f32::tanh);
-impl_real!(f64, super::gemm::gemm_f64, f64::exp, f64::tanh);
+impl_real!(
+    f32,
+    super::gemm::gemm_f32,
+    super::fast_f32::exp,
+    super::fast_f32::tanh,
+    super::fast_f32::ln_1p
+);
+impl_real!(f64, super::gemm::gemm_f64, f64::exp, f64::tanh, f64::ln_1p);
 
 /// `x` as an f32 slice when `T` is f32 (to call the vectorised kernels).
 pub(crate) fn as_f32<T: Real>(x: &[T]) -> Option<&[f32]> {
