@@ -1,7 +1,10 @@
 //! rewsac's library: everything the processes run, as plain functions testable without IPC.
 //!
-//! - [`env`]: MuJoCo tasks (the paper's six, Gymnasium v5) behind the [`env::Task`] trait.
+//! - [`env`](mod@env): MuJoCo tasks (the paper's six, Gymnasium v5) behind the [`env::Task`] trait.
+//! - [`nn`]: networks on flat parameter vectors with hand-written gradients, optimisers, snapshots.
 //! - [`rng`]: seeded random streams per role.
+
+#![warn(missing_docs)]
 
 pub mod env;
 pub mod nn;

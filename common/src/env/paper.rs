@@ -5,12 +5,12 @@
 //!
 //! | task | obs | r(s, a, s') |
 //! |---|---|---|
-//! | HalfCheetah | qpos[1:] + qvel = 17 | s'[8] − 0.1‖a‖² |
-//! | Walker2d | qpos[1:] + qvel = 17 | s'[8] − 3(s'[0]−1.3)² − 0.1‖a‖² + 1 |
-//! | Hopper | qpos[1:] + qvel = 11 | s'[5] − 3(s'[0]−1.3)² − 0.1‖a‖² + 1 |
-//! | Swimmer | qpos[2:] + qvel = 8 | s'[3] − 0.0001‖a‖² |
-//! | Ant | qpos[2:] + qvel = 27 | s'[13] − 3(s'[0]−0.57)² − 0.1‖a‖² + 1 |
-//! | SlimHumanoid | qpos[2:] + qvel = 45 | (0.25/0.015)·s'[22] − 0.1‖a‖² + 5·[1 ≤ s'[0] ≤ 2] |
+//! | HalfCheetah | `qpos[1:] + qvel = 17` | `s'[8] − 0.1‖a‖²` |
+//! | Walker2d | `qpos[1:] + qvel = 17` | `s'[8] − 3(s'[0]−1.3)² − 0.1‖a‖² + 1` |
+//! | Hopper | `qpos[1:] + qvel = 11` | `s'[5] − 3(s'[0]−1.3)² − 0.1‖a‖² + 1` |
+//! | Swimmer | `qpos[2:] + qvel = 8` | `s'[3] − 0.0001‖a‖²` |
+//! | Ant | `qpos[2:] + qvel = 27` | `s'[13] − 3(s'[0]−0.57)² − 0.1‖a‖² + 1` |
+//! | SlimHumanoid | `qpos[2:] + qvel = 45` | `(0.25/0.015)·s'[22] − 0.1‖a‖² + 5·[1 ≤ s'[0] ≤ 2]` |
 //!
 //! `s'[k]` at the first velocity index is the forward velocity `qvel[0]`; `s'[0]` is the torso
 //! height. `step` computes exactly these functions on its own observations.
