@@ -122,25 +122,103 @@ kernel!(
     }
 );
 
-kernel!(
-    /// `y = z σ(z)`.
-    silu_forward(z: &[f32], y: &mut [f32]) {
-        for (y, &z) in y.iter_mut().zip(z) {
-            *y = z * sigmoid(z);
-        }
+/// `y = z σ(z)`.
+pub fn silu_forward(z: &[f32], y: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU supports AVX-512F (just checked).
+        return unsafe { avx512::silu_forward(z, y) };
     }
-);
+    for (y, &z) in y.iter_mut().zip(z) {
+        *y = z * sigmoid(z);
+    }
+}
 
-kernel!(
-    /// `d ← d · σ(z)(1 + z(1 − σ(z)))`, with `σ(z) = y / z` recovered from the forward output
-    /// `y = z σ(z)` (one division instead of an exponential; `σ(0) = ½`).
-    silu_backward(z: &[f32], y: &[f32], d: &mut [f32]) {
-        for ((d, &z), &y) in d.iter_mut().zip(z).zip(y) {
-            let s = if z == 0.0 { 0.5 } else { y / z };
-            *d *= s * (1.0 + z * (1.0 - s));
+/// `d ← d · σ(z)(1 + z(1 − σ(z)))`, with `σ(z) = y / z` recovered from the forward output
+/// `y = z σ(z)` (one division instead of an exponential; `σ(0) = ½`).
+pub fn silu_backward(z: &[f32], y: &[f32], d: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU supports AVX-512F (just checked).
+        return unsafe { avx512::silu_backward(z, y, d) };
+    }
+    for ((d, &z), &y) in d.iter_mut().zip(z).zip(y) {
+        let s = if z == 0.0 { 0.5 } else { y / z };
+        *d *= s * (1.0 + z * (1.0 - s));
+    }
+}
+
+/// SiLU with AVX-512 intrinsics: `2ᵏ` by `vscalefps`, reciprocals by `vrcp14ps` and one
+/// Newton step (28 bits), masked loads and stores for the tail.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// `1/x` to f32 precision: 14-bit estimate, one Newton step.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn reciprocal(x: __m512) -> __m512 {
+        let r = _mm512_rcp14_ps(x);
+        _mm512_mul_ps(r, _mm512_fnmadd_ps(x, r, _mm512_set1_ps(2.0)))
+    }
+
+    /// `eˣ` as [`super::exp`], 16 lanes.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn exp(x: __m512) -> __m512 {
+        let x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-87.3)), _mm512_set1_ps(88.3));
+        let scaled = _mm512_mul_ps(x, _mm512_set1_ps(std::f32::consts::LOG2_E));
+        let k = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(scaled);
+        let r = _mm512_fnmadd_ps(k, _mm512_set1_ps(0.693_359_4), x);
+        let r = _mm512_fnmadd_ps(k, _mm512_set1_ps(-2.121_944_4e-4), r);
+        let mut p = _mm512_set1_ps(1.987_569_1e-4);
+        for c in [1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 1.666_666_5e-1, 0.5] {
+            p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(c));
+        }
+        let e_r = _mm512_fmadd_ps(p, _mm512_mul_ps(r, r), _mm512_add_ps(r, _mm512_set1_ps(1.0)));
+        _mm512_scalef_ps(e_r, k)
+    }
+
+    fn tail_mask(n: usize, start: usize) -> __mmask16 {
+        if n - start >= 16 { 0xFFFF } else { (1u16 << (n - start)) - 1 }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn silu_forward(z: &[f32], y: &mut [f32]) {
+        let n = z.len().min(y.len());
+        let one = _mm512_set1_ps(1.0);
+        for start in (0..n).step_by(16) {
+            let mask = tail_mask(n, start);
+            // SAFETY: the mask limits every access to indices below n.
+            unsafe {
+                let zv = _mm512_maskz_loadu_ps(mask, z.as_ptr().add(start));
+                let e = exp(_mm512_sub_ps(_mm512_setzero_ps(), zv));
+                let out = _mm512_mul_ps(zv, reciprocal(_mm512_add_ps(one, e)));
+                _mm512_mask_storeu_ps(y.as_mut_ptr().add(start), mask, out);
+            }
         }
     }
-);
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn silu_backward(z: &[f32], y: &[f32], d: &mut [f32]) {
+        let n = z.len().min(y.len()).min(d.len());
+        let (one, half) = (_mm512_set1_ps(1.0), _mm512_set1_ps(0.5));
+        for start in (0..n).step_by(16) {
+            let mask = tail_mask(n, start);
+            // SAFETY: the mask limits every access to indices below n.
+            unsafe {
+                let zv = _mm512_maskz_loadu_ps(mask, z.as_ptr().add(start));
+                let yv = _mm512_maskz_loadu_ps(mask, y.as_ptr().add(start));
+                let dv = _mm512_maskz_loadu_ps(mask, d.as_ptr().add(start));
+                let at_zero = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(zv, _mm512_setzero_ps());
+                let s = _mm512_mask_blend_ps(at_zero, _mm512_mul_ps(yv, reciprocal(zv)), half);
+                let ds = _mm512_fmadd_ps(zv, _mm512_sub_ps(one, s), one);
+                let out = _mm512_mul_ps(dv, _mm512_mul_ps(s, ds));
+                _mm512_mask_storeu_ps(d.as_mut_ptr().add(start), mask, out);
+            }
+        }
+    }
+}
 
 kernel!(
     /// `y = tanh z`.
