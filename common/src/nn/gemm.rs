@@ -44,7 +44,7 @@ pub(crate) trait MicroKernel<T: Real> {
         alpha: T,
         a: *const T,
         b: *const T,
-        beta: T,
+        out: Epilogue<T>,
         c: *mut T,
         csc: usize,
         rows: usize,
@@ -59,21 +59,41 @@ pub(crate) trait MicroKernel<T: Real> {
         alpha: T,
         a: *const T,
         b: *const T,
-        beta: T,
+        out: Epilogue<T>,
         c: *mut T,
         csc: usize,
         rows: usize,
         cols: usize,
     ) {
         // SAFETY: forwarded; without a narrower kernel the tail panel is MR tall.
-        unsafe { Self::run(kc, alpha, a, b, beta, c, csc, rows, cols) }
+        unsafe { Self::run(kc, alpha, a, b, out, c, csc, rows, cols) }
     }
 }
 
-/// `c ← α·v + β·c`, not reading `c` when `β = 0`.
+/// What a kernel does with its tile: `C ← α·AB + β·C + bias` (bias per row, optional).
+#[derive(Clone, Copy)]
+pub(crate) struct Epilogue<T> {
+    /// `β`; with `β = 0`, `C` is not read.
+    pub(crate) beta: T,
+    /// The bias of the tile's first row, or null for none.
+    pub(crate) bias: *const T,
+}
+
+/// `c ← α·v + β·c + bias[i]` for row `i` of a tile.
+///
+/// # Safety
+/// A non-null `out.bias` holds at least `i + 1` values.
 #[inline(always)]
-fn update<T: Real>(c: &mut T, v: T, alpha: T, beta: T) {
-    *c = if beta == T::zero() { alpha * v } else { alpha * v + beta * *c };
+unsafe fn update<T: Real>(c: &mut T, v: T, alpha: T, out: Epilogue<T>, i: usize) {
+    let mut x = alpha * v;
+    if out.beta != T::zero() {
+        x += out.beta * *c;
+    }
+    if !out.bias.is_null() {
+        // SAFETY: the caller's contract.
+        x += unsafe { *out.bias.add(i) };
+    }
+    *c = x;
 }
 
 /// The portable kernel.
@@ -87,7 +107,7 @@ impl<T: Real> MicroKernel<T> for Portable {
         alpha: T,
         a: *const T,
         b: *const T,
-        beta: T,
+        out: Epilogue<T>,
         c: *mut T,
         csc: usize,
         rows: usize,
@@ -110,8 +130,8 @@ impl<T: Real> MicroKernel<T> for Portable {
         }
         for (j, col) in acc.iter().enumerate().take(cols) {
             for (i, &v) in col.iter().enumerate().take(rows) {
-                // SAFETY: i < rows, j < cols: inside the tile.
-                update(unsafe { &mut *c.add(i + j * csc) }, v, alpha, beta);
+                // SAFETY: i < rows, j < cols: inside the tile (and the bias rows).
+                unsafe { update(&mut *c.add(i + j * csc), v, alpha, out, i) };
             }
         }
     }
@@ -121,7 +141,7 @@ impl<T: Real> MicroKernel<T> for Portable {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::MicroKernel;
+    use super::{Epilogue, MicroKernel};
 
     /// The f32 kernels for AVX-512F: 32 × 12 (24 accumulators), and 16 × 12 for the last
     /// rows of a block when at most 16 are left.
@@ -136,28 +156,28 @@ mod avx512 {
             alpha: f32,
             a: *const f32,
             b: *const f32,
-            beta: f32,
+            out: Epilogue<f32>,
             c: *mut f32,
             csc: usize,
             rows: usize,
             cols: usize,
         ) {
             // SAFETY: only selected after `is_x86_feature_detected!("avx512f")`.
-            unsafe { kernel::<2>(kc, alpha, a, b, beta, c, csc, rows, cols) }
+            unsafe { kernel::<2>(kc, alpha, a, b, out, c, csc, rows, cols) }
         }
         unsafe fn run_tail(
             kc: usize,
             alpha: f32,
             a: *const f32,
             b: *const f32,
-            beta: f32,
+            out: Epilogue<f32>,
             c: *mut f32,
             csc: usize,
             rows: usize,
             cols: usize,
         ) {
             // SAFETY: as `run`.
-            unsafe { kernel::<1>(kc, alpha, a, b, beta, c, csc, rows, cols) }
+            unsafe { kernel::<1>(kc, alpha, a, b, out, c, csc, rows, cols) }
         }
     }
 
@@ -169,7 +189,7 @@ mod avx512 {
         alpha: f32,
         a: *const f32,
         b: *const f32,
-        beta: f32,
+        out: Epilogue<f32>,
         c: *mut f32,
         csc: usize,
         rows: usize,
@@ -199,17 +219,23 @@ mod avx512 {
             }
             let va = _mm512_set1_ps(alpha);
             if rows == 16 * H && cols == 12 {
-                let vb = _mm512_set1_ps(beta);
+                let vb = _mm512_set1_ps(out.beta);
+                let mut bias = [_mm512_setzero_ps(); H];
+                if !out.bias.is_null() {
+                    for (h, b) in bias.iter_mut().enumerate() {
+                        *b = _mm512_loadu_ps(out.bias.add(16 * h));
+                    }
+                }
                 for (j, acc) in acc.iter().enumerate() {
                     let col = c.add(j * csc);
                     for (h, &v) in acc.iter().enumerate() {
                         let at = col.add(16 * h);
-                        let out = if beta == 0.0 {
-                            _mm512_mul_ps(v, va)
+                        let with_c = if out.beta == 0.0 {
+                            bias[h]
                         } else {
-                            _mm512_fmadd_ps(v, va, _mm512_mul_ps(vb, _mm512_loadu_ps(at)))
+                            _mm512_fmadd_ps(vb, _mm512_loadu_ps(at), bias[h])
                         };
-                        _mm512_storeu_ps(at, out);
+                        _mm512_storeu_ps(at, _mm512_fmadd_ps(v, va, with_c));
                     }
                 }
             } else {
@@ -221,7 +247,13 @@ mod avx512 {
                 }
                 for j in 0..cols {
                     for i in 0..rows {
-                        super::update(&mut *c.add(i + j * csc), tile[i + j * 16 * H], alpha, beta);
+                        super::update(
+                            &mut *c.add(i + j * csc),
+                            tile[i + j * 16 * H],
+                            alpha,
+                            out,
+                            i,
+                        );
                     }
                 }
             }
@@ -258,7 +290,7 @@ pub(crate) unsafe fn gemm_f32(
     alpha: f32,
     a: Operand<f32>,
     b: Operand<f32>,
-    beta: f32,
+    out: Epilogue<f32>,
     c: *mut f32,
     csc: usize,
 ) {
@@ -268,11 +300,11 @@ pub(crate) unsafe fn gemm_f32(
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: forwarded; the kernel's CPU feature was just detected.
             return unsafe {
-                blocked::<f32, avx512::Avx512>(m, k, n, alpha, a, b, beta, c, csc, &mut buf)
+                blocked::<f32, avx512::Avx512>(m, k, n, alpha, a, b, out, c, csc, &mut buf)
             };
         }
         // SAFETY: forwarded.
-        unsafe { blocked::<f32, Portable>(m, k, n, alpha, a, b, beta, c, csc, &mut buf) }
+        unsafe { blocked::<f32, Portable>(m, k, n, alpha, a, b, out, c, csc, &mut buf) }
     })
 }
 
@@ -288,14 +320,14 @@ pub(crate) unsafe fn gemm_f64(
     alpha: f64,
     a: Operand<f64>,
     b: Operand<f64>,
-    beta: f64,
+    out: Epilogue<f64>,
     c: *mut f64,
     csc: usize,
 ) {
     PACK_F64.with(|buf| {
         // SAFETY: forwarded.
         unsafe {
-            blocked::<f64, Portable>(m, k, n, alpha, a, b, beta, c, csc, &mut buf.borrow_mut())
+            blocked::<f64, Portable>(m, k, n, alpha, a, b, out, c, csc, &mut buf.borrow_mut())
         }
     })
 }
@@ -308,7 +340,7 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
     alpha: T,
     a: Operand<T>,
     b: Operand<T>,
-    beta: T,
+    out: Epilogue<T>,
     c: *mut T,
     csc: usize,
     buf: &mut PackBuffers<T>,
@@ -318,8 +350,7 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
         if k == 0 || alpha == T::zero() {
             for j in 0..n {
                 for i in 0..m {
-                    let x = &mut *c.add(i + j * csc);
-                    *x = if beta == T::zero() { T::zero() } else { beta * *x };
+                    update(&mut *c.add(i + j * csc), T::zero(), T::zero(), out, i);
                 }
             }
             return;
@@ -330,8 +361,13 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
             let b_panels = nc.div_ceil(nr);
             for pc in (0..k).step_by(KC) {
                 let kc = KC.min(k - pc);
-                // The first slab applies β; later slabs accumulate onto it.
-                let beta_here = if pc == 0 { beta } else { T::one() };
+                // The first slab applies β and the bias; later slabs accumulate onto it.
+                let here =
+                    if pc == 0 { out } else { Epilogue { beta: T::one(), bias: std::ptr::null() } };
+                let at_row = |row: usize| Epilogue {
+                    beta: here.beta,
+                    bias: if here.bias.is_null() { here.bias } else { here.bias.add(row) },
+                };
                 let b_len = b_panels * nr * kc;
                 if buf.b.len() < b_len {
                     buf.b.resize(b_len, T::zero());
@@ -374,7 +410,7 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
                                 alpha,
                                 ap,
                                 bp,
-                                beta_here,
+                                at_row(ic + ip * mr),
                                 c.add(ic + ip * mr + col0),
                                 csc,
                                 mr,
@@ -384,10 +420,11 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
                         if rest > 0 {
                             let (ap, tile) =
                                 (buf.a.as_ptr().add(a_full), c.add(ic + full * mr + col0));
+                            let out = at_row(ic + full * mr);
                             if tail_w == mr {
-                                K::run(kc, alpha, ap, bp, beta_here, tile, csc, rest, cols);
+                                K::run(kc, alpha, ap, bp, out, tile, csc, rest, cols);
                             } else {
-                                K::run_tail(kc, alpha, ap, bp, beta_here, tile, csc, rest, cols);
+                                K::run_tail(kc, alpha, ap, bp, out, tile, csc, rest, cols);
                             }
                         }
                     }
@@ -527,6 +564,30 @@ mod tests {
                     let (ta, tb) = ((m + n) % 2 == 0, (m + k) % 3 == 0);
                     check::<f32>(m, k, n, ta, tb, [0.0, 1.0, 0.5][(m + n + k) % 3], &mut rng);
                     check::<f64>(m, k, n, tb, ta, [0.0, 1.0, 0.5][(m * n + k) % 3], &mut rng);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bias_is_added_once_per_row() {
+        use crate::nn::gemm_bias;
+        let mut rng = StdRng::seed_from_u64(3);
+        for &(m, k, n) in &[(1, 1, 1), (13, 5, 7), (33, 300, 14), (200, 0, 3), (45, 17, 29)] {
+            let a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let bias: Vec<f32> = (0..m).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut c = vec![f32::NAN; m * n];
+            let (am, bm) = (Mat::col_major(&a, m, k), Mat::col_major(&b, k, n));
+            gemm_bias(am, bm, &bias, &mut MatMut::col_major(&mut c, m, n));
+            for j in 0..n {
+                for i in 0..m {
+                    let dot: f64 = (0..k).map(|p| am.at(i, p) as f64 * bm.at(p, j) as f64).sum();
+                    let expected = dot + bias[i] as f64;
+                    assert!(
+                        (c[i + j * m] as f64 - expected).abs() < 1e-5 * (k as f64 + 1.0),
+                        "{m}x{k}x{n} ({i},{j})"
+                    );
                 }
             }
         }

@@ -6,7 +6,7 @@
 
 use super::Real;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Mat, MatMut, gemm};
+use super::real::{Mat, MatMut, gemm, gemm_bias};
 
 /// A linear layer: where its weight and bias sit in a flat parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -48,12 +48,9 @@ impl Linear {
     /// `y = W x + b` for `n` samples.
     pub fn forward<T: Real>(&self, p: &[T], x: &[T], n: usize, y: &mut [T]) {
         let bias = &p[self.b..self.b + self.out_dim];
-        let y = &mut y[..self.out_dim * n];
-        for col in y.chunks_exact_mut(self.out_dim) {
-            col.copy_from_slice(bias);
-        }
         let x = Mat::col_major(x, self.in_dim, n);
-        gemm(T::one(), self.weight(p), x, T::one(), &mut MatMut::col_major(y, self.out_dim, n));
+        let mut y = MatMut::col_major(&mut y[..self.out_dim * n], self.out_dim, n);
+        gemm_bias(self.weight(p), x, bias, &mut y);
     }
 
     /// Accumulates `dW += dy xᵀ` and `db += Σ dy` into `g`, and writes `dx = Wᵀ dy` if asked.

@@ -45,4 +45,4 @@ pub use mlp::{Mlp, MlpCache, PredictScratch};
 pub use optim::{Adam, AdamConfig, WeightDecay, polyak, sgd_step};
 pub use params::{Param, ParamKind, ParamLayout};
 pub use policy::{LOG_STD_MAX, LOG_STD_MIN, TanhGaussian};
-pub use real::{Mat, MatMut, Real, gemm};
+pub use real::{Mat, MatMut, Real, gemm, gemm_bias};

@@ -10,7 +10,7 @@
 
 use std::fmt::Debug;
 
-use super::gemm::Operand;
+use super::gemm::{Epilogue, Operand};
 
 /// A floating-point scalar of the networks.
 pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'static {
@@ -30,11 +30,11 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
     fn put_le(self, out: &mut Vec<u8>);
     /// Reads from the first `BYTES` little-endian bytes.
     fn get_le(bytes: &[u8]) -> Self;
-    /// `c = alpha · a · b + beta · c` on raw strided storage.
+    /// `c = alpha · a · b + beta · c (+ bias per row)` on raw strided storage.
     ///
     /// # Safety
-    /// Every element addressed by the shapes and strides must lie inside the allocations, and
-    /// `c` must not alias `a` or `b`.
+    /// Every element addressed by the shapes and strides must lie inside the allocations, `c`
+    /// must not alias `a` or `b`, and a non-null `bias` holds `m` values.
     #[allow(clippy::too_many_arguments)]
     unsafe fn gemm_raw(
         m: usize,
@@ -48,6 +48,7 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
         rsb: isize,
         csb: isize,
         beta: Self,
+        bias: *const Self,
         c: *mut Self,
         rsc: isize,
         csc: isize,
@@ -98,6 +99,7 @@ macro_rules! impl_real {
                 rsb: isize,
                 csb: isize,
                 beta: Self,
+                bias: *const Self,
                 c: *mut Self,
                 rsc: isize,
                 csc: isize,
@@ -106,7 +108,7 @@ macro_rules! impl_real {
                 let (a, b) =
                     (Operand { ptr: a, rs: rsa, cs: csa }, Operand { ptr: b, rs: rsb, cs: csb });
                 // SAFETY: forwarded from the caller's contract.
-                unsafe { $gemm(m, k, n, alpha, a, b, beta, c, csc as usize) }
+                unsafe { $gemm(m, k, n, alpha, a, b, Epilogue { beta, bias }, c, csc as usize) }
             }
         }
     };
@@ -216,6 +218,27 @@ impl<'a, T: Real> MatMut<'a, T> {
 /// # Panics
 /// If the shapes do not match.
 pub fn gemm<T: Real>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut MatMut<'_, T>) {
+    product(alpha, a, b, beta, None, c)
+}
+
+/// `c = a · b + bias 1ᵀ`: the bias of each row added in the product's last step, so a layer's
+/// `W x + b` makes one pass over its output.
+///
+/// # Panics
+/// If the shapes do not match or `bias` has fewer than `c`'s rows.
+pub fn gemm_bias<T: Real>(a: Mat<'_, T>, b: Mat<'_, T>, bias: &[T], c: &mut MatMut<'_, T>) {
+    assert!(bias.len() >= c.rows, "gemm_bias: {} rows, {} biases", c.rows, bias.len());
+    product(T::one(), a, b, T::zero(), Some(bias), c)
+}
+
+fn product<T: Real>(
+    alpha: T,
+    a: Mat<'_, T>,
+    b: Mat<'_, T>,
+    beta: T,
+    bias: Option<&[T]>,
+    c: &mut MatMut<'_, T>,
+) {
     assert_eq!(
         a.cols, b.rows,
         "gemm: inner dimensions {}x{} · {}x{}",
@@ -235,14 +258,9 @@ pub fn gemm<T: Real>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut Ma
     if c.rows == 0 || c.cols == 0 {
         return;
     }
-    if a.cols == 0 {
-        for x in &mut c.data[..c.rows * c.cols] {
-            *x = if beta == T::zero() { T::zero() } else { beta * *x };
-        }
-        return;
-    }
+    let bias_ptr = bias.map_or(std::ptr::null(), |b| b.as_ptr());
     // SAFETY: the constructors checked that every (i, j) inside the shapes is in bounds; `c` is
-    // borrowed mutably, so it cannot alias `a` or `b`.
+    // borrowed mutably, so it cannot alias `a` or `b`; the bias has c.rows values (checked).
     unsafe {
         T::gemm_raw(
             a.rows,
@@ -256,6 +274,7 @@ pub fn gemm<T: Real>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut Ma
             b.rs as isize,
             b.cs as isize,
             beta,
+            bias_ptr,
             c.data.as_mut_ptr(),
             1,
             c.rows as isize,
