@@ -12,19 +12,12 @@ use clap::Parser;
 /// (and, once they land, `rewsac train` / `rewsac launch`).
 #[derive(Parser)]
 #[command(name = "rewsac-actor", version, verbatim_doc_comment)]
-struct Args {
-    /// Run directory (written by the supervisor).
-    #[arg(long)]
-    run_dir: Option<std::path::PathBuf>,
-    /// Resolved run configuration (TOML).
-    #[arg(long)]
-    config: Option<std::path::PathBuf>,
+struct Cli {
+    #[command(flatten)]
+    args: rewsac_common::process::ProcessArgs,
 }
 
 fn main() -> std::process::ExitCode {
-    let _args = Args::parse();
-    eprintln!(
-        "rewsac-actor: not implemented yet (the multi-process pipeline is issue 7); nothing was run"
-    );
-    std::process::ExitCode::from(2)
+    let _cli = Cli::parse();
+    rewsac_common::process::not_implemented_yet("rewsac-actor")
 }

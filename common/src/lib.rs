@@ -2,10 +2,12 @@
 //!
 //! - [`env`](mod@env): MuJoCo tasks (the paper's six, Gymnasium v5) behind the [`env::Task`] trait.
 //! - [`nn`]: networks on flat parameter vectors with hand-written gradients, optimisers, snapshots.
+//! - [`process`]: what the pipeline process binaries share.
 //! - [`rng`]: seeded random streams per role.
 
 #![warn(missing_docs)]
 
 pub mod env;
 pub mod nn;
+pub mod process;
 pub mod rng;
