@@ -263,6 +263,16 @@ pub fn softplus(x: f32) -> f32 {
     x.max(0.0) + ln_1p(exp(-x.abs()))
 }
 
+/// `(σ(x), softplus(x))` from one exponential: with `e = e^{−|x|}`,
+/// `softplus(x) = max(x, 0) + ln(1 + e)` and `σ(x) = 1/(1 + e)` for `x ≥ 0`, `e/(1 + e)` below.
+#[inline(always)]
+pub fn sigmoid_softplus(x: f32) -> (f32, f32) {
+    let e = exp(-x.abs());
+    let inv = 1.0 / (1.0 + e);
+    let s = if x >= 0.0 { inv } else { e * inv };
+    (s, x.max(0.0) + ln_1p(e))
+}
+
 kernel!(
     /// The Gaussian head's bounded log-variance for every sample (see [`super::GaussianHead`]):
     /// per column `r` and dimension `i`, `ℓ₁ = max − softplus(max − ρ)`,
@@ -270,10 +280,11 @@ kernel!(
     head_forward(max: &[f32], min: &[f32], raw: &[f32], mean: &mut [f32], logvar: &mut [f32]) {
         let d = max.len();
         for ((col, mean), logvar) in raw.chunks_exact(2 * d).zip(mean.chunks_exact_mut(d)).zip(logvar.chunks_exact_mut(d)) {
-            mean.copy_from_slice(&col[..d]);
-            for i in 0..d {
-                let l1 = max[i] - softplus(max[i] - col[d + i]);
-                logvar[i] = min[i] + softplus(l1 - min[i]);
+            let (mu, rho) = col.split_at(d);
+            mean.copy_from_slice(mu);
+            for (((lv, &rho), &mx), &mn) in logvar.iter_mut().zip(rho).zip(max).zip(min) {
+                let l1 = mx - softplus(mx - rho);
+                *lv = mn + softplus(l1 - mn);
             }
         }
     }
@@ -286,14 +297,16 @@ kernel!(
         let d = max.len();
         let columns = raw.chunks_exact(2 * d).zip(d_raw.chunks_exact_mut(2 * d));
         for (((col, out), dm), dl) in columns.zip(d_mean.chunks_exact(d)).zip(d_logvar.chunks_exact(d)) {
-            out[..d].copy_from_slice(dm);
-            for i in 0..d {
-                let s_upper = sigmoid(max[i] - col[d + i]);
-                let l1 = max[i] - softplus(max[i] - col[d + i]);
-                let s_lower = sigmoid(l1 - min[i]);
-                out[d + i] = dl[i] * s_lower * s_upper;
-                g_max[i] += dl[i] * s_lower * (1.0 - s_upper);
-                g_min[i] += dl[i] * (1.0 - s_lower);
+            let (out_mu, out_rho) = out.split_at_mut(d);
+            out_mu.copy_from_slice(dm);
+            let per_dim = out_rho.iter_mut().zip(&col[d..]).zip(dl).zip(max).zip(min).zip(g_max.iter_mut()).zip(g_min.iter_mut());
+            for ((((((o, &rho), &dl), &mx), &mn), gx), gn) in per_dim {
+                let (s_upper, sp_upper) = sigmoid_softplus(mx - rho);
+                let l1 = mx - sp_upper;
+                let s_lower = sigmoid(l1 - mn);
+                *o = dl * s_lower * s_upper;
+                *gx += dl * s_lower * (1.0 - s_upper);
+                *gn += dl * (1.0 - s_lower);
             }
         }
     }
@@ -320,12 +333,12 @@ kernel!(
     /// One Adam update of a range (PyTorch's order of operations).
     adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], s: AdamStep) {
         let (b1, b2) = s.beta;
-        for i in 0..p.len().min(g.len()).min(m.len()).min(v.len()) {
-            let gi = g[i] + s.l2 * p[i];
-            m[i] = b1 * m[i] + (1.0 - b1) * gi;
-            v[i] = b2 * v[i] + (1.0 - b2) * gi * gi;
-            let denom = v[i].sqrt() / s.bias2_sqrt + s.eps;
-            p[i] = p[i] * (1.0 - s.decoupled) - s.step_size * m[i] / denom;
+        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            let gi = g + s.l2 * *p;
+            *m = b1 * *m + (1.0 - b1) * gi;
+            *v = b2 * *v + (1.0 - b2) * gi * gi;
+            let denom = v.sqrt() / s.bias2_sqrt + s.eps;
+            *p = *p * (1.0 - s.decoupled) - s.step_size * *m / denom;
         }
     }
 );
