@@ -273,17 +273,43 @@ pub fn sigmoid_softplus(x: f32) -> (f32, f32) {
     (s, x.max(0.0) + ln_1p(e))
 }
 
+/// Columns the head kernels process at once: with the bounds repeated this many times, a
+/// block of `D × COLUMNS` log-variances is one contiguous run (no length-`D` inner loop with a
+/// scalar tail per sample).
+const COLUMNS: usize = 16;
+/// The largest `D × COLUMNS` the stack buffers hold; wider heads go column by column.
+const SPAN: usize = 1024;
+/// The widest head the kernels take ([`super::GaussianHead`] falls back to its generic code
+/// beyond).
+pub const HEAD_MAX_DIM: usize = SPAN;
+
 kernel!(
     /// The Gaussian head's bounded log-variance for every sample (see [`super::GaussianHead`]):
     /// per column `r` and dimension `i`, `ℓ₁ = max − softplus(max − ρ)`,
     /// `logvar = min + softplus(ℓ₁ − min)`, with `ρ = raw[r·2D + D + i]`.
     head_forward(max: &[f32], min: &[f32], raw: &[f32], mean: &mut [f32], logvar: &mut [f32]) {
         let d = max.len();
-        for ((col, mean), logvar) in raw.chunks_exact(2 * d).zip(mean.chunks_exact_mut(d)).zip(logvar.chunks_exact_mut(d)) {
-            let (mu, rho) = col.split_at(d);
-            mean.copy_from_slice(mu);
-            for (((lv, &rho), &mx), &mn) in logvar.iter_mut().zip(rho).zip(max).zip(min) {
-                let l1 = mx - softplus(mx - rho);
+        let block = if d * COLUMNS <= SPAN { COLUMNS } else { 1 };
+        let (mut max_rep, mut min_rep) = ([0.0f32; SPAN], [0.0f32; SPAN]);
+        for c in 0..block {
+            max_rep[c * d..(c + 1) * d].copy_from_slice(max);
+            min_rep[c * d..(c + 1) * d].copy_from_slice(min);
+        }
+        let n = raw.len() / (2 * d);
+        for start in (0..n).step_by(block) {
+            let cols = block.min(n - start);
+            for c in start..start + cols {
+                let col = &raw[c * 2 * d..(c + 1) * 2 * d];
+                for (m, &x) in mean[c * d..(c + 1) * d].iter_mut().zip(&col[..d]) {
+                    *m = x;
+                }
+                for (l, &x) in logvar[c * d..(c + 1) * d].iter_mut().zip(&col[d..]) {
+                    *l = x;
+                }
+            }
+            let run = &mut logvar[start * d..(start + cols) * d];
+            for ((lv, &mx), &mn) in run.iter_mut().zip(&max_rep[..]).zip(&min_rep[..]) {
+                let l1 = mx - softplus(mx - *lv);
                 *lv = mn + softplus(l1 - mn);
             }
         }
@@ -295,18 +321,49 @@ kernel!(
     /// accumulates the bounds' gradients into `g_max`, `g_min`.
     head_backward(max: &[f32], min: &[f32], raw: &[f32], d_mean: &[f32], d_logvar: &[f32], d_raw: &mut [f32], g_max: &mut [f32], g_min: &mut [f32]) {
         let d = max.len();
-        let columns = raw.chunks_exact(2 * d).zip(d_raw.chunks_exact_mut(2 * d));
-        for (((col, out), dm), dl) in columns.zip(d_mean.chunks_exact(d)).zip(d_logvar.chunks_exact(d)) {
-            let (out_mu, out_rho) = out.split_at_mut(d);
-            out_mu.copy_from_slice(dm);
-            let per_dim = out_rho.iter_mut().zip(&col[d..]).zip(dl).zip(max).zip(min).zip(g_max.iter_mut()).zip(g_min.iter_mut());
-            for ((((((o, &rho), &dl), &mx), &mn), gx), gn) in per_dim {
+        let block = if d * COLUMNS <= SPAN { COLUMNS } else { 1 };
+        let (mut max_rep, mut min_rep) = ([0.0f32; SPAN], [0.0f32; SPAN]);
+        let (mut gx_rep, mut gn_rep) = ([0.0f32; SPAN], [0.0f32; SPAN]);
+        for c in 0..block {
+            max_rep[c * d..(c + 1) * d].copy_from_slice(max);
+            min_rep[c * d..(c + 1) * d].copy_from_slice(min);
+        }
+        let (mut rho, mut d_rho) = ([0.0f32; SPAN], [0.0f32; SPAN]);
+        let n = raw.len() / (2 * d);
+        for start in (0..n).step_by(block) {
+            let cols = block.min(n - start);
+            for (k, c) in (start..start + cols).enumerate() {
+                let col = &raw[c * 2 * d..(c + 1) * 2 * d];
+                for (r, &x) in rho[k * d..(k + 1) * d].iter_mut().zip(&col[d..]) {
+                    *r = x;
+                }
+            }
+            let len = cols * d;
+            let dl = &d_logvar[start * d..start * d + len];
+            let lanes = rho[..len].iter().zip(dl).zip(&max_rep[..len]).zip(&min_rep[..len]);
+            let outs = d_rho[..len].iter_mut().zip(gx_rep[..len].iter_mut()).zip(gn_rep[..len].iter_mut());
+            for ((((&rho, &dl), &mx), &mn), ((o, gx), gn)) in lanes.zip(outs) {
                 let (s_upper, sp_upper) = sigmoid_softplus(mx - rho);
-                let l1 = mx - sp_upper;
-                let s_lower = sigmoid(l1 - mn);
+                let s_lower = sigmoid(mx - sp_upper - mn);
                 *o = dl * s_lower * s_upper;
                 *gx += dl * s_lower * (1.0 - s_upper);
                 *gn += dl * (1.0 - s_lower);
+            }
+            for (k, c) in (start..start + cols).enumerate() {
+                let out = &mut d_raw[c * 2 * d..(c + 1) * 2 * d];
+                let (out_mu, out_rho) = out.split_at_mut(d);
+                for (o, &x) in out_mu.iter_mut().zip(&d_mean[c * d..(c + 1) * d]) {
+                    *o = x;
+                }
+                for (o, &x) in out_rho.iter_mut().zip(&d_rho[k * d..(k + 1) * d]) {
+                    *o = x;
+                }
+            }
+        }
+        for c in 0..block {
+            for i in 0..d {
+                g_max[i] += gx_rep[c * d + i];
+                g_min[i] += gn_rep[c * d + i];
             }
         }
     }

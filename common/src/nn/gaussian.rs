@@ -51,9 +51,13 @@ impl GaussianHead {
     /// Splits raw outputs (`2D × n`) into `mean` and bounded `logvar` (each `D × n`).
     pub fn forward<T: Real>(&self, p: &[T], raw: &[T], n: usize, mean: &mut [T], logvar: &mut [T]) {
         let d = self.dim;
-        if let (Some(p), Some(raw), Some(mean), Some(logvar)) =
-            (as_f32(p), as_f32(raw), as_f32_mut(mean), as_f32_mut(logvar))
-        {
+        if let (true, Some(p), Some(raw), Some(mean), Some(logvar)) = (
+            d <= fast_f32::HEAD_MAX_DIM,
+            as_f32(p),
+            as_f32(raw),
+            as_f32_mut(mean),
+            as_f32_mut(logvar),
+        ) {
             let (max, min) = (&p[self.max..self.max + d], &p[self.min..self.min + d]);
             let (raw, mean, logvar) = (&raw[..2 * d * n], &mut mean[..d * n], &mut logvar[..d * n]);
             return fast_f32::head_forward(max, min, raw, mean, logvar);
@@ -84,7 +88,7 @@ impl GaussianHead {
     ) {
         let d = self.dim;
         if let (true, Some(p), Some(raw), Some(dm), Some(dl), Some(g), Some(d_raw)) = (
-            self.min == self.max + d,
+            self.min == self.max + d && d <= fast_f32::HEAD_MAX_DIM,
             as_f32(p),
             as_f32(raw),
             as_f32(d_mean),
