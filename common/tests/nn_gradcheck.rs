@@ -291,6 +291,21 @@ fn gru_gradients_through_time() {
     let mut dx_last = vec![0.0; x.len()];
     gru.backward(&p, &mut cache, &c_last, &mut vec![0.0; p.len()], Some(&mut dx_last));
     assert!(dx_last[..i_dim * n].iter().any(|d| d.abs() > 1e-6), "no gradient through time");
+
+    // The cell from a given state: gradients for the state too.
+    let h0 = randn(&mut rng, h_dim * n);
+    let from = |p: &[f64], h0: &[f64]| {
+        let mut cache = GruCache::default();
+        gru.forward_from(p, &x, Some(h0), n, steps, &mut cache);
+        cache.hidden_states().iter().zip(&c).map(|(h, c)| h * c).sum::<f64>()
+    };
+    let mut cache = GruCache::default();
+    gru.forward_from(&p, &x, Some(&h0), n, steps, &mut cache);
+    let mut g = vec![0.0; p.len()];
+    gru.backward(&p, &mut cache, &c, &mut g, None);
+    let dh0 = cache.initial_state_grad().to_vec();
+    assert_gradient("GRU from h0 dθ", &mut |q| from(q, &h0), &p, &g, TOL);
+    assert_gradient("GRU dh0", &mut |h| from(&p, h), &h0, &dh0, TOL);
 }
 
 #[test]

@@ -14,7 +14,7 @@ use rand::{Rng, RngExt};
 use super::Real;
 use super::activation::sigmoid;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Mat, MatMut, gemm};
+use super::real::{Mat, MatMut, gemm, gemm_bias};
 
 /// A GRU's shape and where its tensors sit in a flat parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,9 +33,11 @@ pub struct Gru {
 #[derive(Debug, Clone, Default)]
 pub struct GruCache<T> {
     n: usize,
+    /// `H × n`: the length of one state block.
+    state_len: usize,
     steps: usize,
     x: Vec<T>,
-    /// `h_t` for t = 0..T (`H × n` per step).
+    /// `h_{−1}` (the initial state), then `h_t` for t = 0..T (`H × n` per step).
     h: Vec<T>,
     /// `r, z, n` per step (`3H × n`).
     gates: Vec<T>,
@@ -49,9 +51,14 @@ pub struct GruCache<T> {
 }
 
 impl<T: Real> GruCache<T> {
-    /// All hidden states, step-major (`T` blocks of `H × n`).
+    /// All hidden states h_0 … h_{T−1}, step-major (`T` blocks of `H × n`).
     pub fn hidden_states(&self) -> &[T] {
-        &self.h
+        &self.h[self.state_len..]
+    }
+
+    /// `∂L/∂h_{−1}` (`H × n`) after [`Gru::backward`].
+    pub fn initial_state_grad(&self) -> &[T] {
+        &self.dh
     }
 }
 
@@ -91,8 +98,8 @@ impl Gru {
         Mat::col_major(&p[self.w_h..], 3 * self.hidden, self.hidden)
     }
 
-    /// Runs `n` sequences of `steps` inputs (`x` step-major, `I × n` per step); the hidden
-    /// states are `cache.hidden_states()`.
+    /// Runs `n` sequences of `steps` inputs (`x` step-major, `I × n` per step) from the zero
+    /// state; the hidden states are `cache.hidden_states()`.
     pub fn forward<T: Real>(
         &self,
         p: &[T],
@@ -101,64 +108,75 @@ impl Gru {
         steps: usize,
         cache: &mut GruCache<T>,
     ) {
+        self.forward_from(p, x, None, n, steps, cache)
+    }
+
+    /// As [`Gru::forward`], from the state `h0` (`H × n`) when given: one step (`steps = 1`)
+    /// is the GRU cell `h' = GRU(x, h)`.
+    pub fn forward_from<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        h0: Option<&[T]>,
+        n: usize,
+        steps: usize,
+        cache: &mut GruCache<T>,
+    ) {
         let (hd, h3) = (self.hidden, 3 * self.hidden);
         cache.n = n;
         cache.steps = steps;
+        cache.state_len = hd * n;
         let fit = |v: &mut Vec<T>, len| v.resize(len, T::zero());
         fit(&mut cache.x, self.in_dim * n * steps);
         cache.x.copy_from_slice(&x[..self.in_dim * n * steps]);
-        fit(&mut cache.h, hd * n * steps);
+        // Block 0 of `h` is the initial state h_{−1}; block t + 1 is h_t.
+        fit(&mut cache.h, hd * n * (steps + 1));
+        match h0 {
+            Some(h0) => cache.h[..hd * n].copy_from_slice(&h0[..hd * n]),
+            None => cache.h[..hd * n].fill(T::zero()),
+        }
         fit(&mut cache.gates, h3 * n * steps);
         fit(&mut cache.hn, hd * n * steps);
         fit(&mut cache.gi, h3 * n);
         fit(&mut cache.gh, h3 * n);
         for t in 0..steps {
-            let xt = &cache.x[t * self.in_dim * n..(t + 1) * self.in_dim * n];
-            // gi = W_i x + b_i, gh = W_h h + b_h (gh = b_h at t = 0, where h = 0).
-            for (col_i, col_h) in cache.gi.chunks_exact_mut(h3).zip(cache.gh.chunks_exact_mut(h3)) {
-                col_i.copy_from_slice(&p[self.b_i..self.b_i + h3]);
-                col_h.copy_from_slice(&p[self.b_h..self.b_h + h3]);
-            }
-            gemm(
-                T::one(),
+            let xt = Mat::col_major(&cache.x[t * self.in_dim * n..], self.in_dim, n);
+            let (before, now) = cache.h.split_at_mut((t + 1) * hd * n);
+            let h_prev = &before[t * hd * n..];
+            // gi = W_i x + b_i, gh = W_h h + b_h.
+            gemm_bias(
                 self.w_i(p),
-                Mat::col_major(xt, self.in_dim, n),
-                T::one(),
+                xt,
+                &p[self.b_i..self.b_i + h3],
                 &mut MatMut::col_major(&mut cache.gi, h3, n),
             );
-            let (before, now) = cache.h.split_at_mut(t * hd * n);
-            if t > 0 {
-                let h_prev = Mat::col_major(&before[(t - 1) * hd * n..], hd, n);
-                gemm(
-                    T::one(),
-                    self.w_h(p),
-                    h_prev,
-                    T::one(),
-                    &mut MatMut::col_major(&mut cache.gh, h3, n),
-                );
-            }
+            gemm_bias(
+                self.w_h(p),
+                Mat::col_major(h_prev, hd, n),
+                &p[self.b_h..self.b_h + h3],
+                &mut MatMut::col_major(&mut cache.gh, h3, n),
+            );
             let gates = &mut cache.gates[t * h3 * n..(t + 1) * h3 * n];
             let hn = &mut cache.hn[t * hd * n..(t + 1) * hd * n];
             for s in 0..n {
+                let (gi, gh) = (&cache.gi[s * h3..(s + 1) * h3], &cache.gh[s * h3..(s + 1) * h3]);
                 for j in 0..hd {
-                    let (gi, gh) = (&cache.gi[s * h3..], &cache.gh[s * h3..]);
                     let r = sigmoid(gi[j] + gh[j]);
                     let z = sigmoid(gi[hd + j] + gh[hd + j]);
                     let cand = (gi[2 * hd + j] + r * gh[2 * hd + j]).fast_tanh();
-                    let h_prev =
-                        if t > 0 { before[(t - 1) * hd * n + s * hd + j] } else { T::zero() };
                     gates[s * h3 + j] = r;
                     gates[s * h3 + hd + j] = z;
                     gates[s * h3 + 2 * hd + j] = cand;
                     hn[s * hd + j] = gh[2 * hd + j];
-                    now[s * hd + j] = (T::one() - z) * cand + z * h_prev;
+                    now[s * hd + j] = (T::one() - z) * cand + z * h_prev[s * hd + j];
                 }
             }
         }
     }
 
     /// Backpropagation through time: `dh_out` is `∂L/∂h_t` for every step (step-major, like
-    /// the hidden states); accumulates `∂L/∂θ` into `g` and writes `∂L/∂x` if asked.
+    /// the hidden states); accumulates `∂L/∂θ` into `g`, writes `∂L/∂x` if asked, and leaves
+    /// `∂L/∂h_{−1}` in `cache.initial_state_grad()`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
@@ -175,15 +193,14 @@ impl Gru {
         for t in (0..steps).rev() {
             let gates = &cache.gates[t * h3 * n..(t + 1) * h3 * n];
             let hn = &cache.hn[t * hd * n..(t + 1) * hd * n];
+            let h_prev = &cache.h[t * hd * n..(t + 1) * hd * n];
             for s in 0..n {
                 for j in 0..hd {
                     let dh = cache.dh[s * hd + j] + dh_out[t * hd * n + s * hd + j];
                     let (r, z, cand) =
                         (gates[s * h3 + j], gates[s * h3 + hd + j], gates[s * h3 + 2 * hd + j]);
-                    let h_prev =
-                        if t > 0 { cache.h[(t - 1) * hd * n + s * hd + j] } else { T::zero() };
                     let d_cand = dh * (T::one() - z);
-                    let d_z = dh * (h_prev - cand);
+                    let d_z = dh * (h_prev[s * hd + j] - cand);
                     let d_an = d_cand * (T::one() - cand * cand);
                     let d_r = d_an * hn[s * hd + j];
                     let d_ar = d_r * r * (T::one() - r);
@@ -224,23 +241,21 @@ impl Gru {
                     &mut MatMut::col_major(out, self.in_dim, n),
                 );
             }
-            if t > 0 {
-                let h_prev = Mat::col_major(&cache.h[(t - 1) * hd * n..], hd, n);
-                gemm(
-                    T::one(),
-                    d_gh,
-                    h_prev.t(),
-                    T::one(),
-                    &mut MatMut::col_major(&mut g[self.w_h..], h3, hd),
-                );
-                gemm(
-                    T::one(),
-                    self.w_h(p).t(),
-                    d_gh,
-                    T::one(),
-                    &mut MatMut::col_major(&mut cache.dh, hd, n),
-                );
-            }
+            let h_prev = Mat::col_major(h_prev, hd, n);
+            gemm(
+                T::one(),
+                d_gh,
+                h_prev.t(),
+                T::one(),
+                &mut MatMut::col_major(&mut g[self.w_h..], h3, hd),
+            );
+            gemm(
+                T::one(),
+                self.w_h(p).t(),
+                d_gh,
+                T::one(),
+                &mut MatMut::col_major(&mut cache.dh, hd, n),
+            );
         }
     }
 }
