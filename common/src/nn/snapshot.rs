@@ -1,22 +1,22 @@
 //! Serialisation of a flat parameter vector with a small versioned header.
 //!
 //! Layout (little-endian): magic `RWSP`, format version `u16`, scalar size `u8` (4 or 8), one
-//! reserved byte, number of values `u64`, layout fingerprint `u64` (FNV-1a over every tensor's
-//! name and shape), checksum `u64` (FNV-1a over the value bytes), then the values. Decoding
-//! checks each field against the expected layout and names the first that does not match.
+//! reserved byte, the number of tensors `u32`, then per tensor its name (`u16` length + UTF-8)
+//! and shape (`u8` rank + `u64` dimensions); then the number of values `u64`, a checksum `u64`
+//! (FNV-1a over the value bytes), and the values. Decoding checks every field against the
+//! expected layout and names the first that does not match, tensor by tensor.
 
 use super::Real;
 use super::params::ParamLayout;
 
 const MAGIC: &[u8; 4] = b"RWSP";
 const VERSION: u16 = 1;
-const HEADER: usize = 4 + 2 + 1 + 1 + 8 + 8 + 8;
 
 /// Why a snapshot was rejected.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum SnapshotError {
     /// Fewer bytes than the header or the values need.
-    #[error("snapshot truncated: {got} bytes, need {need}")]
+    #[error("snapshot truncated: {got} bytes, need at least {need}")]
     Truncated {
         /// Bytes present.
         got: usize,
@@ -43,20 +43,28 @@ pub enum SnapshotError {
         /// Size asked for.
         expected: u8,
     },
-    /// Another network (different tensor names or shapes).
-    #[error(
-        "snapshot is of another network: {found_len} values (fingerprint {found:#018x}), expected {expected_len} values (fingerprint {expected:#018x})"
-    )]
-    Layout {
-        /// Fingerprint in the file.
-        found: u64,
-        /// Fingerprint of the expected layout.
-        expected: u64,
-        /// Values in the file.
-        found_len: u64,
-        /// Values expected.
-        expected_len: u64,
+    /// Another network: a different number of tensors.
+    #[error("snapshot has {found} tensors, this network has {expected}")]
+    TensorCount {
+        /// Tensors in the file.
+        found: usize,
+        /// Tensors expected.
+        expected: usize,
     },
+    /// Another network: a tensor with another name or shape.
+    #[error("snapshot tensor {index} is {found}, this network expects {expected}")]
+    Tensor {
+        /// Position of the tensor.
+        index: usize,
+        /// `name [dims]` in the file.
+        found: String,
+        /// `name [dims]` expected.
+        expected: String,
+    },
+    /// A header field that cannot be read (a name that is not UTF-8, a value count that
+    /// disagrees with the shapes).
+    #[error("snapshot header is malformed: {0}")]
+    Malformed(String),
     /// The values were altered after writing.
     #[error(
         "snapshot checksum mismatch (file {found:#018x}, values {computed:#018x}): the data is corrupted"
@@ -69,18 +77,14 @@ pub enum SnapshotError {
     },
 }
 
-fn fnv1a(state: u64, bytes: &[u8]) -> u64 {
-    bytes.iter().fold(state, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(0xCBF2_9CE4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))
 }
 
-const FNV_OFFSET: u64 = 0xCBF2_9CE4_8422_2325;
-
-/// The fingerprint of a layout: FNV-1a over tensor names and shapes.
-pub fn fingerprint(layout: &ParamLayout) -> u64 {
-    layout.params().iter().fold(FNV_OFFSET, |h, p| {
-        let h = fnv1a(h, p.name.as_bytes());
-        p.shape.iter().fold(fnv1a(h, &[0xFF]), |h, d| fnv1a(h, &(*d as u64).to_le_bytes()))
-    })
+fn describe(name: &str, shape: &[usize]) -> String {
+    format!("{name} {shape:?}")
 }
 
 /// Encodes `values` (laid out by `layout`) with the header.
@@ -89,61 +93,109 @@ pub fn fingerprint(layout: &ParamLayout) -> u64 {
 /// If `values` does not have the layout's length.
 pub fn encode<T: Real>(layout: &ParamLayout, values: &[T]) -> Vec<u8> {
     assert_eq!(values.len(), layout.len(), "values do not match the layout");
-    let mut data = Vec::with_capacity(values.len() * T::BYTES);
-    for &v in values {
-        v.put_le(&mut data);
-    }
-    let mut out = Vec::with_capacity(HEADER + data.len());
+    let mut out = Vec::with_capacity(64 + values.len() * T::BYTES);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.push(T::BYTES as u8);
     out.push(0);
+    out.extend_from_slice(&(layout.params().len() as u32).to_le_bytes());
+    for p in layout.params() {
+        out.extend_from_slice(&(p.name.len() as u16).to_le_bytes());
+        out.extend_from_slice(p.name.as_bytes());
+        out.push(p.shape.len() as u8);
+        for &d in &p.shape {
+            out.extend_from_slice(&(d as u64).to_le_bytes());
+        }
+    }
+    let mut data = Vec::with_capacity(values.len() * T::BYTES);
+    for &v in values {
+        v.put_le(&mut data);
+    }
     out.extend_from_slice(&(values.len() as u64).to_le_bytes());
-    out.extend_from_slice(&fingerprint(layout).to_le_bytes());
-    out.extend_from_slice(&fnv1a(FNV_OFFSET, &data).to_le_bytes());
+    out.extend_from_slice(&fnv1a(&data).to_le_bytes());
     out.extend_from_slice(&data);
     out
 }
 
-fn u64_at(b: &[u8], at: usize) -> u64 {
-    let mut w = [0u8; 8];
-    w.copy_from_slice(&b[at..at + 8]);
-    u64::from_le_bytes(w)
+/// A cursor that turns running out of bytes into [`SnapshotError::Truncated`].
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], SnapshotError> {
+        let need = self.at + n;
+        if need > self.bytes.len() {
+            return Err(SnapshotError::Truncated { got: self.bytes.len(), need });
+        }
+        let out = &self.bytes[self.at..need];
+        self.at = need;
+        Ok(out)
+    }
+
+    fn u64(&mut self) -> Result<u64, SnapshotError> {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(self.take(8)?);
+        Ok(u64::from_le_bytes(w))
+    }
 }
 
 /// Decodes a snapshot of `layout`, rejecting anything else with the reason.
 pub fn decode<T: Real>(layout: &ParamLayout, bytes: &[u8]) -> Result<Vec<T>, SnapshotError> {
-    if bytes.len() < HEADER {
-        return Err(SnapshotError::Truncated { got: bytes.len(), need: HEADER });
-    }
+    let mut r = Reader { bytes, at: 0 };
+    let head = r.take(12)?;
     let mut magic = [0u8; 4];
-    magic.copy_from_slice(&bytes[..4]);
+    magic.copy_from_slice(&head[..4]);
     if &magic != MAGIC {
         return Err(SnapshotError::BadMagic { found: magic });
     }
-    let version = u16::from_le_bytes([bytes[4], bytes[5]]);
+    let version = u16::from_le_bytes([head[4], head[5]]);
     if version != VERSION {
         return Err(SnapshotError::Version { found: version });
     }
-    if bytes[6] as usize != T::BYTES {
-        return Err(SnapshotError::ScalarSize { found: bytes[6], expected: T::BYTES as u8 });
+    if head[6] as usize != T::BYTES {
+        return Err(SnapshotError::ScalarSize { found: head[6], expected: T::BYTES as u8 });
     }
-    let (len, print, checksum) = (u64_at(bytes, 8), u64_at(bytes, 16), u64_at(bytes, 24));
-    let expected = fingerprint(layout);
-    if print != expected || len != layout.len() as u64 {
-        return Err(SnapshotError::Layout {
-            found: print,
-            expected,
-            found_len: len,
-            expected_len: layout.len() as u64,
-        });
+    let count = u32::from_le_bytes([head[8], head[9], head[10], head[11]]) as usize;
+    if count != layout.params().len() {
+        return Err(SnapshotError::TensorCount { found: count, expected: layout.params().len() });
     }
-    let need = HEADER + layout.len() * T::BYTES;
-    if bytes.len() != need {
-        return Err(SnapshotError::Truncated { got: bytes.len(), need });
+    for (index, p) in layout.params().iter().enumerate() {
+        let name_len = r.take(2)?;
+        let name_len = u16::from_le_bytes([name_len[0], name_len[1]]) as usize;
+        let name = std::str::from_utf8(r.take(name_len)?).map_err(|_| {
+            SnapshotError::Malformed(format!("tensor {index} has a name that is not UTF-8"))
+        })?;
+        let rank = r.take(1)?[0] as usize;
+        let mut shape = Vec::with_capacity(rank);
+        for _ in 0..rank {
+            shape.push(r.u64()? as usize);
+        }
+        if name != p.name || shape != p.shape {
+            return Err(SnapshotError::Tensor {
+                index,
+                found: describe(name, &shape),
+                expected: describe(&p.name, &p.shape),
+            });
+        }
     }
-    let data = &bytes[HEADER..];
-    let computed = fnv1a(FNV_OFFSET, data);
+    let len = r.u64()?;
+    if len != layout.len() as u64 {
+        return Err(SnapshotError::Malformed(format!(
+            "{len} values for shapes that hold {}",
+            layout.len()
+        )));
+    }
+    let checksum = r.u64()?;
+    let data = r.take(layout.len() * T::BYTES)?;
+    if r.at != bytes.len() {
+        return Err(SnapshotError::Malformed(format!(
+            "{} bytes after the values",
+            bytes.len() - r.at
+        )));
+    }
+    let computed = fnv1a(data);
     if computed != checksum {
         return Err(SnapshotError::Checksum { found: checksum, computed });
     }
@@ -174,13 +226,23 @@ mod tests {
         let (layout, values) = net(5);
         let bytes = encode(&layout, &values);
         let mut flipped = bytes.clone();
-        flipped[HEADER + 7] ^= 0x10;
+        let last = flipped.len() - 3;
+        flipped[last] ^= 0x10;
         assert!(matches!(decode::<f32>(&layout, &flipped), Err(SnapshotError::Checksum { .. })));
         let err = decode::<f32>(&layout, &bytes[..bytes.len() - 1]).unwrap_err();
         assert!(matches!(err, SnapshotError::Truncated { .. }), "{err}");
         let (other, _) = net(6);
         let err = decode::<f32>(&other, &bytes).unwrap_err();
-        assert!(err.to_string().starts_with("snapshot is of another network"), "{err}");
+        assert_eq!(
+            err.to_string(),
+            "snapshot tensor 0 is layer0.weight [5, 3], this network expects layer0.weight [6, 3]"
+        );
+        let deeper = Mlp::new(&[3, 5, 5, 2], Activation::Relu, Activation::Identity);
+        let err = decode::<f32>(deeper.layout(), &bytes).unwrap_err();
+        assert_eq!(err, SnapshotError::TensorCount { found: 4, expected: 6 });
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert!(matches!(decode::<f32>(&layout, &longer), Err(SnapshotError::Malformed(_))));
         assert!(matches!(
             decode::<f64>(&layout, &bytes),
             Err(SnapshotError::ScalarSize { found: 4, expected: 8 })
