@@ -198,6 +198,37 @@ fn the_vectorised_f32_gaussian_head_matches_the_f64_one() {
 }
 
 #[test]
+fn the_vectorised_f32_gru_matches_the_f64_one() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let (i_dim, h_dim, n, steps) = (7, 19, 13, 4);
+    let mut layout = ParamLayout::new();
+    let gru = Gru::new(&mut layout, "gru", 0, i_dim, h_dim);
+    let mut p64 = vec![0.0f64; layout.len()];
+    gru.init(&mut p64, &mut rng);
+    let p32: Vec<f32> = p64.iter().map(|&v| v as f32).collect();
+    let (x32, h032, dh32) = (
+        uniform(&mut rng, i_dim * n * steps),
+        uniform(&mut rng, h_dim * n),
+        uniform(&mut rng, h_dim * n * steps),
+    );
+    let widen = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+    let (x64, h064, dh64) = (widen(&x32), widen(&h032), widen(&dh32));
+    let (mut c32, mut c64) = (GruCache::default(), GruCache::default());
+    gru.forward_from(&p32, &x32, Some(&h032), n, steps, &mut c32);
+    gru.forward_from(&p64, &x64, Some(&h064), n, steps, &mut c64);
+    let (mut g32, mut g64) = (vec![0.0f32; p32.len()], vec![0.0f64; p64.len()]);
+    let (mut dx32, mut dx64) = (vec![0.0f32; x32.len()], vec![0.0f64; x64.len()]);
+    gru.backward(&p32, &mut c32, &dh32, &mut g32, Some(&mut dx32));
+    gru.backward(&p64, &mut c64, &dh64, &mut g64, Some(&mut dx64));
+    let close = |a: &[f32], b: &[f64]| {
+        a.iter().zip(b).all(|(x, y)| (*x as f64 - y).abs() <= 1e-5 * (1.0 + y.abs()))
+    };
+    assert!(close(c32.hidden_states(), c64.hidden_states()), "hidden states");
+    assert!(close(&g32, &g64) && close(&dx32, &dx64), "gradients");
+    assert!(close(c32.initial_state_grad(), c64.initial_state_grad()), "state gradient");
+}
+
+#[test]
 fn f32_and_f64_networks_agree() {
     let mut rng = StdRng::seed_from_u64(3);
     let mlp = Mlp::new(&[6, 32, 32, 4], Activation::Silu, Activation::Tanh);

@@ -13,8 +13,9 @@ use rand::{Rng, RngExt};
 
 use super::Real;
 use super::activation::sigmoid;
+use super::fast_f32;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Mat, MatMut, gemm, gemm_bias};
+use super::real::{Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias};
 
 /// A GRU's shape and where its tensors sit in a flat parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -158,6 +159,18 @@ impl Gru {
             );
             let gates = &mut cache.gates[t * h3 * n..(t + 1) * h3 * n];
             let hn = &mut cache.hn[t * hd * n..(t + 1) * hd * n];
+            let now = &mut now[..hd * n];
+            if let (Some(gi), Some(gh), Some(hp), Some(gates), Some(hn), Some(now)) = (
+                as_f32(&cache.gi),
+                as_f32(&cache.gh),
+                as_f32(&h_prev[..hd * n]),
+                as_f32_mut(gates),
+                as_f32_mut(hn),
+                as_f32_mut(now),
+            ) {
+                fast_f32::gru_gates(hd, gi, gh, hp, gates, hn, now);
+                continue;
+            }
             for s in 0..n {
                 let (gi, gh) = (&cache.gi[s * h3..(s + 1) * h3], &cache.gh[s * h3..(s + 1) * h3]);
                 for j in 0..hd {
@@ -194,25 +207,46 @@ impl Gru {
             let gates = &cache.gates[t * h3 * n..(t + 1) * h3 * n];
             let hn = &cache.hn[t * hd * n..(t + 1) * hd * n];
             let h_prev = &cache.h[t * hd * n..(t + 1) * hd * n];
-            for s in 0..n {
-                for j in 0..hd {
-                    let dh = cache.dh[s * hd + j] + dh_out[t * hd * n + s * hd + j];
-                    let (r, z, cand) =
-                        (gates[s * h3 + j], gates[s * h3 + hd + j], gates[s * h3 + 2 * hd + j]);
-                    let d_cand = dh * (T::one() - z);
-                    let d_z = dh * (h_prev[s * hd + j] - cand);
-                    let d_an = d_cand * (T::one() - cand * cand);
-                    let d_r = d_an * hn[s * hd + j];
-                    let d_ar = d_r * r * (T::one() - r);
-                    let d_az = d_z * z * (T::one() - z);
-                    cache.d_gi[s * h3 + j] = d_ar;
-                    cache.d_gi[s * h3 + hd + j] = d_az;
-                    cache.d_gi[s * h3 + 2 * hd + j] = d_an;
-                    cache.d_gh[s * h3 + j] = d_ar;
-                    cache.d_gh[s * h3 + hd + j] = d_az;
-                    cache.d_gh[s * h3 + 2 * hd + j] = d_an * r;
-                    // The direct path h_{t−1} → h_t; the W_h path is added below.
-                    cache.dh[s * hd + j] = dh * z;
+            let dh_t = &dh_out[t * hd * n..(t + 1) * hd * n];
+            if let (
+                Some(gates),
+                Some(hn),
+                Some(hp),
+                Some(dho),
+                Some(carry),
+                Some(d_gi),
+                Some(d_gh),
+            ) = (
+                as_f32(gates),
+                as_f32(hn),
+                as_f32(h_prev),
+                as_f32(dh_t),
+                as_f32_mut(&mut cache.dh),
+                as_f32_mut(&mut cache.d_gi),
+                as_f32_mut(&mut cache.d_gh),
+            ) {
+                fast_f32::gru_gates_backward(hd, gates, hn, hp, dho, carry, d_gi, d_gh);
+            } else {
+                for s in 0..n {
+                    for j in 0..hd {
+                        let dh = cache.dh[s * hd + j] + dh_out[t * hd * n + s * hd + j];
+                        let (r, z, cand) =
+                            (gates[s * h3 + j], gates[s * h3 + hd + j], gates[s * h3 + 2 * hd + j]);
+                        let d_cand = dh * (T::one() - z);
+                        let d_z = dh * (h_prev[s * hd + j] - cand);
+                        let d_an = d_cand * (T::one() - cand * cand);
+                        let d_r = d_an * hn[s * hd + j];
+                        let d_ar = d_r * r * (T::one() - r);
+                        let d_az = d_z * z * (T::one() - z);
+                        cache.d_gi[s * h3 + j] = d_ar;
+                        cache.d_gi[s * h3 + hd + j] = d_az;
+                        cache.d_gi[s * h3 + 2 * hd + j] = d_an;
+                        cache.d_gh[s * h3 + j] = d_ar;
+                        cache.d_gh[s * h3 + hd + j] = d_az;
+                        cache.d_gh[s * h3 + 2 * hd + j] = d_an * r;
+                        // The direct path h_{t−1} → h_t; the W_h path is added below.
+                        cache.dh[s * hd + j] = dh * z;
+                    }
                 }
             }
             let d_gi = Mat::col_major(&cache.d_gi, h3, n);
