@@ -434,6 +434,17 @@ kernel!(
     }
 );
 
+kernel!(
+    /// `g += Σ_columns m` for a column-major `m` with `g.len()` rows (a bias gradient).
+    add_column_sums(m: &[f32], g: &mut [f32]) {
+        for col in m.chunks_exact(g.len()) {
+            for (g, &x) in g.iter_mut().zip(col) {
+                *g += x;
+            }
+        }
+    }
+);
+
 /// Constants of one Adam step (see [`super::Adam`]).
 #[derive(Clone, Copy)]
 pub struct AdamStep {

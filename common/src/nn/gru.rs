@@ -14,6 +14,7 @@ use rand::{Rng, RngExt};
 use super::Real;
 use super::activation::sigmoid;
 use super::fast_f32;
+use super::linear::add_column_sums;
 use super::params::{ParamKind, ParamLayout};
 use super::real::{Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias};
 
@@ -259,12 +260,8 @@ impl Gru {
                 T::one(),
                 &mut MatMut::col_major(&mut g[self.w_i..], h3, self.in_dim),
             );
-            for s in 0..n {
-                for k in 0..h3 {
-                    g[self.b_i + k] += cache.d_gi[s * h3 + k];
-                    g[self.b_h + k] += cache.d_gh[s * h3 + k];
-                }
-            }
+            add_column_sums(&cache.d_gi, &mut g[self.b_i..self.b_i + h3]);
+            add_column_sums(&cache.d_gh, &mut g[self.b_h..self.b_h + h3]);
             if let Some(dx) = dx.as_deref_mut() {
                 let out = &mut dx[t * self.in_dim * n..(t + 1) * self.in_dim * n];
                 gemm(

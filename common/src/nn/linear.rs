@@ -5,8 +5,22 @@
 //! `dW += dy · xᵀ`, `db += dy · 1`, `dx = Wᵀ · dy`.
 
 use super::Real;
+use super::fast_f32;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Mat, MatMut, gemm, gemm_bias};
+use super::real::{Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias};
+
+/// `g += Σ_columns m` for a column-major `m` with `g.len()` rows: the gradient of a bias
+/// broadcast over the columns.
+pub(crate) fn add_column_sums<T: Real>(m: &[T], g: &mut [T]) {
+    if let (Some(m), Some(g)) = (as_f32(m), as_f32_mut(g)) {
+        return fast_f32::add_column_sums(m, g);
+    }
+    for col in m.chunks_exact(g.len()) {
+        for (g, &x) in g.iter_mut().zip(col) {
+            *g += x;
+        }
+    }
+}
 
 /// A linear layer: where its weight and bias sit in a flat parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,12 +87,7 @@ impl Linear {
             T::one(),
             &mut MatMut::col_major(gw, self.out_dim, self.in_dim),
         );
-        let gb = &mut g[self.b..self.b + self.out_dim];
-        for col in dy[..self.out_dim * n].chunks_exact(self.out_dim) {
-            for (g, &d) in gb.iter_mut().zip(col) {
-                *g += d;
-            }
-        }
+        add_column_sums(&dy[..self.out_dim * n], &mut g[self.b..self.b + self.out_dim]);
         if let Some(dx) = dx {
             let dx = MatMut::col_major(&mut dx[..self.in_dim * n], self.in_dim, n);
             let mut dx = dx;
