@@ -2,13 +2,14 @@
 //! steady-state product allocates nothing (matrixmultiply and the `gemm` crate allocate their
 //! packing buffers on every call).
 //!
-//! The structure is the BLIS/GotoBLAS one: `C += α · A · B` is cut into `KC`-deep slabs of `B`
-//! packed into `NR`-wide column panels and `MC × KC` blocks of `A` packed into `MR`-tall row
-//! panels (zero-padded at the edges), and a register-blocked micro-kernel multiplies one `A`
-//! panel by one `B` panel into an `MR × NR` tile of `C`. For f32 on AVX-512 the micro-kernel
-//! is 32 × 12: 24 zmm accumulators, two vector loads of `A` and twelve broadcasts of `B` per
-//! step. Other cases (f64, CPUs without AVX-512) use a portable 8 × 4 kernel that the compiler
-//! vectorises.
+//! The structure is the BLIS/GotoBLAS one: `C = α · A · B + β · C (+ bias)` is cut into
+//! `KC`-deep slabs of `B` packed into `NR`-wide column panels and `MC × KC` blocks of `A` packed
+//! into `MR`-tall row panels (zero-padded at the edges), and a register-blocked micro-kernel
+//! multiplies one `A` panel by one `B` panel into an `MR × NR` tile of `C`; the first slab
+//! applies `β` and the row bias in the kernel's store, later slabs accumulate. For f32 on
+//! AVX-512 the micro-kernel is 32 × 12 (24 zmm accumulators, two vector loads of `A` and twelve
+//! broadcasts of `B` per step), with a 16 × 12 variant for the last ≤ 16 rows of a block. Other
+//! cases (f64, CPUs without AVX-512) use a portable 8 × 4 kernel that the compiler vectorises.
 
 use std::cell::RefCell;
 
@@ -29,8 +30,9 @@ pub(crate) struct Operand<T> {
     pub(crate) cs: isize,
 }
 
-/// A register-blocked micro-kernel: `C[0..rows, 0..cols] += α · Ā · B̄` for one packed `A`
-/// panel (`kc × MR`, step-major) and one packed `B` panel (`kc × NR`, step-major).
+/// A register-blocked micro-kernel: `C[0..rows, 0..cols] = α · Ā · B̄` combined with `C` as
+/// its [`Epilogue`] says, for one packed `A` panel (`kc × MR`, step-major) and one packed `B`
+/// panel (`kc × NR`, step-major).
 pub(crate) trait MicroKernel<T: Real> {
     const MR: usize;
     const NR: usize;
