@@ -181,9 +181,11 @@ fn networks(c: &mut Criterion) {
     let (mut dm, mut dl) = (vec![vec![0.0; 18 * 256]; 7], vec![vec![0.0; 18 * 256]; 7]);
     let mut adam_e = Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, pe.len());
     g.throughput(Throughput::Elements(7 * train_flops(ens.member().mlp(), 256)));
-    let mut member_gemms = GemmSequence::new(&[23, 200, 200, 200, 200, 36], 256);
+    // One buffer set per member, as in the step (the same working set, not 7 passes over one).
+    let mut member_gemms: Vec<GemmSequence> =
+        (0..7).map(|_| GemmSequence::new(&[23, 200, 200, 200, 200, 36], 256)).collect();
     g.bench_function("ensemble 7x(4x200 silu) b256 gemms only", |b| {
-        b.iter(|| (0..7).for_each(|_| member_gemms.run()))
+        b.iter(|| member_gemms.iter_mut().for_each(GemmSequence::run))
     });
     g.bench_function("ensemble 7x(4x200 silu) b256 fwd+bwd+adam", |b| {
         b.iter(|| {
