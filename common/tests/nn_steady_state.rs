@@ -229,6 +229,24 @@ fn the_vectorised_f32_gru_matches_the_f64_one() {
 }
 
 #[test]
+fn the_vectorised_f32_gaussian_nll_matches_the_f64_one() {
+    let mut rng = StdRng::seed_from_u64(6);
+    let n = 1000 + 7;
+    let (m32, lv32, t32) = (uniform(&mut rng, n), uniform(&mut rng, n), uniform(&mut rng, n));
+    let widen = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+    let (m64, lv64, t64) = (widen(&m32), widen(&lv32), widen(&t32));
+    let (mut gm32, mut gl32, mut gm64, mut gl64) =
+        (vec![0.0f32; n], vec![0.0f32; n], vec![0.0; n], vec![0.0; n]);
+    let l32 = gaussian_nll(&m32, &lv32, &t32, &mut gm32, &mut gl32);
+    let l64 = gaussian_nll(&m64, &lv64, &t64, &mut gm64, &mut gl64);
+    assert!((l32 as f64 - l64).abs() < 1e-5 * (1.0 + l64.abs()), "{l32} vs {l64}");
+    let close = |a: &[f32], b: &[f64]| {
+        a.iter().zip(b).all(|(x, y)| (*x as f64 - y).abs() <= 1e-6 * (1.0 + y.abs()))
+    };
+    assert!(close(&gm32, &gm64) && close(&gl32, &gl64), "gradients");
+}
+
+#[test]
 fn f32_and_f64_networks_agree() {
     let mut rng = StdRng::seed_from_u64(3);
     let mlp = Mlp::new(&[6, 32, 32, 4], Activation::Silu, Activation::Tanh);

@@ -445,6 +445,58 @@ kernel!(
     }
 );
 
+/// [`super::gaussian_nll`] for f32: gradients in one vectorised pass; the loss summed in 16
+/// interleaved partial sums (so it vectorises too).
+pub fn gaussian_nll(
+    mean: &[f32],
+    logvar: &[f32],
+    target: &[f32],
+    grad_mean: &mut [f32],
+    grad_logvar: &mut [f32],
+) -> f32 {
+    fn body(
+        mean: &[f32],
+        logvar: &[f32],
+        target: &[f32],
+        grad_mean: &mut [f32],
+        grad_logvar: &mut [f32],
+    ) -> f32 {
+        let inv_n = 1.0 / mean.len() as f32;
+        let mut partial = [0.0f32; 16];
+        let lanes = mean
+            .iter()
+            .zip(logvar)
+            .zip(target)
+            .zip(grad_mean.iter_mut().zip(grad_logvar.iter_mut()));
+        for (k, (((&m, &lv), &t), (gm, gl))) in lanes.enumerate() {
+            let e = m - t;
+            let inv_var = exp(-lv);
+            partial[k % 16] += e * e * inv_var + lv;
+            *gm = 2.0 * e * inv_var * inv_n;
+            *gl = (1.0 - e * e * inv_var) * inv_n;
+        }
+        partial.iter().sum::<f32>() * inv_n
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        unsafe fn wide(
+            mean: &[f32],
+            logvar: &[f32],
+            target: &[f32],
+            gm: &mut [f32],
+            gl: &mut [f32],
+        ) -> f32 {
+            body(mean, logvar, target, gm, gl)
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (just checked).
+            return unsafe { wide(mean, logvar, target, grad_mean, grad_logvar) };
+        }
+    }
+    body(mean, logvar, target, grad_mean, grad_logvar)
+}
+
 /// Constants of one Adam step (see [`super::Adam`]).
 #[derive(Clone, Copy)]
 pub struct AdamStep {

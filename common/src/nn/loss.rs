@@ -4,6 +4,8 @@
 //! backward pass of it gives the gradient of the mean).
 
 use super::Real;
+use super::fast_f32;
+use super::real::{as_f32, as_f32_mut};
 
 /// Mean squared error `(1/N) Σ (ŷ − y)²` over all `N` values; `grad = 2(ŷ − y)/N`.
 pub fn mse<T: Real>(pred: &[T], target: &[T], grad: &mut [T]) -> T {
@@ -27,6 +29,15 @@ pub fn gaussian_nll<T: Real>(
     grad_mean: &mut [T],
     grad_logvar: &mut [T],
 ) -> T {
+    if let (Some(m), Some(lv), Some(t), Some(gm), Some(gl)) = (
+        as_f32(mean),
+        as_f32(logvar),
+        as_f32(target),
+        as_f32_mut(grad_mean),
+        as_f32_mut(grad_logvar),
+    ) {
+        return T::of(fast_f32::gaussian_nll(m, lv, t, gm, gl) as f64);
+    }
     let n = T::of(mean.len() as f64);
     let mut loss = T::zero();
     for i in 0..mean.len() {
