@@ -290,9 +290,8 @@ impl Ensemble {
             scratch.x[slot * in_dim..(slot + 1) * in_dim]
                 .copy_from_slice(&x[r * in_dim..(r + 1) * in_dim]);
         }
-        let counts = std::mem::take(&mut scratch.counts);
-        self.forward_grouped(p, &scratch.x, &counts, &mut scratch.caches);
-        for (b, &count) in counts.iter().enumerate() {
+        self.forward_grouped(p, &scratch.x, &scratch.counts, &mut scratch.caches);
+        for (b, &count) in scratch.counts.iter().enumerate() {
             for k in 0..count {
                 let r = scratch.order[scratch.start[b] + k];
                 mean[r * d..(r + 1) * d]
@@ -301,7 +300,6 @@ impl Ensemble {
                     .copy_from_slice(&scratch.caches[b].logvar[k * d..(k + 1) * d]);
             }
         }
-        scratch.counts = counts;
     }
 }
 

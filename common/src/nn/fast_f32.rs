@@ -84,14 +84,17 @@ pub fn tanh(z: f32) -> f32 {
 /// Declares a slice kernel with a baseline and an AVX-512F build, dispatched at run time.
 macro_rules! kernel {
     ($(#[$doc:meta])* $name:ident($($arg:ident: $ty:ty),*) $body:block) => {
+        kernel!($(#[$doc])* $name($($arg: $ty),*) -> () $body);
+    };
+    ($(#[$doc:meta])* $name:ident($($arg:ident: $ty:ty),*) -> $ret:ty $body:block) => {
         $(#[$doc])*
-        pub fn $name($($arg: $ty),*) {
+        pub fn $name($($arg: $ty),*) -> $ret {
             #[inline(always)]
-            fn body($($arg: $ty),*) $body
+            fn body($($arg: $ty),*) -> $ret $body
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f")]
-                unsafe fn wide($($arg: $ty),*) {
+                unsafe fn wide($($arg: $ty),*) -> $ret {
                     body($($arg),*)
                 }
                 if std::arch::is_x86_feature_detected!("avx512f") {
@@ -445,29 +448,13 @@ kernel!(
     }
 );
 
-/// [`super::gaussian_nll`] for f32: gradients in one vectorised pass; the loss summed in 16
-/// interleaved partial sums (so it vectorises too).
-pub fn gaussian_nll(
-    mean: &[f32],
-    logvar: &[f32],
-    target: &[f32],
-    grad_mean: &mut [f32],
-    grad_logvar: &mut [f32],
-) -> f32 {
-    fn body(
-        mean: &[f32],
-        logvar: &[f32],
-        target: &[f32],
-        grad_mean: &mut [f32],
-        grad_logvar: &mut [f32],
-    ) -> f32 {
+kernel!(
+    /// [`super::gaussian_nll`] for f32: gradients in one vectorised pass; the loss summed in 16
+    /// interleaved partial sums (so it vectorises too).
+    gaussian_nll(mean: &[f32], logvar: &[f32], target: &[f32], grad_mean: &mut [f32], grad_logvar: &mut [f32]) -> f32 {
         let inv_n = 1.0 / mean.len() as f32;
         let mut partial = [0.0f32; 16];
-        let lanes = mean
-            .iter()
-            .zip(logvar)
-            .zip(target)
-            .zip(grad_mean.iter_mut().zip(grad_logvar.iter_mut()));
+        let lanes = mean.iter().zip(logvar).zip(target).zip(grad_mean.iter_mut().zip(grad_logvar.iter_mut()));
         for (k, (((&m, &lv), &t), (gm, gl))) in lanes.enumerate() {
             let e = m - t;
             let inv_var = exp(-lv);
@@ -477,25 +464,7 @@ pub fn gaussian_nll(
         }
         partial.iter().sum::<f32>() * inv_n
     }
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        unsafe fn wide(
-            mean: &[f32],
-            logvar: &[f32],
-            target: &[f32],
-            gm: &mut [f32],
-            gl: &mut [f32],
-        ) -> f32 {
-            body(mean, logvar, target, gm, gl)
-        }
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (just checked).
-            return unsafe { wide(mean, logvar, target, grad_mean, grad_logvar) };
-        }
-    }
-    body(mean, logvar, target, grad_mean, grad_logvar)
-}
+);
 
 /// Constants of one Adam step (see [`super::Adam`]).
 #[derive(Clone, Copy)]

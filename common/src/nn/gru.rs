@@ -15,6 +15,7 @@ use super::Real;
 use super::activation::sigmoid;
 use super::fast_f32;
 use super::linear::add_column_sums;
+use super::mlp::fit;
 use super::params::{ParamKind, ParamLayout};
 use super::real::{Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias};
 
@@ -128,7 +129,6 @@ impl Gru {
         cache.n = n;
         cache.steps = steps;
         cache.state_len = hd * n;
-        let fit = |v: &mut Vec<T>, len| v.resize(len, T::zero());
         fit(&mut cache.x, self.in_dim * n * steps);
         cache.x.copy_from_slice(&x[..self.in_dim * n * steps]);
         // Block 0 of `h` is the initial state h_{−1}; block t + 1 is h_t.

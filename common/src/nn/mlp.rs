@@ -60,7 +60,8 @@ pub struct PredictScratch<T> {
     b: Vec<T>,
 }
 
-fn fit<T: Real>(v: &mut Vec<T>, len: usize) {
+/// Sizes a reusable buffer (growing keeps its capacity, so steady state allocates nothing).
+pub(crate) fn fit<T: Real>(v: &mut Vec<T>, len: usize) {
     v.resize(len, T::zero());
 }
 
