@@ -9,6 +9,7 @@ use std::hint::black_box;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use rewsac_common::algo::sac::{Sac, SacBatch, SacNets};
 use rewsac_common::nn::*;
 
 fn uniform(rng: &mut StdRng, n: usize) -> Vec<f32> {
@@ -238,5 +239,45 @@ fn networks(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, peak, gemm_shapes, networks);
+/// FLOPs of one SAC update (targets, critic step, actor step; see `sac_update`).
+fn sac_update_flops(nets: &SacNets, n: usize) -> u64 {
+    let macs = |m: &Mlp| m.forward_macs(1);
+    let first = |m: &Mlp| m.layers()[0].in_dim * m.layers()[0].out_dim;
+    let (c, c0, p, p0) =
+        (macs(&nets.critic), first(&nets.critic), macs(&nets.policy), first(&nets.policy));
+    // Targets: π(s') + 2 Q̄. Critic step: 2 Q forward + 2 backward (dW, dx above layer 0).
+    // Actor step: π(s) + 2 Q forward + 2 input-only backward + π backward (dW, dx above 0).
+    let per_sample = (p + 2 * c) + (2 * c + 2 * (2 * c - c0)) + (p + 2 * c + 2 * c + 2 * p - p0);
+    (2 * per_sample * n) as u64
+}
+
+/// One SAC update of the size of the goal: Hopper (obs 11, act 3), 2×256, batch 256.
+fn sac_update(c: &mut Criterion) {
+    let mut rng = StdRng::seed_from_u64(3);
+    let mut g = c.benchmark_group("sac");
+    let config = rewsac_common::config::SacConfig {
+        hidden: vec![256, 256],
+        lr: 3e-4,
+        batch_size: 256,
+        gamma: 0.99,
+        tau: 0.005,
+        init_alpha: 1.0,
+        target_entropy_scale: 1.0,
+        random_steps: 0,
+        updates_per_step: 1,
+    };
+    let (n, obs, act) = (256, 11, 3);
+    let mut sac = Sac::<f32>::new(obs, act, &config, &mut rng);
+    let (o, a) = (uniform(&mut rng, obs * n), uniform(&mut rng, act * n));
+    let (r, o2) = (uniform(&mut rng, n), uniform(&mut rng, obs * n));
+    let d = vec![0.0f32; n];
+    let batch = SacBatch { n, obs: &o, actions: &a, rewards: &r, next_obs: &o2, terminated: &d };
+    g.throughput(Throughput::Elements(sac_update_flops(&sac.nets, n)));
+    g.bench_function("update obs11 act3 2x256 b256", |b| {
+        b.iter(|| sac.update(&batch, None, &mut rng))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, peak, gemm_shapes, networks, sac_update);
 criterion_main!(benches);

@@ -7,7 +7,10 @@
 
 #![warn(missing_docs)]
 
+pub mod algo;
+pub mod config;
 pub mod env;
 pub mod nn;
 pub mod process;
+pub mod replay;
 pub mod rng;

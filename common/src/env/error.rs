@@ -61,4 +61,14 @@ pub enum EnvError {
         /// Whether every value passed was finite.
         finite: bool,
     },
+    /// [`crate::env::Task::restore_state`] got the state of another task (or MuJoCo refused it).
+    #[error(
+        "task {task}: cannot restore a saved state of '{saved}'; a checkpoint restores only into the task it was saved from"
+    )]
+    StateMismatch {
+        /// Task restored into.
+        task: &'static str,
+        /// What the saved state says (its task name, or MuJoCo's refusal).
+        saved: String,
+    },
 }

@@ -40,4 +40,4 @@ mod task;
 pub use assets::assets_dir;
 pub use error::EnvError;
 pub use registry::{TaskInfo, make_task, task_infos, task_names};
-pub use task::{Step, Task, TaskSpec};
+pub use task::{Step, Task, TaskSpec, TaskState};

@@ -8,7 +8,7 @@ use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::simulation::Simulation;
-use super::{EnvError, Step, Task, TaskSpec};
+use super::{EnvError, Step, Task, TaskSpec, TaskState};
 
 /// Perturbation of one part of the initial state at reset.
 #[derive(Debug, Clone, Copy)]
@@ -92,6 +92,8 @@ pub(crate) struct MujocoTask<D: Definition> {
     qpos_scratch: Vec<f64>,
     qvel_scratch: Vec<f64>,
     elapsed: usize,
+    /// Set by `restore_state`: the next step's pre-step quantity, as the saved run had it.
+    restored_before: Option<f64>,
 }
 
 impl<D: Definition> MujocoTask<D> {
@@ -121,6 +123,7 @@ impl<D: Definition> MujocoTask<D> {
             obs: vec![0.0; obs_dim],
             prev_obs: vec![0.0; obs_dim],
             elapsed: 0,
+            restored_before: None,
         };
         task.start_episode();
         Ok(task)
@@ -162,7 +165,10 @@ impl<D: Definition> Task for MujocoTask<D> {
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
-        let before = self.definition.before_step(&self.sim);
+        let before = match self.restored_before.take() {
+            Some(before) => before,
+            None => self.definition.before_step(&self.sim),
+        };
         self.sim.step(self.spec.name, action)?;
         std::mem::swap(&mut self.obs, &mut self.prev_obs);
         self.definition.observe(&self.sim, &mut self.obs);
@@ -195,6 +201,32 @@ impl<D: Definition> Task for MujocoTask<D> {
 
     fn elapsed_steps(&self) -> usize {
         self.elapsed
+    }
+
+    fn save_state(&self) -> TaskState {
+        TaskState {
+            task: self.spec.name.to_string(),
+            physics: self.sim.integration_state(),
+            observation: self.obs.clone(),
+            elapsed_steps: self.elapsed,
+            before_step: self
+                .restored_before
+                .unwrap_or_else(|| self.definition.before_step(&self.sim)),
+        }
+    }
+
+    fn restore_state(&mut self, state: &TaskState) -> Result<(), EnvError> {
+        if state.task != self.spec.name || state.observation.len() != self.obs.len() {
+            return Err(EnvError::StateMismatch {
+                task: self.spec.name,
+                saved: state.task.clone(),
+            });
+        }
+        self.sim.set_integration_state(self.spec.name, &state.physics)?;
+        self.obs.copy_from_slice(&state.observation);
+        self.elapsed = state.elapsed_steps;
+        self.restored_before = Some(state.before_step);
+        Ok(())
     }
 }
 

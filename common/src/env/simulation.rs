@@ -5,6 +5,9 @@ use std::sync::Arc;
 use mujoco_rs::prelude::*;
 
 use super::EnvError;
+
+/// `mjSTATE_INTEGRATION`: everything `mj_step` reads.
+const INTEGRATION: u32 = MjtState::mjSTATE_INTEGRATION as u32;
 use super::assets::asset_path;
 
 /// A loaded MJCF model with its simulation state.
@@ -74,6 +77,23 @@ impl Simulation {
         self.data.qvel_mut().copy_from_slice(qvel);
         self.data.forward();
         Ok(())
+    }
+
+    /// `mj_getState(mjSTATE_INTEGRATION)`: what the next `mj_step` depends on.
+    pub(crate) fn integration_state(&self) -> Vec<f64> {
+        self.data.state(INTEGRATION).into_vec()
+    }
+
+    /// `mj_setState(mjSTATE_INTEGRATION)` after checking the length and finiteness.
+    pub(crate) fn set_integration_state(
+        &mut self,
+        task: &'static str,
+        state: &[f64],
+    ) -> Result<(), EnvError> {
+        check_state(task, "integration state", state, self.model.state_size(INTEGRATION))?;
+        self.data
+            .set_state(state, INTEGRATION)
+            .map_err(|e| EnvError::StateMismatch { task, saved: e.to_string() })
     }
 
     /// Checks `action`, writes it clipped to `ctrlrange` into `ctrl` (f64, no rounding), and

@@ -87,4 +87,28 @@ pub trait Task: Send {
 
     /// Environment steps taken since the last reset.
     fn elapsed_steps(&self) -> usize;
+
+    /// Everything needed to continue the current episode bit-exactly elsewhere (a checkpoint).
+    fn save_state(&self) -> TaskState;
+
+    /// Continues from a [`Task::save_state`] of the same task.
+    fn restore_state(&mut self, state: &TaskState) -> Result<(), EnvError>;
+}
+
+/// A task's episode in flight: MuJoCo's integration state (time, `qpos`, `qvel`, actuator
+/// state, warm start, controls — `mjSTATE_INTEGRATION`), the observation, the step count, and
+/// what the next reward needs from before the step (Gymnasium reads body positions that the
+/// last physics step computed, which the integration state alone does not determine).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TaskState {
+    /// The task's name.
+    pub task: String,
+    /// `mj_getState(mjSTATE_INTEGRATION)`.
+    pub physics: Vec<f64>,
+    /// The current observation.
+    pub observation: Vec<f64>,
+    /// Steps since the last reset.
+    pub elapsed_steps: usize,
+    /// The pre-step quantity of the reward (e.g. `x_position_before`).
+    pub before_step: f64,
 }

@@ -95,6 +95,13 @@ impl Linear {
         }
     }
 
+    /// Writes `dx = Wᵀ dy` only: the input gradient without the parameter gradient.
+    pub fn backward_input<T: Real>(&self, p: &[T], dy: &[T], n: usize, dx: &mut [T]) {
+        let dy_m = Mat::col_major(dy, self.out_dim, n);
+        let mut dx = MatMut::col_major(&mut dx[..self.in_dim * n], self.in_dim, n);
+        gemm(T::one(), self.weight(p).t(), dy_m, T::zero(), &mut dx);
+    }
+
     /// Per-sample `⟨∂L_r/∂θ, v⟩` of this layer, added into `out[r]`: with `δ = dy`,
     /// `⟨δ_r x_rᵀ, V_W⟩ + ⟨δ_r, v_b⟩ = δ_rᵀ (V_W x_r + v_b)`. `scratch` holds `out × n` values.
     pub fn sample_dots<T: Real>(

@@ -190,6 +190,30 @@ impl Mlp {
         }
     }
 
+    /// Backpropagates `dy` to the input only (`dx`, `in × n`), skipping the parameter
+    /// gradient: SAC's actor loss differentiates through the critics without training them.
+    pub fn backward_input<T: Real>(
+        &self,
+        p: &[T],
+        cache: &mut MlpCache<T>,
+        dy: &[T],
+        dx: &mut [T],
+    ) {
+        let n = cache.n;
+        let last = self.layers.len() - 1;
+        fit(&mut cache.delta[last], self.out_dim() * n);
+        cache.delta[last].copy_from_slice(&dy[..self.out_dim() * n]);
+        self.activation(last).backward(&cache.z[last], &cache.a[last], &mut cache.delta[last]);
+        for l in (1..=last).rev() {
+            let (below, above) = cache.delta.split_at_mut(l);
+            let d_below = &mut below[l - 1];
+            fit(d_below, self.layers[l].in_dim * n);
+            self.layers[l].backward_input(p, &above[0], n, d_below);
+            self.activation(l - 1).backward(&cache.z[l - 1], &cache.a[l - 1], d_below);
+        }
+        self.layers[0].backward_input(p, &cache.delta[0], n, dx);
+    }
+
     /// Inference without a backward pass: the batch is cut into chunks that stay in cache, and
     /// no pre-activations are kept. Writes `out × n` outputs into `out`.
     pub fn predict<T: Real>(

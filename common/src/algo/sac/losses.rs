@@ -1,0 +1,319 @@
+//! SAC's networks and losses (DESIGN.md §3), each a function of explicit parameter slices so
+//! that gradients can be checked against finite differences and reused by the meta step.
+//!
+//! With per-sample weights `w` (all ones for plain SAC) and batch size `n`:
+//! - critic target `y = r + γ(1 − d)(min_i Q̄_i(s', a') − α log π(a'|s'))`, `a' ~ π(·|s')`;
+//! - `J_Q = (1/n) Σ_r w_r Σ_i ½ (Q_i(s_r, a_r) − y_r)²` (twin critics `i = 1, 2`);
+//! - `J_π = (1/n) Σ_r w_r (α log π(â_r|s_r) − min_i Q_i(s_r, â_r))`, `â` reparameterised;
+//! - `J(α) = −log α · mean(log π(â|s) + H̄)` with target entropy `H̄` (unweighted).
+//!
+//! `d` is the termination flag only: a truncated episode still bootstraps.
+
+use crate::nn::{Activation, Mlp, MlpCache, PredictScratch, Real, TanhGaussian};
+
+/// The networks of SAC: twin critics `Q(s, a)` (one layout, two parameter blocks) and the
+/// tanh-Gaussian policy `π(a|s)`. Actions live in `[−1, 1]^A`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SacNets {
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width `A`.
+    pub act_dim: usize,
+    /// One critic, `[s, a] → Q` (the twin vector holds two of its parameter blocks).
+    pub critic: Mlp,
+    /// `s → [μ, log σ]`.
+    pub policy: Mlp,
+    /// The policy's squashed Gaussian.
+    pub head: TanhGaussian,
+}
+
+/// One minibatch; column-major, sample `r`'s observation at `obs[r·obs_dim..]`.
+#[derive(Debug, Clone, Copy)]
+pub struct SacBatch<'a, T> {
+    /// Number of samples.
+    pub n: usize,
+    /// `s`, `obs_dim × n`.
+    pub obs: &'a [T],
+    /// `a` in `[−1, 1]`, `A × n`.
+    pub actions: &'a [T],
+    /// `r`, `n`.
+    pub rewards: &'a [T],
+    /// `s'`, `obs_dim × n`.
+    pub next_obs: &'a [T],
+    /// `d` (1 if `s'` is terminal), `n`.
+    pub terminated: &'a [T],
+}
+
+/// Buffers of the losses, sized on first use and reused (no allocation in steady state).
+#[derive(Debug, Clone, Default)]
+pub struct SacWorkspace<T> {
+    critic_input: Vec<T>,
+    critic_caches: [MlpCache<T>; 2],
+    policy_cache: MlpCache<T>,
+    predict: PredictScratch<T>,
+    raw: Vec<T>,
+    actions: Vec<T>,
+    /// `log π(â_r|s_r)` of the last actor pass (`n`), for the temperature loss.
+    pub log_prob: Vec<T>,
+    q_values: [Vec<T>; 2],
+    d_q: [Vec<T>; 2],
+    d_input: Vec<T>,
+    d_actions: Vec<T>,
+    d_log_prob: Vec<T>,
+    d_raw: Vec<T>,
+}
+
+/// Scalars of one critic pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CriticPass<T> {
+    /// `J_Q`.
+    pub loss: T,
+    /// Mean of `Q_1(s, a)` over the batch.
+    pub q_mean: T,
+}
+
+/// Scalars of one actor pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActorPass<T> {
+    /// `J_π`.
+    pub loss: T,
+    /// `−mean log π(â|s)`: the policy's entropy estimate.
+    pub entropy: T,
+}
+
+fn resize<T: Real>(v: &mut Vec<T>, len: usize) {
+    v.resize(len, T::zero());
+}
+
+/// Writes `[a_r; b_r]` for every sample into `out` (`(da + db) × n`).
+fn stack_columns<T: Real>(a: &[T], da: usize, b: &[T], db: usize, n: usize, out: &mut Vec<T>) {
+    resize(out, (da + db) * n);
+    for r in 0..n {
+        let col = &mut out[r * (da + db)..(r + 1) * (da + db)];
+        col[..da].copy_from_slice(&a[r * da..(r + 1) * da]);
+        col[da..].copy_from_slice(&b[r * db..(r + 1) * db]);
+    }
+}
+
+fn weight<T: Real>(weights: Option<&[T]>, r: usize) -> T {
+    weights.map_or(T::one(), |w| w[r])
+}
+
+impl SacNets {
+    /// Critics and policy with ReLU hidden layers of widths `hidden`.
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize]) -> Self {
+        let dims = |input: usize, output: usize| -> Vec<usize> {
+            std::iter::once(input).chain(hidden.iter().copied()).chain([output]).collect()
+        };
+        Self {
+            obs_dim,
+            act_dim,
+            critic: Mlp::new(&dims(obs_dim + act_dim, 1), Activation::Relu, Activation::Identity),
+            policy: Mlp::new(&dims(obs_dim, 2 * act_dim), Activation::Relu, Activation::Identity),
+            head: TanhGaussian { act_dim },
+        }
+    }
+
+    /// Length of the twin-critic vector `[θ_Q1 | θ_Q2]`.
+    pub fn twin_len(&self) -> usize {
+        2 * self.critic.num_params()
+    }
+
+    fn twin<'p, T>(&self, q: &'p [T], i: usize) -> &'p [T] {
+        let p = self.critic.num_params();
+        &q[i * p..(i + 1) * p]
+    }
+
+    /// Samples `a ~ π(·|s)` for `n` observations with noise `eps` (`A × n`) at temperature
+    /// factor `temperature`; actions into `ws.actions`, log-probabilities into `ws.log_prob`.
+    /// Keeps the policy's forward cache for [`SacNets::actor_loss`].
+    fn sample_cached<T: Real>(
+        &self,
+        policy: &[T],
+        obs: &[T],
+        n: usize,
+        eps: &[T],
+        ws: &mut SacWorkspace<T>,
+    ) {
+        let raw = self.policy.forward(policy, obs, n, &mut ws.policy_cache);
+        resize(&mut ws.actions, self.act_dim * n);
+        resize(&mut ws.log_prob, n);
+        self.head.sample(raw, eps, n, T::one(), &mut ws.actions, &mut ws.log_prob);
+    }
+
+    /// Critic targets `y` (`n`) of DESIGN.md §3, with `a' = tanh(μ(s') + σ(s') ε')`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn critic_targets<T: Real>(
+        &self,
+        policy: &[T],
+        q_target: &[T],
+        alpha: T,
+        gamma: T,
+        batch: &SacBatch<'_, T>,
+        eps_next: &[T],
+        ws: &mut SacWorkspace<T>,
+        y: &mut Vec<T>,
+    ) {
+        let n = batch.n;
+        resize(&mut ws.raw, 2 * self.act_dim * n);
+        self.policy.predict(policy, batch.next_obs, n, &mut ws.raw, &mut ws.predict);
+        resize(&mut ws.actions, self.act_dim * n);
+        resize(&mut ws.log_prob, n);
+        self.head.sample(&ws.raw, eps_next, n, T::one(), &mut ws.actions, &mut ws.log_prob);
+        stack_columns(
+            batch.next_obs,
+            self.obs_dim,
+            &ws.actions,
+            self.act_dim,
+            n,
+            &mut ws.critic_input,
+        );
+        for i in 0..2 {
+            resize(&mut ws.q_values[i], n);
+            let q = self.twin(q_target, i);
+            self.critic.predict(q, &ws.critic_input, n, &mut ws.q_values[i], &mut ws.predict);
+        }
+        resize(y, n);
+        for (r, y) in y.iter_mut().enumerate() {
+            let soft_value = ws.q_values[0][r].min(ws.q_values[1][r]) - alpha * ws.log_prob[r];
+            *y = batch.rewards[r] + gamma * (T::one() - batch.terminated[r]) * soft_value;
+        }
+    }
+
+    /// `J_Q` at critic parameters `q` against fixed targets `y`; accumulates `∂J_Q/∂θ_Q`
+    /// into `grad` (twin length). The critics' caches stay in `ws` (for per-sample dots).
+    pub fn critic_loss<T: Real>(
+        &self,
+        q: &[T],
+        batch: &SacBatch<'_, T>,
+        y: &[T],
+        weights: Option<&[T]>,
+        ws: &mut SacWorkspace<T>,
+        grad: &mut [T],
+    ) -> CriticPass<T> {
+        let n = batch.n;
+        let inv_n = T::one() / T::of(n as f64);
+        stack_columns(
+            batch.obs,
+            self.obs_dim,
+            batch.actions,
+            self.act_dim,
+            n,
+            &mut ws.critic_input,
+        );
+        let (mut loss, mut q_sum) = (T::zero(), T::zero());
+        let p = self.critic.num_params();
+        for i in 0..2 {
+            let out =
+                self.critic.forward(self.twin(q, i), &ws.critic_input, n, &mut ws.critic_caches[i]);
+            resize(&mut ws.d_q[i], n);
+            for r in 0..n {
+                let (w, err) = (weight(weights, r), out[r] - y[r]);
+                loss += w * T::of(0.5) * err * err;
+                ws.d_q[i][r] = inv_n * w * err;
+                if i == 0 {
+                    q_sum += out[r];
+                }
+            }
+            let g = &mut grad[i * p..(i + 1) * p];
+            self.critic.backward(self.twin(q, i), &mut ws.critic_caches[i], &ws.d_q[i], g, None);
+        }
+        CriticPass { loss: loss * inv_n, q_mean: q_sum * inv_n }
+    }
+
+    /// `J_π` at policy parameters `policy` with fixed critics `q`, temperature `alpha` and
+    /// noise `eps` (`A × n`); accumulates `∂J_π/∂θ_π` into `grad`. Leaves `log π(â|s)` in
+    /// `ws.log_prob`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn actor_loss<T: Real>(
+        &self,
+        policy: &[T],
+        q: &[T],
+        alpha: T,
+        obs: &[T],
+        n: usize,
+        eps: &[T],
+        weights: Option<&[T]>,
+        ws: &mut SacWorkspace<T>,
+        grad: &mut [T],
+    ) -> ActorPass<T> {
+        let (a_dim, in_dim) = (self.act_dim, self.obs_dim + self.act_dim);
+        let inv_n = T::one() / T::of(n as f64);
+        self.sample_cached(policy, obs, n, eps, ws);
+        stack_columns(obs, self.obs_dim, &ws.actions, a_dim, n, &mut ws.critic_input);
+        for i in 0..2 {
+            resize(&mut ws.q_values[i], n);
+            let out =
+                self.critic.forward(self.twin(q, i), &ws.critic_input, n, &mut ws.critic_caches[i]);
+            ws.q_values[i].copy_from_slice(out);
+        }
+        // The minimum's gradient flows through whichever critic attains it.
+        let (mut loss, mut log_prob_sum) = (T::zero(), T::zero());
+        resize(&mut ws.d_log_prob, n);
+        for i in 0..2 {
+            resize(&mut ws.d_q[i], n);
+        }
+        for r in 0..n {
+            let w = weight(weights, r);
+            let first = ws.q_values[0][r] <= ws.q_values[1][r];
+            let q_min = if first { ws.q_values[0][r] } else { ws.q_values[1][r] };
+            loss += w * (alpha * ws.log_prob[r] - q_min);
+            log_prob_sum += ws.log_prob[r];
+            ws.d_log_prob[r] = inv_n * w * alpha;
+            ws.d_q[0][r] = if first { -inv_n * w } else { T::zero() };
+            ws.d_q[1][r] = if first { T::zero() } else { -inv_n * w };
+        }
+        resize(&mut ws.d_actions, a_dim * n);
+        ws.d_actions.fill(T::zero());
+        resize(&mut ws.d_input, in_dim * n);
+        for i in 0..2 {
+            self.critic.backward_input(
+                self.twin(q, i),
+                &mut ws.critic_caches[i],
+                &ws.d_q[i],
+                &mut ws.d_input,
+            );
+            for r in 0..n {
+                let from = &ws.d_input[r * in_dim + self.obs_dim..(r + 1) * in_dim];
+                for (d, &g) in ws.d_actions[r * a_dim..(r + 1) * a_dim].iter_mut().zip(from) {
+                    *d += g;
+                }
+            }
+        }
+        resize(&mut ws.d_raw, 2 * a_dim * n);
+        let raw = ws.policy_cache.output();
+        self.head.backward(raw, eps, n, T::one(), &ws.d_actions, &ws.d_log_prob, &mut ws.d_raw);
+        self.policy.backward(policy, &mut ws.policy_cache, &ws.d_raw, grad, None);
+        ActorPass { loss: loss * inv_n, entropy: -log_prob_sum * inv_n }
+    }
+
+    /// `∂J(α)/∂log α = −mean(log π + H̄)` over the log-probabilities of the last actor pass.
+    pub fn temperature_gradient<T: Real>(log_prob: &[T], target_entropy: T) -> T {
+        let n = T::of(log_prob.len() as f64);
+        -log_prob.iter().fold(T::zero(), |s, &lp| s + lp + target_entropy) / n
+    }
+
+    /// Actions (`A × n`, in `[−1, 1]`) for `n` observations: `tanh μ(s)` if `eps` is `None`,
+    /// else a sample with noise `eps` (`A × n`) at temperature factor `temperature`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn act<T: Real>(
+        &self,
+        policy: &[T],
+        obs: &[T],
+        n: usize,
+        eps: Option<&[T]>,
+        temperature: T,
+        ws: &mut SacWorkspace<T>,
+        actions: &mut [T],
+    ) {
+        resize(&mut ws.raw, 2 * self.act_dim * n);
+        self.policy.predict(policy, obs, n, &mut ws.raw, &mut ws.predict);
+        match eps {
+            None => self.head.mode(&ws.raw, n, actions),
+            Some(eps) => {
+                resize(&mut ws.log_prob, n);
+                self.head.sample(&ws.raw, eps, n, temperature, actions, &mut ws.log_prob);
+            }
+        }
+    }
+}

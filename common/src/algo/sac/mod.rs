@@ -1,0 +1,224 @@
+//! Soft actor–critic (Haarnoja et al. 2018) with twin critics, target critics, a tanh-Gaussian
+//! policy and automatic temperature: [`losses`] holds the math as functions of parameters,
+//! [`Sac`] the learner's state and its update.
+//!
+//! One [`Sac::update`] follows Stable-Baselines3's order: the temperature used by the targets
+//! and the actor loss is `α` before this update's temperature step; the critics step first,
+//! the actor then differentiates through the updated critics, and the target critics move last
+//! by Polyak averaging.
+
+pub mod losses;
+
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+pub use losses::{ActorPass, CriticPass, SacBatch, SacNets, SacWorkspace};
+
+use crate::config::SacConfig;
+use crate::nn::{Adam, AdamConfig, Init, Real, polyak};
+
+/// Everything of a SAC learner that a checkpoint must hold: parameters and optimiser moments.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SacState<T> {
+    /// Twin critics `[θ_Q1 | θ_Q2]`.
+    pub q: Vec<T>,
+    /// Target critics `θ̄_Q`.
+    pub q_target: Vec<T>,
+    /// Policy `θ_π`.
+    pub policy: Vec<T>,
+    /// `log α`.
+    pub log_alpha: T,
+    /// Adam of the critics.
+    pub adam_q: Adam<T>,
+    /// Adam of the policy.
+    pub adam_policy: Adam<T>,
+    /// Adam of `log α`.
+    pub adam_alpha: Adam<T>,
+    /// Updates taken.
+    pub updates: u64,
+}
+
+/// What one update measured.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct SacStats {
+    /// `J_Q`.
+    pub critic_loss: f64,
+    /// `J_π`.
+    pub actor_loss: f64,
+    /// `α` used by this update.
+    pub alpha: f64,
+    /// `−mean log π(â|s)`.
+    pub entropy: f64,
+    /// Mean `Q_1(s, a)`.
+    pub q_mean: f64,
+}
+
+/// A SAC learner: networks, state, hyper-parameters and reusable buffers.
+#[derive(Debug, Clone)]
+pub struct Sac<T> {
+    /// The networks.
+    pub nets: SacNets,
+    /// Parameters and optimisers.
+    pub state: SacState<T>,
+    gamma: T,
+    tau: T,
+    target_entropy: T,
+    ws: SacWorkspace<T>,
+    grad_q: Vec<T>,
+    grad_policy: Vec<T>,
+    eps: Vec<T>,
+    eps_next: Vec<T>,
+    targets: Vec<T>,
+}
+
+/// Fills `out` with standard normal draws.
+pub fn normal_noise<T: Real>(rng: &mut dyn Rng, out: &mut [T]) {
+    for x in out {
+        let z: f64 = StandardNormal.sample(rng);
+        *x = T::of(z);
+    }
+}
+
+impl<T: Real> Sac<T> {
+    /// A fresh learner for `obs_dim`-wide observations and `act_dim` actions; initial
+    /// parameters are drawn from `rng` (PyTorch's default initialisation, as the references).
+    pub fn new(obs_dim: usize, act_dim: usize, config: &SacConfig, rng: &mut dyn Rng) -> Self {
+        let nets = SacNets::new(obs_dim, act_dim, &config.hidden);
+        let mut q = vec![T::zero(); nets.twin_len()];
+        let per = nets.critic.num_params();
+        for i in 0..2 {
+            nets.critic.init(&mut q[i * per..(i + 1) * per], Init::TorchDefault, None, rng);
+        }
+        let mut policy = vec![T::zero(); nets.policy.num_params()];
+        nets.policy.init(&mut policy, Init::TorchDefault, None, rng);
+        let adam = AdamConfig { lr: config.lr, ..AdamConfig::default() };
+        let state = SacState {
+            q_target: q.clone(),
+            adam_q: Adam::new(adam, q.len()),
+            adam_policy: Adam::new(adam, policy.len()),
+            adam_alpha: Adam::new(adam, 1),
+            q,
+            policy,
+            log_alpha: T::of(config.init_alpha.ln()),
+            updates: 0,
+        };
+        Self::from_state(nets, state, config)
+    }
+
+    /// A learner around a restored `state` (from a checkpoint).
+    pub fn from_state(nets: SacNets, state: SacState<T>, config: &SacConfig) -> Self {
+        Self {
+            gamma: T::of(config.gamma),
+            tau: T::of(config.tau),
+            target_entropy: T::of(-config.target_entropy_scale * nets.act_dim as f64),
+            grad_q: vec![T::zero(); state.q.len()],
+            grad_policy: vec![T::zero(); state.policy.len()],
+            nets,
+            state,
+            ws: SacWorkspace::default(),
+            eps: Vec::new(),
+            eps_next: Vec::new(),
+            targets: Vec::new(),
+        }
+    }
+
+    /// `α = exp(log α)`.
+    pub fn alpha(&self) -> T {
+        self.state.log_alpha.exp()
+    }
+
+    /// The target entropy `H̄`.
+    pub fn target_entropy(&self) -> T {
+        self.target_entropy
+    }
+
+    /// One gradient step of critics, policy and temperature on `batch`, each sample's losses
+    /// scaled by `weights[r]` (`None`: all ones). Noise is drawn from `rng`.
+    pub fn update(
+        &mut self,
+        batch: &SacBatch<'_, T>,
+        weights: Option<&[T]>,
+        rng: &mut dyn Rng,
+    ) -> SacStats {
+        let (n, a_dim) = (batch.n, self.nets.act_dim);
+        self.eps.resize(a_dim * n, T::zero());
+        self.eps_next.resize(a_dim * n, T::zero());
+        normal_noise(rng, &mut self.eps_next);
+        normal_noise(rng, &mut self.eps);
+        let alpha = self.alpha();
+        let s = &mut self.state;
+
+        self.nets.critic_targets(
+            &s.policy,
+            &s.q_target,
+            alpha,
+            self.gamma,
+            batch,
+            &self.eps_next,
+            &mut self.ws,
+            &mut self.targets,
+        );
+        self.grad_q.fill(T::zero());
+        let critic = self.nets.critic_loss(
+            &s.q,
+            batch,
+            &self.targets,
+            weights,
+            &mut self.ws,
+            &mut self.grad_q,
+        );
+        s.adam_q.step(&mut s.q, &self.grad_q);
+
+        self.grad_policy.fill(T::zero());
+        let actor = self.nets.actor_loss(
+            &s.policy,
+            &s.q,
+            alpha,
+            batch.obs,
+            n,
+            &self.eps,
+            weights,
+            &mut self.ws,
+            &mut self.grad_policy,
+        );
+        s.adam_policy.step(&mut s.policy, &self.grad_policy);
+
+        // α is trained on every sample without weights (DESIGN.md §3).
+        let g_alpha = SacNets::temperature_gradient(&self.ws.log_prob, self.target_entropy);
+        let mut log_alpha = [s.log_alpha];
+        s.adam_alpha.step(&mut log_alpha, &[g_alpha]);
+        s.log_alpha = log_alpha[0];
+
+        polyak(&mut s.q_target, &s.q, self.tau);
+        s.updates += 1;
+        SacStats {
+            critic_loss: critic.loss.f64(),
+            actor_loss: actor.loss.f64(),
+            alpha: alpha.f64(),
+            entropy: actor.entropy.f64(),
+            q_mean: critic.q_mean.f64(),
+        }
+    }
+
+    /// Actions in `[−1, 1]` for `n` observations: deterministic `tanh μ` if `rng` is `None`,
+    /// else sampled at temperature factor `temperature` (1 for π, `λ_e` for π_e).
+    pub fn act(
+        &mut self,
+        obs: &[T],
+        n: usize,
+        rng: Option<&mut dyn Rng>,
+        temperature: T,
+        actions: &mut [T],
+    ) {
+        let eps = match rng {
+            None => None,
+            Some(rng) => {
+                self.eps.resize(self.nets.act_dim * n, T::zero());
+                normal_noise(rng, &mut self.eps);
+                Some(&self.eps[..])
+            }
+        };
+        self.nets.act(&self.state.policy, obs, n, eps, temperature, &mut self.ws, actions);
+    }
+}

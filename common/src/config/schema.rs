@@ -1,0 +1,117 @@
+//! The run configuration: every knob of a run, grouped by the part of the system that reads it.
+//! Defaults are DESIGN.md §5; the presets in `deploy/configs/` override them.
+
+use serde::{Deserialize, Serialize};
+
+/// A whole run's configuration, as written (fully resolved) to `RUN_DIR/config.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// What runs: algorithm, task, seed, length.
+    pub run: RunConfig,
+    /// The SAC learner (also the inner learner of PE-SAC and ReW-PE-SAC).
+    pub sac: SacConfig,
+    /// The replay buffer of real transitions.
+    pub replay: ReplayConfig,
+    /// Periodic deterministic evaluation.
+    pub eval: EvalConfig,
+    /// Checkpoints.
+    pub checkpoint: CheckpointConfig,
+    /// Metrics rows and the progress line.
+    pub log: LogConfig,
+}
+
+/// Which algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algo {
+    /// Soft actor–critic on real data only.
+    Sac,
+    /// SAC on imaginary transition sets of a probabilistic ensemble, every weight 1.
+    PeSac,
+    /// PE-SAC with learned weights of the transition sets (the paper's method).
+    RewPeSac,
+}
+
+impl Algo {
+    /// The name used on the command line and in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Sac => "sac",
+            Algo::PeSac => "pe-sac",
+            Algo::RewPeSac => "rew-pe-sac",
+        }
+    }
+}
+
+/// `[run]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The algorithm.
+    pub algo: Algo,
+    /// Task name (`rewsac tasks` lists them).
+    pub task: String,
+    /// Seed of every random stream of the run.
+    pub seed: u64,
+    /// Environment steps to train for.
+    pub steps: u64,
+}
+
+/// `[sac]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SacConfig {
+    /// Hidden widths of the critics and the policy (ReLU).
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of critics, policy and temperature.
+    pub lr: f64,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Discount γ.
+    pub gamma: f64,
+    /// Polyak factor τ of the target critics.
+    pub tau: f64,
+    /// Initial temperature α.
+    pub init_alpha: f64,
+    /// Target entropy is `−target_entropy_scale · |A|`.
+    pub target_entropy_scale: f64,
+    /// Env steps with uniform random actions before learning starts.
+    pub random_steps: u64,
+    /// Gradient updates per env step once learning has started.
+    pub updates_per_step: usize,
+}
+
+/// `[replay]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayConfig {
+    /// Transitions kept (the oldest are overwritten).
+    pub capacity: usize,
+}
+
+/// `[eval]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Env steps between evaluations (and one at the end).
+    pub every: u64,
+    /// Episodes per evaluation (deterministic policy `tanh μ`).
+    pub episodes: usize,
+}
+
+/// `[checkpoint]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointConfig {
+    /// Env steps between checkpoints (and one at the end).
+    pub every: u64,
+}
+
+/// `[log]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogConfig {
+    /// Env steps between rows of `metrics/train.jsonl`.
+    pub train_every: u64,
+}

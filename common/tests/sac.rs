@@ -1,0 +1,214 @@
+//! SAC's losses against finite differences (f64), its critic targets against the formula,
+//! and the update's bookkeeping: target averaging, the temperature's direction, weights,
+//! determinism.
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rewsac_common::algo::sac::{Sac, SacBatch, SacNets, SacWorkspace, normal_noise};
+use rewsac_common::config::SacConfig;
+use rewsac_common::nn::gradcheck::assert_gradient;
+
+const TOL: f64 = 1e-6;
+const N: usize = 6;
+const OBS: usize = 3;
+const ACT: usize = 2;
+
+fn config() -> SacConfig {
+    SacConfig {
+        hidden: vec![5, 4],
+        lr: 1e-2,
+        batch_size: N,
+        gamma: 0.9,
+        tau: 0.1,
+        init_alpha: 0.5,
+        target_entropy_scale: 1.0,
+        random_steps: 0,
+        updates_per_step: 1,
+    }
+}
+
+fn uniform(rng: &mut StdRng, n: usize, lo: f64, hi: f64) -> Vec<f64> {
+    (0..n).map(|_| rng.random_range(lo..hi)).collect()
+}
+
+/// A random minibatch; sample 2 is terminal.
+struct Data {
+    obs: Vec<f64>,
+    actions: Vec<f64>,
+    rewards: Vec<f64>,
+    next_obs: Vec<f64>,
+    terminated: Vec<f64>,
+}
+
+impl Data {
+    fn new(rng: &mut StdRng) -> Self {
+        let mut terminated = vec![0.0; N];
+        terminated[2] = 1.0;
+        Self {
+            obs: uniform(rng, OBS * N, -1.0, 1.0),
+            actions: uniform(rng, ACT * N, -0.9, 0.9),
+            rewards: uniform(rng, N, -1.0, 1.0),
+            next_obs: uniform(rng, OBS * N, -1.0, 1.0),
+            terminated,
+        }
+    }
+
+    fn batch(&self) -> SacBatch<'_, f64> {
+        SacBatch {
+            n: N,
+            obs: &self.obs,
+            actions: &self.actions,
+            rewards: &self.rewards,
+            next_obs: &self.next_obs,
+            terminated: &self.terminated,
+        }
+    }
+}
+
+fn learner(seed: u64) -> Sac<f64> {
+    Sac::new(OBS, ACT, &config(), &mut StdRng::seed_from_u64(seed))
+}
+
+#[test]
+fn critic_loss_gradient_matches_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(1);
+    let sac = learner(2);
+    let data = Data::new(&mut rng);
+    let y = uniform(&mut rng, N, -1.0, 1.0);
+    let w = uniform(&mut rng, N, 0.2, 1.5);
+    let mut ws = SacWorkspace::default();
+    let mut g = vec![0.0; sac.nets.twin_len()];
+    sac.nets.critic_loss(&sac.state.q, &data.batch(), &y, Some(&w), &mut ws, &mut g);
+    let mut f = |q: &[f64]| {
+        let mut scratch = vec![0.0; q.len()];
+        let ws = &mut SacWorkspace::default();
+        sac.nets.critic_loss(q, &data.batch(), &y, Some(&w), ws, &mut scratch).loss
+    };
+    assert_gradient("J_Q dθ_Q", &mut f, &sac.state.q, &g, TOL);
+}
+
+#[test]
+fn actor_loss_gradient_matches_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(3);
+    let sac = learner(4);
+    let data = Data::new(&mut rng);
+    let mut eps = vec![0.0; ACT * N];
+    normal_noise(&mut rng, &mut eps);
+    let w = uniform(&mut rng, N, 0.2, 1.5);
+    let alpha = 0.3;
+    let loss = |p: &[f64], g: &mut [f64]| {
+        let ws = &mut SacWorkspace::default();
+        let q = &sac.state.q;
+        sac.nets.actor_loss(p, q, alpha, &data.obs, N, &eps, Some(&w), ws, g).loss
+    };
+    let mut g = vec![0.0; sac.state.policy.len()];
+    loss(&sac.state.policy, &mut g);
+    let mut f = |p: &[f64]| loss(p, &mut vec![0.0; p.len()]);
+    assert_gradient("J_π dθ_π", &mut f, &sac.state.policy, &g, TOL);
+}
+
+#[test]
+fn critic_targets_follow_the_formula_and_stop_at_termination() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let sac = learner(6);
+    let data = Data::new(&mut rng);
+    let mut eps = vec![0.0; ACT * N];
+    normal_noise(&mut rng, &mut eps);
+    let (alpha, gamma) = (0.7, 0.9);
+    let mut ws = SacWorkspace::default();
+    let mut y = Vec::new();
+    let (policy, q_target) = (&sac.state.policy, &sac.state.q_target);
+    sac.nets.critic_targets(policy, q_target, alpha, gamma, &data.batch(), &eps, &mut ws, &mut y);
+    // By hand, one sample at a time: a' and log π(a'|s') from the policy, then both targets.
+    let nets = &sac.nets;
+    for r in 0..N {
+        let s_next = &data.next_obs[r * OBS..(r + 1) * OBS];
+        let mut raw = vec![0.0; 2 * ACT];
+        let mut cache = Default::default();
+        raw.copy_from_slice(nets.policy.forward(policy, s_next, 1, &mut cache));
+        let (mut a, mut lp) = (vec![0.0; ACT], vec![0.0; 1]);
+        nets.head.sample(&raw, &eps[r * ACT..(r + 1) * ACT], 1, 1.0, &mut a, &mut lp);
+        let input: Vec<f64> = s_next.iter().chain(&a).copied().collect();
+        let per = nets.critic.num_params();
+        let q = |i: usize| {
+            let mut c = Default::default();
+            nets.critic.forward(&q_target[i * per..(i + 1) * per], &input, 1, &mut c)[0]
+        };
+        let bootstrap = (1.0 - data.terminated[r]) * gamma * (q(0).min(q(1)) - alpha * lp[0]);
+        let expected = data.rewards[r] + bootstrap;
+        assert!((y[r] - expected).abs() < 1e-12, "sample {r}: {} vs {expected}", y[r]);
+    }
+    assert_eq!(y[2], data.rewards[2], "a terminal transition does not bootstrap");
+}
+
+#[test]
+fn targets_average_toward_the_critics_by_tau() {
+    let mut rng = StdRng::seed_from_u64(7);
+    let mut sac = learner(8);
+    let data = Data::new(&mut rng);
+    let before = sac.state.q_target.clone();
+    sac.update(&data.batch(), None, &mut rng);
+    let tau = config().tau;
+    for ((t, &old), &q) in sac.state.q_target.iter().zip(&before).zip(&sac.state.q) {
+        assert!((t - ((1.0 - tau) * old + tau * q)).abs() < 1e-15);
+    }
+    assert_ne!(sac.state.q, before, "the critics moved");
+}
+
+#[test]
+fn temperature_falls_when_entropy_exceeds_the_target_and_rises_below_it() {
+    // A high target (scale −5: H̄ = +10) is above any entropy of this policy: α must rise;
+    // a low one (scale 20: H̄ = −40) is below it: α must fall.
+    for (scale, rises) in [(-5.0, true), (20.0, false)] {
+        let mut rng = StdRng::seed_from_u64(9);
+        let cfg = SacConfig { target_entropy_scale: scale, ..config() };
+        let mut sac = Sac::<f64>::new(OBS, ACT, &cfg, &mut StdRng::seed_from_u64(10));
+        let data = Data::new(&mut rng);
+        let before = sac.alpha();
+        sac.update(&data.batch(), None, &mut rng);
+        assert_eq!(sac.alpha() > before, rises, "scale {scale}: α {before} → {}", sac.alpha());
+    }
+}
+
+#[test]
+fn unit_weights_equal_no_weights_and_zero_weights_drop_samples() {
+    let mut rng = StdRng::seed_from_u64(11);
+    let sac = learner(12);
+    let data = Data::new(&mut rng);
+    let y = uniform(&mut rng, N, -1.0, 1.0);
+    let grad = |w: Option<&[f64]>| {
+        let mut g = vec![0.0; sac.nets.twin_len()];
+        let ws = &mut SacWorkspace::default();
+        let loss = sac.nets.critic_loss(&sac.state.q, &data.batch(), &y, w, ws, &mut g).loss;
+        (loss, g)
+    };
+    assert_eq!(grad(None), grad(Some(&[1.0; N])));
+    let mut w = [1.0; N];
+    w[4] = 0.0;
+    let (loss_w, _) = grad(Some(&w));
+    let (loss_all, _) = grad(None);
+    assert!(loss_w < loss_all, "dropping a sample lowers the (1/n)-scaled loss");
+}
+
+#[test]
+fn the_same_seed_gives_the_same_learner() {
+    let run = |seed: u64| {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut sac = learner(seed);
+        let data = Data::new(&mut rng);
+        for _ in 0..5 {
+            sac.update(&data.batch(), None, &mut rng);
+        }
+        sac.state
+    };
+    assert_eq!(run(13), run(13));
+    assert_ne!(run(13), run(14));
+}
+
+#[test]
+fn the_nets_have_the_requested_shapes() {
+    let nets = SacNets::new(11, 3, &[256, 256]);
+    assert_eq!(nets.critic.in_dim(), 14);
+    assert_eq!(nets.policy.out_dim(), 6);
+    assert_eq!(nets.twin_len(), 2 * (14 * 256 + 256 + 256 * 256 + 256 + 256 + 1));
+}
