@@ -14,3 +14,4 @@ pub mod nn;
 pub mod process;
 pub mod replay;
 pub mod rng;
+pub mod train;

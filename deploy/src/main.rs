@@ -1,10 +1,13 @@
 //! `rewsac`: the command line of rewsac.
 //!
-//! Working now: `rewsac tasks` (every task with its dimensions) and `rewsac rollout` (seeded
-//! random-policy episodes with their return and speed). Training, the multi-process launch,
-//! evaluation, experiments and reports arrive with their issues (DESIGN.md §7).
+//! Working now: `rewsac tasks` (every task with its dimensions), `rewsac rollout` (seeded
+//! random-policy episodes with their return and speed), `rewsac train` (the single-process
+//! trainer; SAC so far) and `rewsac eval` (a run's policy). The multi-process launch,
+//! experiments and reports arrive with their issues (DESIGN.md §7).
 
+mod eval;
 mod rollout;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -21,6 +24,10 @@ enum Command {
     Tasks,
     /// Run seeded random-policy episodes on a task and print their return and env steps/s.
     Rollout(rollout::Args),
+    /// Train in this process and write a run directory (config, metrics, checkpoints, summary).
+    Train(train::Args),
+    /// Evaluate a run's policy with deterministic episodes.
+    Eval(eval::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -33,11 +40,13 @@ fn main() -> std::process::ExitCode {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Tasks => print_tasks(),
-        Command::Rollout(args) => rollout::run(&args),
+        Command::Tasks => print_tasks().map(|()| std::process::ExitCode::SUCCESS),
+        Command::Rollout(args) => rollout::run(&args).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Train(args) => train::run(&args),
+        Command::Eval(args) => eval::run(&args).map(|()| std::process::ExitCode::SUCCESS),
     };
     match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("rewsac: error: {e:#}");
             std::process::ExitCode::FAILURE

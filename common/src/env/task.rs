@@ -31,6 +31,17 @@ pub struct TaskSpec {
     pub model_functions_exact: bool,
 }
 
+impl TaskSpec {
+    /// Maps a policy's action in `[−1, 1]^A` affinely onto the bounds:
+    /// `low + (u + 1)/2 · (high − low)` (what SB3 and CleanRL do for a tanh policy).
+    pub fn action_from_unit(&self, unit: &[f32], out: &mut [f64]) {
+        for (i, (o, &u)) in out.iter_mut().zip(unit).enumerate() {
+            let (lo, hi) = (self.action_low[i], self.action_high[i]);
+            *o = lo + (f64::from(u) + 1.0) * 0.5 * (hi - lo);
+        }
+    }
+}
+
 /// What one [`Task::step`] returns besides the new observation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Step {

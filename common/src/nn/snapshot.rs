@@ -77,7 +77,8 @@ pub enum SnapshotError {
     },
 }
 
-fn fnv1a(bytes: &[u8]) -> u64 {
+/// FNV-1a, the checksum of snapshots and checkpoints.
+pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
     bytes
         .iter()
         .fold(0xCBF2_9CE4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))

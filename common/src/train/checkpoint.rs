@@ -1,0 +1,153 @@
+//! Checkpoints: the whole state of a training run, versioned and checksummed.
+//!
+//! Layout: magic `RWSCKPT\0`, format version `u32`, payload length `u64`, FNV-1a checksum of
+//! the payload `u64` (all little-endian), then the payload: [`Checkpoint`] in bincode's
+//! standard encoding. Written through a temporary file and a rename, so a crash while writing
+//! leaves the previous checkpoint intact.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::evaluate::EvalResult;
+use super::run_dir::write_atomically;
+use super::trainer::IntervalStats;
+use crate::algo::sac::SacState;
+use crate::env::TaskState;
+use crate::nn::snapshot::fnv1a;
+use crate::replay::ReplayBuffer;
+
+const MAGIC: &[u8; 8] = b"RWSCKPT\0";
+/// The checkpoint format this build writes and reads.
+pub const CHECKPOINT_VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 8 + 8;
+
+/// Everything a run needs to continue exactly where it stopped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Algorithm name.
+    pub algo: String,
+    /// Task name.
+    pub task: String,
+    /// Seed.
+    pub seed: u64,
+    /// Env steps taken.
+    pub env_steps: u64,
+    /// Training episodes finished.
+    pub episodes: u64,
+    /// Evaluations run.
+    pub evals: u64,
+    /// The learner.
+    pub sac: SacState<f32>,
+    /// The real transitions.
+    pub replay: ReplayBuffer,
+    /// The training episode in flight.
+    pub task_state: TaskState,
+    /// Return of the episode in flight so far.
+    pub episode_return: f64,
+    /// Length of the episode in flight so far.
+    pub episode_length: u64,
+    /// Metric sums since the last `train.jsonl` row.
+    pub interval: IntervalStats,
+    /// The newest evaluation.
+    pub last_eval: Option<EvalResult>,
+    /// The best evaluation mean so far.
+    pub best_eval_mean: f64,
+    /// Wall-clock seconds of training so far.
+    pub wall_s: f64,
+    /// Byte length of every metrics stream at this checkpoint (resume truncates to it).
+    pub metrics_bytes: Vec<(String, u64)>,
+}
+
+/// Why a checkpoint could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// The file could not be read.
+    #[error("cannot read checkpoint {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Not a rewsac checkpoint, or cut short.
+    #[error("{} is not a complete rewsac checkpoint ({reason})", path.display())]
+    NotACheckpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Another format version.
+    #[error("{} is checkpoint format version {found}; this build reads version {CHECKPOINT_VERSION}", path.display())]
+    Version {
+        /// The file.
+        path: PathBuf,
+        /// The version in the file.
+        found: u32,
+    },
+    /// The payload was altered.
+    #[error("{} is corrupted: checksum {found:#018x} in the header, {computed:#018x} computed", path.display())]
+    Checksum {
+        /// The file.
+        path: PathBuf,
+        /// Header value.
+        found: u64,
+        /// Payload value.
+        computed: u64,
+    },
+    /// The payload does not decode.
+    #[error("{} does not decode: {message}", path.display())]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The decoder's message.
+        message: String,
+    },
+}
+
+impl Checkpoint {
+    /// Writes the checkpoint to `path` (atomically).
+    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+        let payload = bincode::serde::encode_to_vec(self, bincode::config::standard())?;
+        let mut bytes = Vec::with_capacity(HEADER + payload.len());
+        bytes.extend_from_slice(MAGIC);
+        bytes.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
+        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&fnv1a(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+        write_atomically(path, &bytes)
+    }
+
+    /// Reads and checks a checkpoint.
+    pub fn load(path: &Path) -> Result<Self, CheckpointError> {
+        let bytes = std::fs::read(path)
+            .map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
+        let not =
+            |reason: String| CheckpointError::NotACheckpoint { path: path.to_path_buf(), reason };
+        if bytes.len() < HEADER || &bytes[..8] != MAGIC {
+            return Err(not(format!("{} bytes, no RWSCKPT header", bytes.len())));
+        }
+        let word = |at: usize, n: usize| -> u64 {
+            bytes[at..at + n].iter().rev().fold(0, |v, &b| v << 8 | u64::from(b))
+        };
+        let version = word(8, 4) as u32;
+        if version != CHECKPOINT_VERSION {
+            return Err(CheckpointError::Version { path: path.to_path_buf(), found: version });
+        }
+        let (len, found) = (word(12, 8), word(20, 8));
+        let payload = &bytes[HEADER..];
+        if payload.len() as u64 != len {
+            return Err(not(format!("payload is {} bytes, the header says {len}", payload.len())));
+        }
+        let computed = fnv1a(payload);
+        if computed != found {
+            return Err(CheckpointError::Checksum { path: path.to_path_buf(), found, computed });
+        }
+        let (checkpoint, _) =
+            bincode::serde::decode_from_slice(payload, bincode::config::standard()).map_err(
+                |e| CheckpointError::Decode { path: path.to_path_buf(), message: e.to_string() },
+            )?;
+        Ok(checkpoint)
+    }
+}

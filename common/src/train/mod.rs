@@ -1,0 +1,23 @@
+//! The single-process trainer: the reference loop of every algorithm, writing the run
+//! directory of DESIGN.md §7.
+//!
+//! - [`RunDir`]: the directory layout, `config.toml`, metrics streams, `summary.json`.
+//! - [`Checkpoint`]: everything a run needs to continue bit-exactly (`--resume`).
+//! - [`evaluate`]: deterministic evaluation episodes.
+//! - [`train`]: the loop (Algorithm 1's interaction and SAC updates).
+//!
+//! Every random draw comes from a stream keyed by the run's seed and a counter — the env step
+//! for actions, the episode for resets, the update for minibatches and noise — so a resumed
+//! run draws exactly what the uninterrupted run would have, without storing generator state.
+
+mod checkpoint;
+mod evaluate;
+mod metrics;
+mod run_dir;
+mod trainer;
+
+pub use checkpoint::{CHECKPOINT_VERSION, Checkpoint, CheckpointError};
+pub use evaluate::{EvalResult, evaluate};
+pub use metrics::MetricsWriter;
+pub use run_dir::{RunDir, Summary};
+pub use trainer::{Outcome, Progress, TrainOptions, train};

@@ -1,0 +1,135 @@
+//! The run directory of DESIGN.md §7:
+//!
+//! ```text
+//! RUN_DIR/config.toml            the fully resolved config
+//! RUN_DIR/metrics/train.jsonl    losses, α, entropy, speed, every `log.train_every` steps
+//! RUN_DIR/metrics/episodes.jsonl every finished training episode: return, length
+//! RUN_DIR/metrics/eval.jsonl     every evaluation: mean ± std of the deterministic policy
+//! RUN_DIR/checkpoints/latest.bin the newest checkpoint (replaced atomically)
+//! RUN_DIR/checkpoints/policy-<step>.bin  the policy at every checkpoint (nn::snapshot)
+//! RUN_DIR/logs/                  process logs
+//! RUN_DIR/summary.json           written when the run completes
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::Config;
+
+/// What a finished run reports (`summary.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// `sac`, `pe-sac` or `rew-pe-sac`.
+    pub algo: String,
+    /// Task name.
+    pub task: String,
+    /// Seed.
+    pub seed: u64,
+    /// Env steps taken.
+    pub env_steps: u64,
+    /// Gradient updates taken.
+    pub updates: u64,
+    /// Training episodes finished.
+    pub episodes: u64,
+    /// Mean return of the last evaluation.
+    pub final_eval_return_mean: f64,
+    /// Standard deviation of the returns of the last evaluation.
+    pub final_eval_return_std: f64,
+    /// Best evaluation mean of the run.
+    pub best_eval_return_mean: f64,
+    /// Wall-clock seconds of training, summed over resumed segments.
+    pub wall_s: f64,
+}
+
+/// Paths of one run directory.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    root: PathBuf,
+}
+
+impl RunDir {
+    /// The run directory at `root` (nothing is created).
+    pub fn at(root: &Path) -> Self {
+        Self { root: root.to_path_buf() }
+    }
+
+    /// Creates a fresh run directory; refuses one that already holds a run.
+    pub fn create(root: &Path, config: &Config) -> anyhow::Result<Self> {
+        let dir = Self::at(root);
+        if dir.config_path().exists() {
+            anyhow::bail!(
+                "{} already holds a run (config.toml exists); continue it with --resume {0} or choose another --run-dir",
+                root.display()
+            );
+        }
+        for sub in [dir.metrics_dir(), dir.checkpoints_dir(), dir.logs_dir()] {
+            std::fs::create_dir_all(&sub)
+                .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", sub.display()))?;
+        }
+        write_atomically(&dir.config_path(), config.to_toml()?.as_bytes())?;
+        Ok(dir)
+    }
+
+    /// The directory.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// `config.toml`.
+    pub fn config_path(&self) -> PathBuf {
+        self.root.join("config.toml")
+    }
+
+    /// `metrics/`.
+    pub fn metrics_dir(&self) -> PathBuf {
+        self.root.join("metrics")
+    }
+
+    /// `metrics/<stream>.jsonl`.
+    pub fn metrics_path(&self, stream: &str) -> PathBuf {
+        self.metrics_dir().join(format!("{stream}.jsonl"))
+    }
+
+    /// `checkpoints/`.
+    pub fn checkpoints_dir(&self) -> PathBuf {
+        self.root.join("checkpoints")
+    }
+
+    /// `checkpoints/latest.bin`.
+    pub fn latest_checkpoint(&self) -> PathBuf {
+        self.checkpoints_dir().join("latest.bin")
+    }
+
+    /// `checkpoints/policy-<step>.bin`.
+    pub fn policy_snapshot(&self, env_step: u64) -> PathBuf {
+        self.checkpoints_dir().join(format!("policy-{env_step:09}.bin"))
+    }
+
+    /// `logs/`.
+    pub fn logs_dir(&self) -> PathBuf {
+        self.root.join("logs")
+    }
+
+    /// `summary.json`.
+    pub fn summary_path(&self) -> PathBuf {
+        self.root.join("summary.json")
+    }
+
+    /// Writes `summary.json`.
+    pub fn write_summary(&self, summary: &Summary) -> anyhow::Result<()> {
+        let mut text = serde_json::to_string_pretty(summary)?;
+        text.push('\n');
+        write_atomically(&self.summary_path(), text.as_bytes())
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so a crash leaves either the
+/// old file or the new one, never half of one.
+pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .map_err(|e| anyhow::anyhow!("cannot move {} to {}: {e}", tmp.display(), path.display()))
+}

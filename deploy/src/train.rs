@@ -1,0 +1,195 @@
+//! `rewsac train`: resolve the config, train in this process, write the run directory.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use rewsac_common::config::{Algo, Config, Overrides, Preset, load_resolved, resolve};
+use rewsac_common::train::{Outcome, Progress, RunDir, TrainOptions, train};
+
+/// Arguments of `rewsac train`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Algorithm: sac, pe-sac or rew-pe-sac (default: the preset's).
+    #[arg(long)]
+    algo: Option<Algo>,
+    /// Task name, see `rewsac tasks` (default: the preset's).
+    #[arg(long)]
+    task: Option<String>,
+    /// Env steps to train for (default: the preset's; with --resume, extends the run).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Seed of every random stream (default: the preset's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Defaults: paper, fast or smoke.
+    #[arg(long, default_value = "fast")]
+    preset: Preset,
+    /// A TOML file overriding any subset of the preset's keys.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one key, e.g. `--set sac.lr=1e-3` (repeatable; applied after --config).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Where to write the run (default: runs/<algo>-<task>-seed<seed>, numbered if taken).
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Continue the run in this directory from its latest checkpoint (its config.toml is used;
+    /// only --steps may change).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["algo", "task", "seed", "preset", "config", "sets", "run_dir"])]
+    resume: Option<PathBuf>,
+}
+
+/// Runs `rewsac train`; exit status 0 when the run completed, 130 when Ctrl-C stopped it
+/// (after writing a checkpoint).
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    let (config, run_dir, resume) = match &args.resume {
+        Some(dir) => {
+            let mut config = load_resolved(&RunDir::at(dir).config_path())
+                .with_context(|| format!("{} is not a run directory to resume", dir.display()))?;
+            if let Some(steps) = args.steps {
+                config.run.steps = steps;
+                config.validate()?;
+            }
+            (config, dir.clone(), true)
+        }
+        None => {
+            let overrides = Overrides {
+                file: args.config.clone(),
+                sets: args.sets.clone(),
+                algo: args.algo,
+                task: args.task.clone(),
+                seed: args.seed,
+                steps: args.steps,
+            };
+            let config = resolve(args.preset, &overrides)?;
+            let dir = args.run_dir.clone().unwrap_or_else(|| default_run_dir(&config));
+            (config, dir, false)
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let handler_flag = stop.clone();
+    ctrlc::set_handler(move || handler_flag.store(true, Ordering::Relaxed))
+        .context("cannot install the Ctrl-C handler")?;
+
+    eprintln!(
+        "rewsac train: {} on {}, seed {}, {} env steps -> {}",
+        config.run.algo.name(),
+        config.run.task,
+        config.run.seed,
+        config.run.steps,
+        run_dir.display()
+    );
+    let mut display = ProgressDisplay::new(&config);
+    let options = TrainOptions {
+        run_dir: &run_dir,
+        resume,
+        stop: &stop,
+        progress: &mut |p| display.update(p),
+    };
+    let outcome = train(&config, options);
+    display.finish();
+    match outcome? {
+        Outcome::Completed(s) => {
+            println!(
+                "{} {} seed {}: {} env steps, eval return {:.1} ± {:.1} (best {:.1}), {:.0} s; run in {}",
+                s.algo,
+                s.task,
+                s.seed,
+                s.env_steps,
+                s.final_eval_return_mean,
+                s.final_eval_return_std,
+                s.best_eval_return_mean,
+                s.wall_s,
+                run_dir.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Outcome::Interrupted { env_steps } => {
+            eprintln!(
+                "rewsac train: interrupted at env step {env_steps}; checkpoint written. Continue with: rewsac train --resume {}",
+                run_dir.display()
+            );
+            Ok(ExitCode::from(130))
+        }
+    }
+}
+
+/// `runs/<algo>-<task>-seed<seed>`, with `-2`, `-3`, … if it is taken.
+fn default_run_dir(config: &Config) -> PathBuf {
+    let base =
+        format!("runs/{}-{}-seed{}", config.run.algo.name(), config.run.task, config.run.seed);
+    let taken = |p: &Path| p.exists();
+    let first = PathBuf::from(&base);
+    if !taken(&first) {
+        return first;
+    }
+    (2..).map(|i| PathBuf::from(format!("{base}-{i}"))).find(|p| !taken(p)).unwrap_or(first)
+}
+
+/// A progress bar on a terminal; a plain line every `log.train_every` steps otherwise.
+struct ProgressDisplay {
+    bar: Option<ProgressBar>,
+    line_every: u64,
+    started: std::time::Instant,
+    first_step: Option<u64>,
+}
+
+impl ProgressDisplay {
+    fn new(config: &Config) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = ProgressBar::new(config.run.steps);
+            let style = ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} env steps  {per_sec}  ETA {eta}  {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
+            bar.set_style(style);
+            bar
+        });
+        Self {
+            bar,
+            line_every: config.log.train_every,
+            started: std::time::Instant::now(),
+            first_step: None,
+        }
+    }
+
+    fn message(p: &Progress) -> String {
+        let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
+        format!("return {}  eval {}", fmt(p.last_return), fmt(p.last_eval))
+    }
+
+    fn update(&mut self, p: &Progress) {
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position(p.env_steps);
+                if p.env_steps.is_multiple_of(100) {
+                    bar.set_message(Self::message(p));
+                }
+            }
+            None if p.env_steps.is_multiple_of(self.line_every) => {
+                let secs = self.started.elapsed().as_secs_f64().max(1e-9);
+                let first = *self.first_step.get_or_insert(p.env_steps - 1);
+                let rate = (p.env_steps - first) as f64 / secs;
+                let eta = (p.total_steps - p.env_steps) as f64 / rate.max(1e-9);
+                eprintln!(
+                    "step {}/{}  {}  {rate:.0} env steps/s  ETA {eta:.0} s",
+                    p.env_steps,
+                    p.total_steps,
+                    Self::message(p),
+                );
+            }
+            None => {}
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}

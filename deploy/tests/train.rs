@@ -1,0 +1,244 @@
+//! `rewsac train` and `rewsac eval` as a user runs them: the run directory, determinism,
+//! Ctrl-C and bit-exact resume, and bad configs refused before training starts.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn rewsac(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rewsac")).args(args).output().unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A fresh directory path for one test's run (not created).
+fn run_path(name: &str) -> PathBuf {
+    let p =
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("train-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&p);
+    p
+}
+
+fn smoke(dir: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["train", "--preset", "smoke", "--run-dir", dir.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    rewsac(&args)
+}
+
+/// The rows of a metrics stream without the wall-clock fields, which no two runs share.
+fn rows(dir: &Path, stream: &str) -> Vec<Value> {
+    let text = std::fs::read_to_string(dir.join(format!("metrics/{stream}.jsonl"))).unwrap();
+    text.lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            if let Some(o) = v.as_object_mut() {
+                for timing in ["wall_s", "updates_per_s", "env_steps_per_s"] {
+                    o.remove(timing);
+                }
+            }
+            v
+        })
+        .collect()
+}
+
+fn final_policy(dir: &Path, step: u64) -> Vec<u8> {
+    std::fs::read(dir.join(format!("checkpoints/policy-{step:09}.bin"))).unwrap()
+}
+
+#[test]
+fn a_smoke_run_writes_the_whole_run_directory() {
+    let dir = run_path("layout");
+    let out = smoke(&dir, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for file in [
+        "config.toml",
+        "metrics/train.jsonl",
+        "metrics/episodes.jsonl",
+        "metrics/eval.jsonl",
+        "checkpoints/latest.bin",
+        "summary.json",
+    ] {
+        assert!(dir.join(file).is_file(), "{file} missing");
+    }
+    assert!(dir.join("logs").is_dir());
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "algo",
+        "task",
+        "seed",
+        "env_steps",
+        "final_eval_return_mean",
+        "final_eval_return_std",
+        "wall_s",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}: {summary}");
+    }
+    assert_eq!(summary["env_steps"], 600);
+    assert_eq!(summary["algo"], "sac");
+    let train = rows(&dir, "train");
+    assert_eq!(train.len(), 6, "a row every 100 of 600 steps");
+    assert!(train.last().unwrap()["critic_loss"].as_f64().unwrap().is_finite());
+    let eval = rows(&dir, "eval");
+    assert_eq!(
+        eval.iter().map(|r| r["env_step"].as_u64().unwrap()).collect::<Vec<_>>(),
+        [300, 600]
+    );
+    assert_eq!(eval.last().unwrap()["return_mean"], summary["final_eval_return_mean"]);
+    // The resolved config is complete and reloads as the same run.
+    let config = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(
+        config.contains("task = \"InvertedPendulum-v5\"") && config.contains("[replay]"),
+        "{config}"
+    );
+
+    let eval_out = rewsac(&["eval", dir.to_str().unwrap(), "--episodes", "2"]);
+    assert!(eval_out.status.success(), "{}", stderr(&eval_out));
+    let text = String::from_utf8_lossy(&eval_out.stdout);
+    assert_eq!(text.lines().filter(|l| l.starts_with("episode ")).count(), 2, "{text}");
+    let snapshot = dir.join("checkpoints/policy-000000200.bin");
+    let from_snapshot =
+        rewsac(&["eval", dir.to_str().unwrap(), "--checkpoint", snapshot.to_str().unwrap()]);
+    assert!(from_snapshot.status.success(), "{}", stderr(&from_snapshot));
+}
+
+#[test]
+fn the_same_seed_gives_the_same_run() {
+    let (a, b, c) = (run_path("det-a"), run_path("det-b"), run_path("det-c"));
+    assert!(smoke(&a, &["--seed", "5"]).status.success());
+    assert!(smoke(&b, &["--seed", "5"]).status.success());
+    assert!(smoke(&c, &["--seed", "6"]).status.success());
+    for stream in ["train", "episodes", "eval"] {
+        assert_eq!(rows(&a, stream), rows(&b, stream), "{stream} differs between equal seeds");
+    }
+    assert_eq!(
+        final_policy(&a, 600),
+        final_policy(&b, 600),
+        "parameters differ between equal seeds"
+    );
+    assert_ne!(rows(&a, "train"), rows(&c, "train"), "another seed, another run");
+    assert_ne!(final_policy(&a, 600), final_policy(&c, 600));
+}
+
+/// Ctrl-C at an arbitrary step writes a checkpoint; `--resume` then finishes the run exactly as
+/// an uninterrupted one.
+#[test]
+fn an_interrupted_run_resumes_bit_exactly() {
+    const STEPS: &str = "40000";
+    let (whole, cut) = (run_path("whole"), run_path("cut"));
+    let args = |dir: &Path| -> Vec<String> {
+        [
+            "train",
+            "--preset",
+            "smoke",
+            "--steps",
+            STEPS,
+            "--set",
+            "checkpoint.every=5000",
+            "--set",
+            "log.train_every=1000",
+            "--run-dir",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([dir.to_str().unwrap().to_string()])
+        .collect()
+    };
+    let child = Command::new(env!("CARGO_BIN_EXE_rewsac"))
+        .args(args(&cut))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Interrupt after the first checkpoint, somewhere inside an interval.
+    let start = Instant::now();
+    while !cut.join("checkpoints/latest.bin").exists() {
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(150));
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "Ctrl-C exits with 130 after checkpointing: {}",
+        stderr(&out)
+    );
+    assert!(stderr(&out).contains("--resume"), "{}", stderr(&out));
+    assert!(!cut.join("summary.json").exists(), "an interrupted run has no summary");
+
+    let resumed = rewsac(&["train", "--resume", cut.to_str().unwrap()]);
+    assert!(resumed.status.success(), "{}", stderr(&resumed));
+    let reference = Command::new(env!("CARGO_BIN_EXE_rewsac")).args(args(&whole)).output().unwrap();
+    assert!(reference.status.success(), "{}", stderr(&reference));
+    for stream in ["train", "episodes", "eval"] {
+        assert_eq!(rows(&cut, stream), rows(&whole, stream), "{stream} differs after resume");
+    }
+    assert_eq!(
+        final_policy(&cut, 40000),
+        final_policy(&whole, 40000),
+        "parameters differ after resume"
+    );
+}
+
+#[test]
+fn bad_configs_fail_before_training_and_name_the_key() {
+    let cases: [(&[&str], &[&str]); 6] = [
+        (&["--set", "sac.lrr=1e-3"], &["sac.lrr", "keys of [sac]"]),
+        (&["--set", "sac.batch_size=abc"], &["sac.batch_size", "integer"]),
+        (&["--set", "sac.batch_size=-5"], &["sac.batch_size"]),
+        (&["--set", "sac.gamma=1.5"], &["sac.gamma"]),
+        (&["--task", "Nope"], &["Nope", "Hopper-v5"]),
+        (&["--set", "nonsense"], &["key=value"]),
+    ];
+    for (i, (extra, needles)) in cases.iter().enumerate() {
+        let dir = run_path(&format!("bad{i}"));
+        let out = smoke(&dir, extra);
+        assert_eq!(out.status.code(), Some(1), "{extra:?} must fail: {}", stderr(&out));
+        let err = stderr(&out);
+        for needle in *needles {
+            assert!(err.contains(needle), "{extra:?}: message lacks {needle:?}: {err}");
+        }
+        assert!(!dir.exists(), "{extra:?}: nothing is written before the config is valid");
+    }
+    let preset = rewsac(&["train", "--preset", "quick"]);
+    assert!(!preset.status.success() && stderr(&preset).contains("smoke"), "{}", stderr(&preset));
+}
+
+#[test]
+fn unimplemented_algorithms_and_broken_resumes_are_clear_errors() {
+    let dir = run_path("pe-sac");
+    let out = smoke(&dir, &["--algo", "pe-sac"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("not implemented yet"), "{}", stderr(&out));
+
+    let missing = rewsac(&["train", "--resume", "/nonexistent/run"]);
+    assert!(
+        !missing.status.success() && stderr(&missing).contains("/nonexistent/run"),
+        "{}",
+        stderr(&missing)
+    );
+
+    let dir = run_path("corrupt");
+    assert!(smoke(&dir, &[]).status.success());
+    let ck = dir.join("checkpoints/latest.bin");
+    let mut bytes = std::fs::read(&ck).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0xFF;
+    std::fs::write(&ck, bytes).unwrap();
+    let out = rewsac(&["train", "--resume", dir.to_str().unwrap(), "--steps", "700"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("corrupted"), "{}", stderr(&out));
+    let again = smoke(&dir, &[]);
+    assert!(
+        !again.status.success() && stderr(&again).contains("--resume"),
+        "a run directory is never overwritten: {}",
+        stderr(&again)
+    );
+}
