@@ -265,6 +265,7 @@ fn sac_update(c: &mut Criterion) {
         target_entropy_scale: 1.0,
         random_steps: 0,
         updates_per_step: 1,
+        critic_threads: 1,
     };
     let (n, obs, act) = (256, 11, 3);
     let mut sac = Sac::<f32>::new(obs, act, &config, &mut rng);
@@ -275,6 +276,12 @@ fn sac_update(c: &mut Criterion) {
     g.throughput(Throughput::Elements(sac_update_flops(&sac.nets, n)));
     g.bench_function("update obs11 act3 2x256 b256", |b| {
         b.iter(|| sac.update(&batch, None, &mut rng))
+    });
+    // The twin critics on two threads (needs a second free core).
+    let two = rewsac_common::config::SacConfig { critic_threads: 2, ..config };
+    let mut sac2 = Sac::<f32>::new(obs, act, &two, &mut rng);
+    g.bench_function("update obs11 act3 2x256 b256 2 critic threads", |b| {
+        b.iter(|| sac2.update(&batch, None, &mut rng))
     });
     g.finish();
 }

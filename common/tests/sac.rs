@@ -24,6 +24,7 @@ fn config() -> SacConfig {
         target_entropy_scale: 1.0,
         random_steps: 0,
         updates_per_step: 1,
+        critic_threads: 1,
     }
 }
 
@@ -211,4 +212,17 @@ fn the_nets_have_the_requested_shapes() {
     assert_eq!(nets.critic.in_dim(), 14);
     assert_eq!(nets.policy.out_dim(), 6);
     assert_eq!(nets.twin_len(), 2 * (14 * 256 + 256 + 256 * 256 + 256 + 256 + 1));
+}
+
+#[test]
+fn two_critic_threads_compute_exactly_what_one_does() {
+    let run = |threads: usize| {
+        let cfg = SacConfig { critic_threads: threads, ..config() };
+        let mut rng = StdRng::seed_from_u64(15);
+        let mut sac = Sac::<f64>::new(OBS, ACT, &cfg, &mut StdRng::seed_from_u64(16));
+        let data = Data::new(&mut rng);
+        let stats: Vec<_> = (0..4).map(|_| sac.update(&data.batch(), None, &mut rng)).collect();
+        (stats, sac.state)
+    };
+    assert_eq!(run(1), run(2));
 }

@@ -196,6 +196,9 @@ impl Config {
         positive("sac.batch_size", sac.batch_size as u64)?;
         fits_toml("sac.random_steps", sac.random_steps)?;
         positive("sac.updates_per_step", sac.updates_per_step as u64)?;
+        if !(1..=2).contains(&sac.critic_threads) {
+            return Err(out_of_range("sac.critic_threads", sac.critic_threads, "1 or 2"));
+        }
         positive("replay.capacity", replay.capacity as u64)?;
         positive("eval.every", eval.every)?;
         positive("eval.episodes", eval.episodes as u64)?;

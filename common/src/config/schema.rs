@@ -80,6 +80,9 @@ pub struct SacConfig {
     pub random_steps: u64,
     /// Gradient updates per env step once learning has started.
     pub updates_per_step: usize,
+    /// Threads of the twin critics: 2 runs each pass of the two critics concurrently (the
+    /// arithmetic, and so every result, is the same as with 1).
+    pub critic_threads: usize,
 }
 
 /// `[replay]`.

@@ -9,6 +9,8 @@
 //!
 //! `d` is the termination flag only: a truncated episode still bootstraps.
 
+use std::sync::{Mutex, PoisonError};
+
 use crate::nn::{Activation, Mlp, MlpCache, PredictScratch, Real, TanhGaussian};
 
 /// The networks of SAC: twin critics `Q(s, a)` (one layout, two parameter blocks) and the
@@ -47,20 +49,64 @@ pub struct SacBatch<'a, T> {
 /// Buffers of the losses, sized on first use and reused (no allocation in steady state).
 #[derive(Debug, Clone, Default)]
 pub struct SacWorkspace<T> {
+    /// Run the two critics of every pass on two threads (same arithmetic, same results).
+    pub parallel: bool,
     critic_input: Vec<T>,
-    critic_caches: [MlpCache<T>; 2],
+    lanes: [Lane<T>; 2],
     policy_cache: MlpCache<T>,
     predict: PredictScratch<T>,
     raw: Vec<T>,
     actions: Vec<T>,
     /// `log π(â_r|s_r)` of the last actor pass (`n`), for the temperature loss.
     pub log_prob: Vec<T>,
-    q_values: [Vec<T>; 2],
-    d_q: [Vec<T>; 2],
-    d_input: Vec<T>,
     d_actions: Vec<T>,
     d_log_prob: Vec<T>,
     d_raw: Vec<T>,
+}
+
+impl<T: Real> SacWorkspace<T> {
+    /// Empty buffers; `parallel` runs the twin critics on two threads.
+    pub fn new(parallel: bool) -> Self {
+        Self { parallel, ..Self::default() }
+    }
+}
+
+/// One critic's buffers: the twins never share a buffer, so they can run concurrently.
+#[derive(Debug, Clone, Default)]
+struct Lane<T> {
+    cache: MlpCache<T>,
+    predict: PredictScratch<T>,
+    q: Vec<T>,
+    d_q: Vec<T>,
+    d_input: Vec<T>,
+}
+
+/// `[f(0, a0), f(1, a1)]`, on two threads if `parallel` (on this one alone if a second cannot
+/// be started). The results come back in order, so sums over them do not depend on threads.
+fn both<A: Send, R: Send>(
+    parallel: bool,
+    [a0, a1]: [A; 2],
+    f: impl Fn(usize, A) -> R + Sync,
+) -> [R; 2] {
+    if !parallel {
+        return [f(0, a0), f(1, a1)];
+    }
+    let second = Mutex::new(Some(a1));
+    let take = || second.lock().unwrap_or_else(PoisonError::into_inner).take();
+    std::thread::scope(|scope| {
+        let worker = std::thread::Builder::new().spawn_scoped(scope, || take().map(|a| f(1, a)));
+        let r0 = f(0, a0);
+        let r1 = match worker.map(|w| w.join()) {
+            Ok(Ok(Some(r1))) => r1,
+            Ok(Err(panic)) => std::panic::resume_unwind(panic),
+            // The thread was refused, so the argument is still in its slot.
+            _ => match take() {
+                Some(a1) => f(1, a1),
+                None => unreachable!("the second critic's buffers were taken but not used"),
+            },
+        };
+        [r0, r1]
+    })
 }
 
 /// Scalars of one critic pass.
@@ -168,14 +214,16 @@ impl SacNets {
             n,
             &mut ws.critic_input,
         );
-        for i in 0..2 {
-            resize(&mut ws.q_values[i], n);
+        let input = &ws.critic_input;
+        both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
+            resize(&mut lane.q, n);
             let q = self.twin(q_target, i);
-            self.critic.predict(q, &ws.critic_input, n, &mut ws.q_values[i], &mut ws.predict);
-        }
+            self.critic.predict(q, input, n, &mut lane.q, &mut lane.predict);
+        });
         resize(y, n);
+        let [q1, q2] = [&ws.lanes[0].q, &ws.lanes[1].q];
         for (r, y) in y.iter_mut().enumerate() {
-            let soft_value = ws.q_values[0][r].min(ws.q_values[1][r]) - alpha * ws.log_prob[r];
+            let soft_value = q1[r].min(q2[r]) - alpha * ws.log_prob[r];
             *y = batch.rewards[r] + gamma * (T::one() - batch.terminated[r]) * soft_value;
         }
     }
@@ -201,23 +249,24 @@ impl SacNets {
             n,
             &mut ws.critic_input,
         );
-        let (mut loss, mut q_sum) = (T::zero(), T::zero());
-        let p = self.critic.num_params();
-        for i in 0..2 {
-            let out =
-                self.critic.forward(self.twin(q, i), &ws.critic_input, n, &mut ws.critic_caches[i]);
-            resize(&mut ws.d_q[i], n);
+        let (g1, g2) = grad.split_at_mut(self.critic.num_params());
+        let input = &ws.critic_input;
+        let [l1, l2] = ws.lanes.each_mut();
+        let sums = both(ws.parallel, [(l1, g1), (l2, g2)], |i, (lane, g)| {
+            let q = self.twin(q, i);
+            let out = self.critic.forward(q, input, n, &mut lane.cache);
+            resize(&mut lane.d_q, n);
+            let (mut loss, mut q_sum) = (T::zero(), T::zero());
             for r in 0..n {
                 let (w, err) = (weight(weights, r), out[r] - y[r]);
                 loss += w * T::of(0.5) * err * err;
-                ws.d_q[i][r] = inv_n * w * err;
-                if i == 0 {
-                    q_sum += out[r];
-                }
+                lane.d_q[r] = inv_n * w * err;
+                q_sum += out[r];
             }
-            let g = &mut grad[i * p..(i + 1) * p];
-            self.critic.backward(self.twin(q, i), &mut ws.critic_caches[i], &ws.d_q[i], g, None);
-        }
+            self.critic.backward(q, &mut lane.cache, &lane.d_q, g, None);
+            (loss, q_sum)
+        });
+        let (loss, q_sum) = (sums[0].0 + sums[1].0, sums[0].1);
         CriticPass { loss: loss * inv_n, q_mean: q_sum * inv_n }
     }
 
@@ -241,43 +290,43 @@ impl SacNets {
         let inv_n = T::one() / T::of(n as f64);
         self.sample_cached(policy, obs, n, eps, ws);
         stack_columns(obs, self.obs_dim, &ws.actions, a_dim, n, &mut ws.critic_input);
-        for i in 0..2 {
-            resize(&mut ws.q_values[i], n);
-            let out =
-                self.critic.forward(self.twin(q, i), &ws.critic_input, n, &mut ws.critic_caches[i]);
-            ws.q_values[i].copy_from_slice(out);
-        }
+        let input = &ws.critic_input;
+        both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
+            resize(&mut lane.q, n);
+            let out = self.critic.forward(self.twin(q, i), input, n, &mut lane.cache);
+            lane.q.copy_from_slice(out);
+        });
         // The minimum's gradient flows through whichever critic attains it.
         let (mut loss, mut log_prob_sum) = (T::zero(), T::zero());
         resize(&mut ws.d_log_prob, n);
-        for i in 0..2 {
-            resize(&mut ws.d_q[i], n);
-        }
+        let [l1, l2] = ws.lanes.each_mut();
+        resize(&mut l1.d_q, n);
+        resize(&mut l2.d_q, n);
         for r in 0..n {
             let w = weight(weights, r);
-            let first = ws.q_values[0][r] <= ws.q_values[1][r];
-            let q_min = if first { ws.q_values[0][r] } else { ws.q_values[1][r] };
+            let first = l1.q[r] <= l2.q[r];
+            let q_min = if first { l1.q[r] } else { l2.q[r] };
             loss += w * (alpha * ws.log_prob[r] - q_min);
             log_prob_sum += ws.log_prob[r];
             ws.d_log_prob[r] = inv_n * w * alpha;
-            ws.d_q[0][r] = if first { -inv_n * w } else { T::zero() };
-            ws.d_q[1][r] = if first { T::zero() } else { -inv_n * w };
+            l1.d_q[r] = if first { -inv_n * w } else { T::zero() };
+            l2.d_q[r] = if first { T::zero() } else { -inv_n * w };
         }
-        resize(&mut ws.d_actions, a_dim * n);
-        ws.d_actions.fill(T::zero());
-        resize(&mut ws.d_input, in_dim * n);
-        for i in 0..2 {
+        both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
+            resize(&mut lane.d_input, in_dim * n);
             self.critic.backward_input(
                 self.twin(q, i),
-                &mut ws.critic_caches[i],
-                &ws.d_q[i],
-                &mut ws.d_input,
+                &mut lane.cache,
+                &lane.d_q,
+                &mut lane.d_input,
             );
-            for r in 0..n {
-                let from = &ws.d_input[r * in_dim + self.obs_dim..(r + 1) * in_dim];
-                for (d, &g) in ws.d_actions[r * a_dim..(r + 1) * a_dim].iter_mut().zip(from) {
-                    *d += g;
-                }
+        });
+        resize(&mut ws.d_actions, a_dim * n);
+        for (r, d) in ws.d_actions.chunks_exact_mut(a_dim).enumerate() {
+            let from = r * in_dim + self.obs_dim..(r + 1) * in_dim;
+            let (g1, g2) = (&ws.lanes[0].d_input[from.clone()], &ws.lanes[1].d_input[from]);
+            for ((d, &a), &b) in d.iter_mut().zip(g1).zip(g2) {
+                *d = a + b;
             }
         }
         resize(&mut ws.d_raw, 2 * a_dim * n);

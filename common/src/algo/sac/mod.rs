@@ -116,7 +116,7 @@ impl<T: Real> Sac<T> {
             grad_policy: vec![T::zero(); state.policy.len()],
             nets,
             state,
-            ws: SacWorkspace::default(),
+            ws: SacWorkspace::new(config.critic_threads > 1),
             eps: Vec::new(),
             eps_next: Vec::new(),
             targets: Vec::new(),
