@@ -124,67 +124,68 @@ fn the_same_seed_gives_the_same_run() {
     assert_ne!(final_policy(&a, 600), final_policy(&c, 600));
 }
 
-/// Ctrl-C at an arbitrary step writes a checkpoint; `--resume` then finishes the run exactly as
-/// an uninterrupted one.
-#[test]
-fn an_interrupted_run_resumes_bit_exactly() {
-    const STEPS: &str = "40000";
-    let (whole, cut) = (run_path("whole"), run_path("cut"));
-    let args = |dir: &Path| -> Vec<String> {
-        [
-            "train",
-            "--preset",
-            "smoke",
-            "--steps",
-            STEPS,
-            "--set",
-            "checkpoint.every=5000",
-            "--set",
-            "log.train_every=1000",
-            "--run-dir",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([dir.to_str().unwrap().to_string()])
-        .collect()
-    };
+/// Starts a long smoke run in `dir`, waits for its first checkpoint and a little more, then
+/// sends `signal`; returns the finished process's output.
+fn interrupt(dir: &Path, signal: &str) -> Output {
     let child = Command::new(env!("CARGO_BIN_EXE_rewsac"))
-        .args(args(&cut))
+        .args(long_run(dir))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // Interrupt after the first checkpoint, somewhere inside an interval.
     let start = Instant::now();
-    while !cut.join("checkpoints/latest.bin").exists() {
+    while !dir.join("checkpoints/latest.bin").exists() {
         assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
         std::thread::sleep(Duration::from_millis(20));
     }
+    // Somewhere inside the next checkpoint interval.
     std::thread::sleep(Duration::from_millis(150));
-    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    let kill = Command::new("kill").args([signal, &child.id().to_string()]).status().unwrap();
     assert!(kill.success());
-    let out = child.wait_with_output().unwrap();
-    assert_eq!(
-        out.status.code(),
-        Some(130),
-        "Ctrl-C exits with 130 after checkpointing: {}",
-        stderr(&out)
-    );
+    child.wait_with_output().unwrap()
+}
+
+const LONG_STEPS: u64 = 40_000;
+
+fn long_run(dir: &Path) -> Vec<String> {
+    let steps = LONG_STEPS.to_string();
+    let fixed = ["train", "--preset", "smoke", "--set", "checkpoint.every=5000"];
+    let rest = ["--set", "log.train_every=1000", "--steps", &steps, "--run-dir"];
+    fixed.iter().chain(&rest).map(|s| s.to_string()).chain([dir.display().to_string()]).collect()
+}
+
+/// Ctrl-C at an arbitrary step writes a checkpoint and `--resume` finishes the run exactly as
+/// an uninterrupted one; after a hard kill, `--resume` continues from the last periodic
+/// checkpoint, rewinding the metrics written after it, to the same end.
+#[test]
+fn interrupted_and_killed_runs_resume_bit_exactly() {
+    let (whole, cut, killed) = (run_path("whole"), run_path("cut"), run_path("killed"));
+    let out = interrupt(&cut, "-INT");
+    assert_eq!(out.status.code(), Some(130), "Ctrl-C exits with 130: {}", stderr(&out));
     assert!(stderr(&out).contains("--resume"), "{}", stderr(&out));
     assert!(!cut.join("summary.json").exists(), "an interrupted run has no summary");
+    let out = interrupt(&killed, "-KILL");
+    assert_eq!(out.status.code(), None, "SIGKILL ends the process without an exit status");
 
-    let resumed = rewsac(&["train", "--resume", cut.to_str().unwrap()]);
-    assert!(resumed.status.success(), "{}", stderr(&resumed));
-    let reference = Command::new(env!("CARGO_BIN_EXE_rewsac")).args(args(&whole)).output().unwrap();
-    assert!(reference.status.success(), "{}", stderr(&reference));
-    for stream in ["train", "episodes", "eval"] {
-        assert_eq!(rows(&cut, stream), rows(&whole, stream), "{stream} differs after resume");
+    for dir in [&cut, &killed] {
+        let resumed = rewsac(&["train", "--resume", dir.to_str().unwrap()]);
+        assert!(resumed.status.success(), "{}", stderr(&resumed));
     }
-    assert_eq!(
-        final_policy(&cut, 40000),
-        final_policy(&whole, 40000),
-        "parameters differ after resume"
-    );
+    let reference =
+        Command::new(env!("CARGO_BIN_EXE_rewsac")).args(long_run(&whole)).output().unwrap();
+    assert!(reference.status.success(), "{}", stderr(&reference));
+    for dir in [&cut, &killed] {
+        for stream in ["train", "episodes", "eval"] {
+            assert_eq!(
+                rows(dir, stream),
+                rows(&whole, stream),
+                "{stream} of {} differs",
+                dir.display()
+            );
+        }
+        let (a, b) = (final_policy(dir, LONG_STEPS), final_policy(&whole, LONG_STEPS));
+        assert_eq!(a, b, "parameters of {} differ", dir.display());
+    }
 }
 
 #[test]
