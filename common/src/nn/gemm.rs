@@ -145,6 +145,95 @@ mod avx512 {
 
     use super::{Epilogue, MicroKernel};
 
+    /// Packs `w` rows that are contiguous along the depth (row `x` at `from + x·sx`) into
+    /// step-major panel order (`panel[p·w + x]`): 16 × 16 blocks are transposed in registers
+    /// (4 shuffle stages), the depth tail below 16 is copied one value at a time.
+    ///
+    /// # Safety
+    /// Rows `0..w` and depths `0..kc` of `from` are readable, `panel` holds `w · kc` values,
+    /// and the CPU has AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn pack_rows_transposed(
+        from: *const f32,
+        sx: isize,
+        w: usize,
+        kc: usize,
+        panel: *mut f32,
+    ) {
+        let blocks = kc / 16;
+        // SAFETY (whole body): every read is row x < w, depth p < kc; every write is below
+        // w · kc (masked to the panel's width).
+        unsafe {
+            for x0 in (0..w).step_by(16) {
+                let rows = (w - x0).min(16);
+                let mask: __mmask16 = if rows == 16 { 0xFFFF } else { (1u16 << rows) - 1 };
+                let base = from.offset(x0 as isize * sx);
+                for blk in 0..blocks {
+                    let p0 = blk * 16;
+                    let r: [__m512; 16] = std::array::from_fn(|j| {
+                        if j < rows {
+                            _mm512_loadu_ps(base.offset(j as isize * sx).add(p0))
+                        } else {
+                            _mm512_setzero_ps()
+                        }
+                    });
+                    let cols = transpose16(r);
+                    for (q, col) in cols.iter().enumerate() {
+                        _mm512_mask_storeu_ps(panel.add((p0 + q) * w + x0), mask, *col);
+                    }
+                }
+                for p in blocks * 16..kc {
+                    for x in 0..rows {
+                        *panel.add(p * w + x0 + x) = *base.offset(x as isize * sx).add(p);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Transposes 16 rows of 16 into 16 columns: `out[q][j] = r[j][q]`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn transpose16(r: [__m512; 16]) -> [__m512; 16] {
+        let pd = _mm512_castps_pd;
+        let ps = _mm512_castpd_ps;
+        // t: pairs of rows interleaved within 128-bit lanes.
+        let t: [__m512; 16] = std::array::from_fn(|i| {
+            let (a, b) = (r[i & !1], r[i | 1]);
+            if i % 2 == 0 { _mm512_unpacklo_ps(a, b) } else { _mm512_unpackhi_ps(a, b) }
+        });
+        // u[4g + c]: rows 4g..4g+3 of columns c, c+4, c+8, c+12 (one per 128-bit lane).
+        let u: [__m512; 16] = std::array::from_fn(|i| {
+            let (g, c) = (i / 4, i % 4);
+            let (a, b) = (pd(t[4 * g + (c / 2)]), pd(t[4 * g + 2 + (c / 2)]));
+            if c % 2 == 0 { ps(_mm512_unpacklo_pd(a, b)) } else { ps(_mm512_unpackhi_pd(a, b)) }
+        });
+        // v[2c + h] (h: columns c or c + 4 of the lane pairs), rows 0..7 and 8..15.
+        let half = |lo: usize| -> [__m512; 8] {
+            std::array::from_fn(|i| {
+                let (c, h) = (i / 2, i % 2);
+                let (a, b) = (u[lo + c], u[lo + 4 + c]);
+                if h == 0 {
+                    _mm512_shuffle_f32x4::<0x88>(a, b)
+                } else {
+                    _mm512_shuffle_f32x4::<0xDD>(a, b)
+                }
+            })
+        };
+        let (v, w) = (half(0), half(8));
+        // v[2c]: columns c, c + 8; v[2c + 1]: columns c + 4, c + 12 (rows 0..7).
+        let mut out = [_mm512_setzero_ps(); 16];
+        for c in 0..4 {
+            for h in 0..2 {
+                let (a, b) = (v[2 * c + h], w[2 * c + h]);
+                let col = c + 4 * h;
+                out[col] = _mm512_shuffle_f32x4::<0x88>(a, b);
+                out[col + 8] = _mm512_shuffle_f32x4::<0xDD>(a, b);
+            }
+        }
+        out
+    }
+
     /// The f32 kernels for AVX-512F: 32 × 12 (24 accumulators), and 16 × 12 for the last
     /// rows of a block when at most 16 are left.
     pub(crate) struct Avx512;
@@ -461,6 +550,30 @@ unsafe fn pack_width<T: Real>(
     }
 }
 
+/// The f32 transposing pack on AVX-512 ([`avx512::pack_rows_transposed`]); false if it does
+/// not apply (another scalar type, or no AVX-512).
+///
+/// # Safety
+/// As [`avx512::pack_rows_transposed`], minus the CPU feature, which is checked here.
+unsafe fn transposed_f32<T: Real>(
+    panel: *mut T,
+    from: *const T,
+    sx: isize,
+    w: usize,
+    kc: usize,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
+        && std::arch::is_x86_feature_detected!("avx512f")
+    {
+        // SAFETY: T is f32 (checked), so the casts are identities; the rest is forwarded.
+        unsafe { avx512::pack_rows_transposed(from.cast(), sx, w, kc, panel.cast()) };
+        return true;
+    }
+    let _ = (panel, from, sx, w, kc);
+    false
+}
+
 /// Packs a block into step-major panels of width `W`, zero-padded.
 ///
 /// For `A` (`rows_of_a = true`): the block is rows `r0..r0+len`, depth `d0..d0+kc`; panel `q`
@@ -497,6 +610,8 @@ unsafe fn pack<T: Real, const W: usize>(
                         W,
                     );
                 }
+            } else if width == W && sp == 1 && transposed_f32(panel, from, sx, W, kc) {
+                // Packed by the register transpose.
             } else if width == W {
                 for p in 0..kc {
                     let row = from.offset(p as isize * sp);
