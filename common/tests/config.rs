@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use rewsac_common::config::{
-    Algo, CheckpointConfig, Config, ConfigError, EvalConfig, LogConfig, Overrides, Preset,
-    ReplayConfig, RunConfig, SacConfig, load_resolved, resolve,
+    Algo, CheckpointConfig, Config, ConfigError, EvalConfig, LogConfig, ModelConfig, Overrides,
+    Preset, ReplayConfig, RunConfig, SacConfig, load_resolved, resolve,
 };
 
 fn with_sets(sets: &[&str]) -> Overrides {
@@ -107,6 +107,21 @@ fn smoke_preset_values_are_what_the_file_says() {
             critic_threads: 1,
         },
         replay: ReplayConfig { capacity: 10000 },
+        model: ModelConfig {
+            members: 3,
+            elites: 2,
+            hidden: vec![32, 32],
+            lr: 1e-3,
+            weight_decay: vec![2.5e-5, 5e-5, 1e-4],
+            batch_size: 32,
+            holdout_ratio: 0.2,
+            max_holdout: 5000,
+            patience: 5,
+            improvement: 0.01,
+            max_epochs: 20,
+            bound_penalty: 0.01,
+            train_every: 100,
+        },
         eval: EvalConfig { every: 300, episodes: 2 },
         checkpoint: CheckpointConfig { every: 200 },
         log: LogConfig { train_every: 100 },
@@ -181,8 +196,8 @@ fn unknown_keys_list_the_keys_of_their_section() {
     let (err, path) = file_error("unknown-key", "[eval]\nepisodes = 3\nevry = 10\n");
     assert_contains(&err, &["`eval.evry`", &path, "keys of [eval]: episodes, every"]);
 
-    let err = set_error(&["model.size=3"]);
-    assert_contains(&err, &["unknown key `model`", "sections:", "checkpoint", "replay", "sac"]);
+    let err = set_error(&["planner.size=3"]);
+    assert_contains(&err, &["unknown key `planner`", "sections:", "checkpoint", "replay", "sac"]);
 
     // A key written outside its section: the message points at where it belongs.
     let (err, path) = file_error("misplaced", "seed = 3\n");
@@ -377,9 +392,9 @@ fn load_resolved_is_strict() {
     assert!(matches!(err, ConfigError::MissingKey { .. }), "{err:?}");
     assert_contains(&err, &["`sac.tau`", &path.display().to_string(), "every key"]);
 
-    let path = temp_file("strict-unknown", &format!("{full}\n[model]\nmembers = 7\n"));
+    let path = temp_file("strict-unknown", &format!("{full}\n[planner]\nhorizon = 7\n"));
     let err = load_resolved(&path).unwrap_err();
-    assert_contains(&err, &["unknown key `model`", "sections:"]);
+    assert_contains(&err, &["unknown key `planner`", "sections:"]);
 
     let path = temp_file("strict-range", &full.replace("gamma = 0.99", "gamma = 2.0"));
     let err = load_resolved(&path).unwrap_err();

@@ -180,7 +180,7 @@ impl Config {
     /// [`ConfigError::OutOfRange`] naming the key, the value and the allowed range;
     /// [`ConfigError::UnknownTask`] listing the tasks.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let Config { run, sac, replay, eval, checkpoint, log } = self;
+        let Config { run, sac, replay, model, eval, checkpoint, log } = self;
         let tasks = crate::env::task_names();
         if !tasks.contains(&run.task.as_str()) {
             return Err(ConfigError::UnknownTask { task: run.task.clone(), valid: tasks });
@@ -209,12 +209,52 @@ impl Config {
         float_in("sac.tau", sac.tau, "in (0, 1]", |x| x > 0.0 && x <= 1.0)?;
         float_in("sac.init_alpha", sac.init_alpha, "finite and > 0", |x| x.is_finite() && x > 0.0)?;
         float_in("sac.target_entropy_scale", sac.target_entropy_scale, "finite", f64::is_finite)?;
+        validate_model(model)?;
         if sac.batch_size > replay.capacity {
             let allowed = format!("≤ `replay.capacity` ({})", replay.capacity);
             return Err(out_of_range("sac.batch_size", sac.batch_size, &allowed));
         }
         Ok(())
     }
+}
+
+fn validate_model(model: &ModelConfig) -> Result<(), ConfigError> {
+    positive("model.members", model.members as u64)?;
+    if model.elites == 0 || model.elites > model.members {
+        let allowed = format!("in 1..={} (`model.members`)", model.members);
+        return Err(out_of_range("model.elites", model.elites, &allowed));
+    }
+    if model.hidden.is_empty() {
+        return Err(out_of_range("model.hidden", "[]", "a non-empty array of widths > 0"));
+    }
+    for (i, &width) in model.hidden.iter().enumerate() {
+        positive(&format!("model.hidden[{i}]"), width as u64)?;
+    }
+    if model.weight_decay.len() != model.hidden.len() + 1 {
+        let allowed = format!("{} values, one per linear layer", model.hidden.len() + 1);
+        return Err(out_of_range(
+            "model.weight_decay",
+            format!("{:?}", model.weight_decay),
+            &allowed,
+        ));
+    }
+    for (i, &wd) in model.weight_decay.iter().enumerate() {
+        let key = format!("model.weight_decay[{i}]");
+        float_in(&key, wd, "finite and ≥ 0", |x| x.is_finite() && x >= 0.0)?;
+    }
+    float_in("model.lr", model.lr, "finite and > 0", |x| x.is_finite() && x > 0.0)?;
+    positive("model.batch_size", model.batch_size as u64)?;
+    float_in("model.holdout_ratio", model.holdout_ratio, "in [0, 1)", |x| (0.0..1.0).contains(&x))?;
+    fits_toml("model.max_holdout", model.max_holdout as u64)?;
+    positive("model.patience", model.patience as u64)?;
+    float_in("model.improvement", model.improvement, "finite and ≥ 0", |x| {
+        x.is_finite() && x >= 0.0
+    })?;
+    positive("model.max_epochs", model.max_epochs as u64)?;
+    float_in("model.bound_penalty", model.bound_penalty, "finite and ≥ 0", |x| {
+        x.is_finite() && x >= 0.0
+    })?;
+    positive("model.train_every", model.train_every)
 }
 
 fn out_of_range(key: &str, value: impl fmt::Display, allowed: &str) -> ConfigError {

@@ -13,6 +13,8 @@ pub struct Config {
     pub sac: SacConfig,
     /// The replay buffer of real transitions.
     pub replay: ReplayConfig,
+    /// The dynamics model (PE-SAC, ReW-PE-SAC).
+    pub model: ModelConfig,
     /// Periodic deterministic evaluation.
     pub eval: EvalConfig,
     /// Checkpoints.
@@ -83,6 +85,38 @@ pub struct SacConfig {
     /// Threads of the twin critics: 2 runs each pass of the two critics concurrently (the
     /// arithmetic, and so every result, is the same as with 1).
     pub critic_threads: usize,
+}
+
+/// `[model]`: the bootstrapped ensemble (DESIGN.md §3, §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Ensemble members `B`.
+    pub members: usize,
+    /// Elite members kept for imagination.
+    pub elites: usize,
+    /// Hidden widths (SiLU).
+    pub hidden: Vec<usize>,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// L2 weight decay per layer (one per linear layer: hidden layers, then the output).
+    pub weight_decay: Vec<f64>,
+    /// Minibatch size per member.
+    pub batch_size: usize,
+    /// Fraction of the real data held out for early stopping.
+    pub holdout_ratio: f64,
+    /// At most this many holdout transitions.
+    pub max_holdout: usize,
+    /// Stop after this many epochs without a member improving.
+    pub patience: usize,
+    /// Relative holdout-MSE improvement that counts.
+    pub improvement: f64,
+    /// Upper bound on the epochs of one fit.
+    pub max_epochs: usize,
+    /// Coefficient `c` of the log-variance bound penalty `c (Σ max − Σ min)`.
+    pub bound_penalty: f64,
+    /// Env steps between refits.
+    pub train_every: u64,
 }
 
 /// `[replay]`.

@@ -1,0 +1,311 @@
+//! The dynamics model of PE-SAC and ReW-PE-SAC (DESIGN.md §3, §5): a bootstrapped ensemble of
+//! `B` Gaussian MLPs on standardised `[s, a]` predicting `Δs = s' − s`.
+//!
+//! [`DynamicsModel::fit`] refits on all real data: a shuffled holdout split (a fraction, at
+//! most `max_holdout` transitions), one bootstrap resample of the rest per member (`N` draws
+//! with replacement, redrawn at every fit, so it grows with the buffer), minibatch epochs of
+//! the NLL `mean((μ − y)² e^{−logvar}) + mean(logvar)` plus the bound penalty
+//! `c (Σ max − Σ min)` with per-layer L2 weight decay, early stopping when no member improved
+//! its holdout MSE by `improvement` (relative) for `patience` epochs, each member restored to
+//! its best epoch, and the `elites` best members ranked.
+
+mod standardizer;
+
+use std::time::Instant;
+
+use rand::Rng;
+use rand::RngExt;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+pub use standardizer::Standardizer;
+
+use crate::config::ModelConfig;
+use crate::nn::{
+    Activation, Adam, AdamConfig, Ensemble, GaussianCache, GaussianMlp, Init, PredictScratch,
+    WeightDecay, gaussian_nll,
+};
+use crate::replay::ReplayBuffer;
+
+/// Inputs `[s, a]` and targets `Δs` of every real transition, row-major per sample.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ModelData {
+    /// `[s, a]`, `(obs + act) × n`.
+    pub inputs: Vec<f32>,
+    /// `s' − s`, `obs × n`.
+    pub targets: Vec<f32>,
+}
+
+impl ModelData {
+    /// Every transition of `replay`, oldest first.
+    pub fn from_replay(replay: &ReplayBuffer) -> Self {
+        let (o, a) = (replay.obs_dim(), replay.act_dim());
+        let mut data = Self {
+            inputs: Vec::with_capacity(replay.len() * (o + a)),
+            targets: Vec::with_capacity(replay.len() * o),
+        };
+        for i in 0..replay.len() {
+            let t = replay.get(i);
+            data.inputs.extend_from_slice(t.obs);
+            data.inputs.extend_from_slice(t.action);
+            data.targets.extend(t.next_obs.iter().zip(t.obs).map(|(n, s)| n - s));
+        }
+        data
+    }
+
+    /// Number of transitions.
+    pub fn len(&self, obs_dim: usize) -> usize {
+        self.targets.len() / obs_dim.max(1)
+    }
+}
+
+/// One bootstrap resample of `rows` per member: `rows.len()` draws with replacement each.
+pub fn bootstrap(rows: &[usize], members: usize, rng: &mut dyn Rng) -> Vec<Vec<usize>> {
+    (0..members)
+        .map(|_| (0..rows.len()).map(|_| rows[rng.random_range(0..rows.len())]).collect())
+        .collect()
+}
+
+/// What one fit measured (a row of `metrics/model.jsonl`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitReport {
+    /// Training transitions (before bootstrapping).
+    pub train_size: usize,
+    /// Holdout transitions.
+    pub holdout_size: usize,
+    /// Epochs run.
+    pub epochs: usize,
+    /// Best holdout MSE of every member (the epoch it was restored to).
+    pub holdout_mse: Vec<f64>,
+    /// Holdout NLL of every member at that epoch.
+    pub holdout_nll: Vec<f64>,
+    /// Members ranked best first, the first `elites` of them.
+    pub elites: Vec<usize>,
+    /// Wall-clock seconds of the fit.
+    pub wall_s: f64,
+}
+
+/// The ensemble, its input standardisation, optimiser and elite members.
+#[derive(Debug, Clone)]
+pub struct DynamicsModel {
+    /// The `B` members.
+    pub ensemble: Ensemble,
+    /// All members' parameters.
+    pub params: Vec<f32>,
+    /// Standardisation of `[s, a]`.
+    pub input_norm: Standardizer,
+    /// The elite members, best first.
+    pub elites: Vec<usize>,
+    adam: Adam<f32>,
+    obs_dim: usize,
+    act_dim: usize,
+    scratch: FitScratch,
+}
+
+#[derive(Debug, Clone, Default)]
+struct FitScratch {
+    caches: Vec<GaussianCache<f32>>,
+    x: Vec<f32>,
+    y: Vec<f32>,
+    d_mean: Vec<Vec<f32>>,
+    d_logvar: Vec<Vec<f32>>,
+    grad: Vec<f32>,
+    predict: PredictScratch<f32>,
+    raw: Vec<f32>,
+    mean: Vec<f32>,
+    logvar: Vec<f32>,
+}
+
+impl DynamicsModel {
+    /// A fresh ensemble for `obs_dim`-wide states and `act_dim` actions.
+    pub fn new(obs_dim: usize, act_dim: usize, config: &ModelConfig, rng: &mut dyn Rng) -> Self {
+        let member = GaussianMlp::new(obs_dim + act_dim, &config.hidden, obs_dim, Activation::Silu);
+        let ensemble = Ensemble::new(member, config.members);
+        let mut params = vec![0.0; ensemble.num_params()];
+        ensemble.init(&mut params, Init::XavierUniform, rng);
+        let decay = config.weight_decay.clone();
+        let adam = Adam::new(AdamConfig { lr: config.lr, ..AdamConfig::default() }, params.len())
+            .with_layer_decay(ensemble.layout(), 0, |layer| {
+                decay.get(layer).map(|&l| WeightDecay::L2(l))
+            });
+        Self {
+            ensemble,
+            params,
+            input_norm: Standardizer::identity(obs_dim + act_dim),
+            elites: (0..config.elites).collect(),
+            adam,
+            obs_dim,
+            act_dim,
+            scratch: FitScratch::default(),
+        }
+    }
+
+    /// Width of `[s, a]`.
+    pub fn in_dim(&self) -> usize {
+        self.obs_dim + self.act_dim
+    }
+
+    /// Refits on `data` (see the module docs); the holdout split, bootstraps and minibatch
+    /// order come from `rng`.
+    pub fn fit(&mut self, data: &ModelData, config: &ModelConfig, rng: &mut dyn Rng) -> FitReport {
+        let started = Instant::now();
+        let (in_dim, d, members) = (self.in_dim(), self.obs_dim, config.members);
+        let n = data.len(d);
+        let mut order: Vec<usize> = (0..n).collect();
+        order.shuffle(rng);
+        let holdout_size =
+            ((n as f64 * config.holdout_ratio) as usize).min(config.max_holdout).min(n - n.min(1));
+        let (holdout, train) = order.split_at(holdout_size);
+        let gather = |rows: &[usize], src: &[f32], width: usize| -> Vec<f32> {
+            rows.iter().flat_map(|&r| src[r * width..(r + 1) * width].iter().copied()).collect()
+        };
+        self.input_norm.fit(&gather(train, &data.inputs, in_dim), in_dim);
+        let mut inputs = vec![0.0; data.inputs.len()];
+        self.input_norm.apply(&data.inputs, &mut inputs);
+        let holdout_x = gather(holdout, &inputs, in_dim);
+        let holdout_y = gather(holdout, &data.targets, d);
+
+        let mut boots = bootstrap(train, members, rng);
+        let mut best = vec![f64::INFINITY; members];
+        let mut best_nll = vec![f64::NAN; members];
+        let mut best_params = self.params.clone();
+        let (mut epochs, mut since_improved) = (0, 0);
+        while epochs < config.max_epochs && since_improved < config.patience {
+            for boot in &mut boots {
+                boot.shuffle(rng);
+            }
+            self.epoch(&boots, &inputs, &data.targets, config);
+            epochs += 1;
+            let (mse, nll) = self.evaluate(&holdout_x, &holdout_y);
+            let mut improved = false;
+            for b in 0..members {
+                // The first epoch always improves; without a holdout (NaN) every epoch does,
+                // and the fit runs `max_epochs`.
+                let better = mse[b].is_nan()
+                    || best[b].is_infinite()
+                    || (best[b] - mse[b]) / best[b] > config.improvement;
+                if better {
+                    improved = true;
+                    best[b] = mse[b];
+                    best_nll[b] = nll[b];
+                    let r = self.ensemble.range(b);
+                    best_params[r.clone()].copy_from_slice(&self.params[r]);
+                }
+            }
+            since_improved = if improved { 0 } else { since_improved + 1 };
+        }
+        self.params.copy_from_slice(&best_params);
+        let mut ranked: Vec<usize> = (0..members).collect();
+        ranked.sort_by(|&a, &b| best[a].total_cmp(&best[b]));
+        self.elites = ranked[..config.elites].to_vec();
+        FitReport {
+            train_size: train.len(),
+            holdout_size,
+            epochs,
+            holdout_mse: best,
+            holdout_nll: best_nll,
+            elites: self.elites.clone(),
+            wall_s: started.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// One pass over every member's bootstrap sample in minibatches (all members step
+    /// together; the last, shorter minibatch is kept).
+    fn epoch(
+        &mut self,
+        boots: &[Vec<usize>],
+        inputs: &[f32],
+        targets: &[f32],
+        config: &ModelConfig,
+    ) {
+        let (in_dim, d, members) = (self.in_dim(), self.obs_dim, boots.len());
+        let n = boots.first().map_or(0, Vec::len);
+        let s = &mut self.scratch;
+        s.d_mean.resize_with(members, Vec::new);
+        s.d_logvar.resize_with(members, Vec::new);
+        s.grad.resize(self.params.len(), 0.0);
+        for start in (0..n).step_by(config.batch_size) {
+            let rows = config.batch_size.min(n - start);
+            s.x.clear();
+            s.y.clear();
+            for boot in boots {
+                for &r in &boot[start..start + rows] {
+                    s.x.extend_from_slice(&inputs[r * in_dim..(r + 1) * in_dim]);
+                    s.y.extend_from_slice(&targets[r * d..(r + 1) * d]);
+                }
+            }
+            let counts = vec![rows; members];
+            self.ensemble.forward_grouped(&self.params, &s.x, &counts, &mut s.caches);
+            s.grad.fill(0.0);
+            for b in 0..members {
+                let c = &s.caches[b];
+                s.d_mean[b].resize(d * rows, 0.0);
+                s.d_logvar[b].resize(d * rows, 0.0);
+                let y = &s.y[b * rows * d..(b + 1) * rows * d];
+                gaussian_nll(&c.mean, &c.logvar, y, &mut s.d_mean[b], &mut s.d_logvar[b]);
+                let r = self.ensemble.range(b);
+                let head = self.ensemble.member().head();
+                head.bound_penalty(
+                    &self.params[r.clone()],
+                    config.bound_penalty as f32,
+                    &mut s.grad[r],
+                );
+            }
+            self.ensemble.backward_grouped(
+                &self.params,
+                &mut s.caches,
+                &s.d_mean,
+                &s.d_logvar,
+                &mut s.grad,
+            );
+            self.adam.step(&mut self.params, &s.grad);
+        }
+    }
+
+    /// Holdout MSE (mean over rows and dimensions) and NLL of every member.
+    fn evaluate(&mut self, x: &[f32], y: &[f32]) -> (Vec<f64>, Vec<f64>) {
+        let (d, members) = (self.obs_dim, self.ensemble.members());
+        let n = y.len() / d;
+        if n == 0 {
+            return (vec![f64::NAN; members], vec![f64::NAN; members]);
+        }
+        let s = &mut self.scratch;
+        s.mean.resize(d * n, 0.0);
+        s.logvar.resize(d * n, 0.0);
+        let (mut mse, mut nll) = (Vec::with_capacity(members), Vec::with_capacity(members));
+        for b in 0..members {
+            let p = &self.params[self.ensemble.range(b)];
+            let member = self.ensemble.member();
+            member.predict(p, x, n, &mut s.mean, &mut s.logvar, &mut s.predict, &mut s.raw);
+            let (mut se, mut nl) = (0.0f64, 0.0f64);
+            for ((&m, &lv), &t) in s.mean.iter().zip(&s.logvar).zip(y) {
+                let e = f64::from(m - t);
+                se += e * e;
+                nl += e * e * f64::from(-lv).exp() + f64::from(lv);
+            }
+            mse.push(se / (d * n) as f64);
+            nll.push(nl / (d * n) as f64);
+        }
+        (mse, nll)
+    }
+
+    /// Mean and log-variance of `Δs` from member `b` for `n` raw inputs `[s, a]` (`x`), into
+    /// `mean` / `logvar` (`obs × n`); `xs` holds the standardised inputs.
+    #[allow(clippy::too_many_arguments)]
+    pub fn predict_member(
+        &self,
+        b: usize,
+        x: &[f32],
+        n: usize,
+        xs: &mut Vec<f32>,
+        mean: &mut [f32],
+        logvar: &mut [f32],
+        scratch: &mut PredictScratch<f32>,
+        raw: &mut Vec<f32>,
+    ) {
+        xs.resize(x.len(), 0.0);
+        self.input_norm.apply(x, xs);
+        let p = &self.params[self.ensemble.range(b)];
+        self.ensemble.member().predict(p, xs, n, mean, logvar, scratch, raw);
+    }
+}
