@@ -4,5 +4,6 @@
 //! - [`sac`]: soft actor–critic, the model-free baseline and the inner learner of PE-SAC and
 //!   ReW-PE-SAC; its losses take per-sample weights.
 
+pub mod imagine;
 pub mod model;
 pub mod sac;
