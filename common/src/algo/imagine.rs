@@ -20,7 +20,7 @@ use crate::nn::PredictScratch;
 
 /// Transition sets in flat arrays, one row per set (IPC-ready: every field is a `[f32]` or
 /// `[u32]` of a fixed width per set).
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TransitionSets {
     /// State width.
     pub obs_dim: usize,

@@ -6,4 +6,5 @@
 
 pub mod imagine;
 pub mod model;
+pub mod pool;
 pub mod sac;

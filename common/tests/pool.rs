@@ -1,0 +1,76 @@
+//! The imaginary pool: retention by iteration, and sampled transitions that are real samples
+//! of their sets, carrying their sets' weights.
+
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rewsac_common::algo::imagine::TransitionSets;
+use rewsac_common::algo::pool::ImaginaryPool;
+use rewsac_common::replay::Batch;
+
+const OBS: usize = 2;
+const ACT: usize = 1;
+const K: usize = 3;
+
+/// `sets` sets of generation `g`, every value encoding (g, set, sample).
+fn generation(g: usize, sets: usize) -> TransitionSets {
+    let mut t = TransitionSets { obs_dim: OBS, act_dim: ACT, samples: K, ..Default::default() };
+    for s in 0..sets {
+        let id = (g * 1000 + s * 10) as f32;
+        t.states.extend([id, id + 0.5]);
+        t.actions.push(-id);
+        for k in 0..K {
+            t.rewards.push(id + k as f32);
+            t.next_states.extend([id + k as f32, id + k as f32 + 0.25]);
+            t.terminals.push(f32::from(u8::from(k == 2)));
+        }
+        t.rollout.push(s as u32);
+        t.depth.push(0);
+        t.features.extend([0.0; 2 * OBS + ACT + 1]);
+    }
+    t
+}
+
+#[test]
+fn the_pool_keeps_the_last_iterations() {
+    let mut pool = ImaginaryPool::new(3);
+    assert!(pool.is_empty());
+    for g in 0..5 {
+        pool.push(generation(g, g + 1));
+    }
+    // Generations 2, 3, 4 remain: 3 + 4 + 5 sets of K samples.
+    assert_eq!(pool.len(), (3 + 4 + 5) * K);
+    let mut batch = Batch::default();
+    let mut w = Vec::new();
+    pool.sample(500, &mut StdRng::seed_from_u64(1), &mut batch, &mut w);
+    assert!(batch.obs.chunks_exact(OBS).all(|o| o[0] >= 2000.0), "nothing of dropped iterations");
+}
+
+#[test]
+fn samples_are_transitions_of_their_sets_with_their_weights() {
+    let mut pool = ImaginaryPool::new(10);
+    pool.push_weighted(generation(1, 4), vec![0.1, 0.2, 0.3, 0.4]);
+    pool.push_weighted(generation(2, 2), vec![0.5, 0.6]);
+    let (mut batch, mut w) = (Batch::default(), Vec::new());
+    pool.sample(2000, &mut StdRng::seed_from_u64(2), &mut batch, &mut w);
+    assert_eq!((batch.n, w.len(), batch.rewards.len()), (2000, 2000, 2000));
+    let mut per_generation = [0usize; 3];
+    for r in 0..batch.n {
+        let id = batch.obs[r * OBS];
+        let (g, set) = ((id / 1000.0) as usize, ((id % 1000.0) / 10.0) as usize);
+        assert_eq!(batch.obs[r * OBS + 1], id + 0.5);
+        assert_eq!(batch.actions[r], -id);
+        let k = (batch.rewards[r] - id) as usize;
+        assert!(k < K);
+        assert_eq!(&batch.next_obs[r * OBS..(r + 1) * OBS], &[id + k as f32, id + k as f32 + 0.25]);
+        assert_eq!(batch.terminated[r], f32::from(u8::from(k == 2)));
+        let expected = if g == 1 { [0.1, 0.2, 0.3, 0.4][set] } else { [0.5, 0.6][set] };
+        assert_eq!(w[r], expected, "the weight of set {set} of iteration {g}");
+        per_generation[g] += 1;
+    }
+    // Uniform over transitions: iteration 1 holds 4 of the 6 sets.
+    let share = per_generation[1] as f64 / 2000.0;
+    assert!((share - 4.0 / 6.0).abs() < 0.05, "{share}");
+    let (mut again, mut w2) = (Batch::default(), Vec::new());
+    pool.sample(2000, &mut StdRng::seed_from_u64(2), &mut again, &mut w2);
+    assert_eq!((batch, w), (again, w2), "the same seed draws the same transitions");
+}
