@@ -54,6 +54,7 @@ fn samples_are_transitions_of_their_sets_with_their_weights() {
     pool.sample(2000, &mut StdRng::seed_from_u64(2), &mut batch, &mut w);
     assert_eq!((batch.n, w.len(), batch.rewards.len()), (2000, 2000, 2000));
     let mut per_generation = [0usize; 3];
+    #[allow(clippy::needless_range_loop)] // r indexes five parallel arrays
     for r in 0..batch.n {
         let id = batch.obs[r * OBS];
         let (g, set) = ((id / 1000.0) as usize, ((id % 1000.0) / 10.0) as usize);
