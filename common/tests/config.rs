@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use rewsac_common::config::{
-    Algo, CheckpointConfig, Config, ConfigError, EvalConfig, LogConfig, ModelConfig, Overrides,
-    Preset, ReplayConfig, RunConfig, SacConfig, load_resolved, resolve,
+    Algo, CheckpointConfig, Config, ConfigError, EvalConfig, ImagineConfig, LogConfig, ModelConfig,
+    Overrides, Preset, ReplayConfig, RunConfig, SacConfig, load_resolved, resolve,
 };
 
 fn with_sets(sets: &[&str]) -> Overrides {
@@ -121,6 +121,15 @@ fn smoke_preset_values_are_what_the_file_says() {
             max_epochs: 20,
             bound_penalty: 0.01,
             train_every: 100,
+        },
+        imagine: ImagineConfig {
+            samples_per_member: 2,
+            horizon: 3,
+            rollouts: 4,
+            explore_temperature: 10.0,
+            retain: 10,
+            updates_per_step: 2,
+            real_updates_per_step: 1,
         },
         eval: EvalConfig { every: 300, episodes: 2 },
         checkpoint: CheckpointConfig { every: 200 },

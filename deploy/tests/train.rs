@@ -215,7 +215,7 @@ fn bad_configs_fail_before_training_and_name_the_key() {
 #[test]
 fn unimplemented_algorithms_and_broken_resumes_are_clear_errors() {
     let dir = run_path("pe-sac");
-    let out = smoke(&dir, &["--algo", "pe-sac"]);
+    let out = smoke(&dir, &["--algo", "rew-pe-sac"]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("not implemented yet"), "{}", stderr(&out));
 
@@ -242,4 +242,29 @@ fn unimplemented_algorithms_and_broken_resumes_are_clear_errors() {
         "a run directory is never overwritten: {}",
         stderr(&again)
     );
+}
+
+/// PE-SAC writes its model metrics, repeats by seed, and continues bit-exactly from the
+/// checkpoint at the end of a shorter run (ensemble, imaginary pool and all).
+#[test]
+fn pe_sac_repeats_by_seed_and_resumes_bit_exactly() {
+    let pe = ["--algo", "pe-sac", "--task", "Hopper"];
+    let (a, b, split) = (run_path("pe-a"), run_path("pe-b"), run_path("pe-split"));
+    assert!(smoke(&a, &pe).status.success());
+    assert!(smoke(&b, &pe).status.success());
+    let first = smoke(&split, &[&pe[..], &["--steps", "300"]].concat());
+    assert!(first.status.success(), "{}", stderr(&first));
+    let rest = rewsac(&["train", "--resume", split.to_str().unwrap(), "--steps", "600"]);
+    assert!(rest.status.success(), "{}", stderr(&rest));
+    let model = rows(&a, "model");
+    assert_eq!(model.len(), 6, "a refit every 100 steps after the 100 random ones");
+    assert!(model.iter().all(|r| r["holdout_mse_mean"].as_f64().is_some_and(f64::is_finite)));
+    let train = rows(&a, "train");
+    assert!(train.last().unwrap()["imaginary_pool_size"].as_u64().unwrap() > 0);
+    for stream in ["train", "episodes", "eval", "model"] {
+        assert_eq!(rows(&a, stream), rows(&b, stream), "{stream}: same seed, same run");
+        assert_eq!(rows(&a, stream), rows(&split, stream), "{stream}: resumed run differs");
+    }
+    assert_eq!(final_policy(&a, 600), final_policy(&b, 600));
+    assert_eq!(final_policy(&a, 600), final_policy(&split, 600));
 }

@@ -180,7 +180,7 @@ impl Config {
     /// [`ConfigError::OutOfRange`] naming the key, the value and the allowed range;
     /// [`ConfigError::UnknownTask`] listing the tasks.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let Config { run, sac, replay, model, eval, checkpoint, log } = self;
+        let Config { run, sac, replay, model, imagine, eval, checkpoint, log } = self;
         let tasks = crate::env::task_names();
         if !tasks.contains(&run.task.as_str()) {
             return Err(ConfigError::UnknownTask { task: run.task.clone(), valid: tasks });
@@ -210,6 +210,7 @@ impl Config {
         float_in("sac.init_alpha", sac.init_alpha, "finite and > 0", |x| x.is_finite() && x > 0.0)?;
         float_in("sac.target_entropy_scale", sac.target_entropy_scale, "finite", f64::is_finite)?;
         validate_model(model)?;
+        validate_imagine(imagine)?;
         if sac.batch_size > replay.capacity {
             let allowed = format!("≤ `replay.capacity` ({})", replay.capacity);
             return Err(out_of_range("sac.batch_size", sac.batch_size, &allowed));
@@ -255,6 +256,17 @@ fn validate_model(model: &ModelConfig) -> Result<(), ConfigError> {
         x.is_finite() && x >= 0.0
     })?;
     positive("model.train_every", model.train_every)
+}
+
+fn validate_imagine(imagine: &ImagineConfig) -> Result<(), ConfigError> {
+    positive("imagine.samples_per_member", imagine.samples_per_member as u64)?;
+    positive("imagine.horizon", imagine.horizon as u64)?;
+    positive("imagine.rollouts", imagine.rollouts as u64)?;
+    let t = imagine.explore_temperature;
+    float_in("imagine.explore_temperature", t, "finite and > 0", |x| x.is_finite() && x > 0.0)?;
+    positive("imagine.retain", imagine.retain as u64)?;
+    fits_toml("imagine.updates_per_step", imagine.updates_per_step as u64)?;
+    fits_toml("imagine.real_updates_per_step", imagine.real_updates_per_step as u64)
 }
 
 fn out_of_range(key: &str, value: impl fmt::Display, allowed: &str) -> ConfigError {

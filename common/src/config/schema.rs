@@ -15,6 +15,8 @@ pub struct Config {
     pub replay: ReplayConfig,
     /// The dynamics model (PE-SAC, ReW-PE-SAC).
     pub model: ModelConfig,
+    /// Imaginary transition sets and the updates on them (PE-SAC, ReW-PE-SAC).
+    pub imagine: ImagineConfig,
     /// Periodic deterministic evaluation.
     pub eval: EvalConfig,
     /// Checkpoints.
@@ -117,6 +119,26 @@ pub struct ModelConfig {
     pub bound_penalty: f64,
     /// Env steps between refits.
     pub train_every: u64,
+}
+
+/// `[imagine]`: transition sets, the imaginary pool and the updates on it (DESIGN.md §3, §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImagineConfig {
+    /// Draws `M` from every member per set (a set holds `M·B` transitions).
+    pub samples_per_member: usize,
+    /// Rollout length `H`.
+    pub horizon: usize,
+    /// Rollouts `N_t` from real start states per env step, with the explore policy.
+    pub rollouts: usize,
+    /// `λ_e`: π_e is the policy at temperature `λ_e·α` (pre-tanh std scaled by `√λ_e`).
+    pub explore_temperature: f64,
+    /// Iterations whose sets the pool keeps.
+    pub retain: usize,
+    /// SAC updates `K` on imaginary minibatches per env step.
+    pub updates_per_step: usize,
+    /// SAC updates on real minibatches per env step.
+    pub real_updates_per_step: usize,
 }
 
 /// `[replay]`.

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::evaluate::EvalResult;
+use super::model_based::ModelBasedState;
 use super::run_dir::write_atomically;
 use super::trainer::IntervalStats;
 use crate::algo::sac::SacState;
@@ -53,6 +54,8 @@ pub struct Checkpoint {
     pub last_eval: Option<EvalResult>,
     /// The best evaluation mean so far.
     pub best_eval_mean: f64,
+    /// The ensemble and the imaginary pool (PE-SAC).
+    pub model_based: Option<ModelBasedState>,
     /// Wall-clock seconds of training so far.
     pub wall_s: f64,
     /// Byte length of every metrics stream at this checkpoint (resume truncates to it).

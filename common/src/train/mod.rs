@@ -13,11 +13,13 @@
 mod checkpoint;
 mod evaluate;
 mod metrics;
+mod model_based;
 mod run_dir;
 mod trainer;
 
 pub use checkpoint::{CHECKPOINT_VERSION, Checkpoint, CheckpointError};
 pub use evaluate::{EvalResult, evaluate};
 pub use metrics::MetricsWriter;
+pub use model_based::ModelBasedState;
 pub use run_dir::{RunDir, Summary};
 pub use trainer::{Outcome, Progress, TrainOptions, train};

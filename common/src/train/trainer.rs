@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::Checkpoint;
 use super::evaluate::{EvalResult, evaluate};
 use super::metrics::MetricsWriter;
+use super::model_based::ModelBased;
 use super::run_dir::{RunDir, Summary};
 use crate::algo::sac::{Sac, SacBatch, SacStats};
 use crate::config::{Algo, Config};
@@ -93,6 +94,8 @@ struct TrainRow {
     episodes: u64,
     updates: u64,
     replay_size: usize,
+    imaginary_pool_size: Option<usize>,
+    model_fits: Option<u64>,
     episode_return_mean: Option<f64>,
     episode_length_mean: Option<f64>,
     critic_loss: Option<f64>,
@@ -115,7 +118,7 @@ struct EpisodeRow {
     length: u64,
 }
 
-const STREAMS: [&str; 3] = ["train", "episodes", "eval"];
+const STREAMS: [&str; 4] = ["train", "episodes", "eval", "model"];
 
 /// The mutable state of a run; a [`Checkpoint`] is a copy of it.
 struct Run {
@@ -125,6 +128,8 @@ struct Run {
     eval_task: Box<dyn Task>,
     sac: Sac<f32>,
     replay: ReplayBuffer,
+    /// The ensemble and the imaginary pool (PE-SAC).
+    model_based: Option<ModelBased>,
     writers: Vec<MetricsWriter>,
     env_steps: u64,
     episodes: u64,
@@ -143,13 +148,12 @@ struct Run {
     interval_first_step: u64,
 }
 
-/// Trains `config` (SAC: the only algorithm of the single-process trainer so far), writing the
-/// run directory; resumes from its latest checkpoint if asked.
+/// Trains `config` (SAC or PE-SAC), writing the run directory; resumes from its latest
+/// checkpoint if asked.
 pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outcome> {
-    if config.run.algo != Algo::Sac {
+    if config.run.algo == Algo::RewPeSac {
         anyhow::bail!(
-            "--algo {} is not implemented yet (PE-SAC is issue 5, ReW-PE-SAC issue 6); use --algo sac",
-            config.run.algo.name()
+            "--algo rew-pe-sac is not implemented yet (issue 6); use --algo sac or --algo pe-sac"
         );
     }
     let mut run = if options.resume {
@@ -194,7 +198,30 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
             run.end_episode()?;
         }
         if run.env_steps >= random_steps {
-            for _ in 0..config.sac.updates_per_step {
+            let real_updates = match run.model_based.as_mut() {
+                None => config.sac.updates_per_step,
+                Some(mb) => {
+                    // Algorithm 1 without the weight block: refit, imagine, K updates.
+                    if (run.env_steps - random_steps).is_multiple_of(config.model.train_every) {
+                        let report = mb.refit(config, &run.replay);
+                        run.writers[3].write(&mb.row(run.env_steps, &report))?;
+                    }
+                    mb.imagine(
+                        config,
+                        run.env_steps,
+                        run.task.as_ref(),
+                        &run.replay,
+                        &mut run.sac,
+                    )?;
+                    for _ in 0..config.imagine.updates_per_step {
+                        if let Some(stats) = mb.update(config, &mut run.sac) {
+                            run.interval.add_update(&stats);
+                        }
+                    }
+                    config.imagine.real_updates_per_step
+                }
+            };
+            for _ in 0..real_updates {
                 let mut rng = stream(config.run.seed, Role::Learner, run.sac.state.updates);
                 run.replay.sample(config.sac.batch_size, &mut rng, &mut batch)?;
                 let view = SacBatch {
@@ -290,6 +317,11 @@ impl Run {
         run.last_eval = ck.last_eval;
         run.best_eval_mean = ck.best_eval_mean;
         run.wall_before = ck.wall_s;
+        match (run.model_based.as_mut(), ck.model_based) {
+            (Some(mb), Some(state)) => mb.restore(state)?,
+            (None, None) => {}
+            _ => anyhow::bail!("the checkpoint's model-based state does not match --algo"),
+        }
         run.interval_first_step = ck.env_steps;
         run.interval_first_update = run.sac.state.updates;
         Ok(run)
@@ -304,6 +336,9 @@ impl Run {
         writers: Vec<MetricsWriter>,
     ) -> anyhow::Result<Self> {
         let eval_task = make_task(&config.run.task)?;
+        let spec = task.spec();
+        let model_based = (config.run.algo == Algo::PeSac)
+            .then(|| ModelBased::new(config, spec.obs_dim, spec.act_dim));
         Ok(Self {
             config: config.clone(),
             dir,
@@ -311,6 +346,7 @@ impl Run {
             eval_task,
             sac,
             replay,
+            model_based,
             writers,
             env_steps: 0,
             episodes: 0,
@@ -371,6 +407,8 @@ impl Run {
             episodes: self.episodes,
             updates: self.sac.state.updates,
             replay_size: self.replay.len(),
+            imaginary_pool_size: self.model_based.as_ref().map(|m| m.pool.len()),
+            model_fits: self.model_based.as_ref().map(|m| m.fits),
             episode_return_mean: episodes.map(|e| i.return_sum / e),
             episode_length_mean: episodes.map(|e| i.length_sum as f64 / e),
             critic_loss: i.mean(i.critic_loss),
@@ -428,6 +466,7 @@ impl Run {
             interval: self.interval.clone(),
             last_eval: self.last_eval.clone(),
             best_eval_mean: self.best_eval_mean,
+            model_based: self.model_based.as_ref().map(ModelBased::state),
             wall_s: self.wall_s(),
             metrics_bytes,
         };

@@ -85,6 +85,19 @@ pub struct FitReport {
     pub wall_s: f64,
 }
 
+/// What a checkpoint holds of a [`DynamicsModel`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelState {
+    /// All members' parameters.
+    pub params: Vec<f32>,
+    /// Standardisation of `[s, a]`.
+    pub input_norm: Standardizer,
+    /// The elite members, best first.
+    pub elites: Vec<usize>,
+    /// Adam's moments and step count.
+    pub adam: Adam<f32>,
+}
+
 /// The ensemble, its input standardisation, optimiser and elite members.
 #[derive(Debug, Clone)]
 pub struct DynamicsModel {
@@ -138,6 +151,34 @@ impl DynamicsModel {
             act_dim,
             scratch: FitScratch::default(),
         }
+    }
+
+    /// The checkpointed part.
+    pub fn state(&self) -> ModelState {
+        ModelState {
+            params: self.params.clone(),
+            input_norm: self.input_norm.clone(),
+            elites: self.elites.clone(),
+            adam: self.adam.clone(),
+        }
+    }
+
+    /// Continues from a saved state of a model of the same shape.
+    pub fn restore(&mut self, state: ModelState) -> Result<(), String> {
+        if state.params.len() != self.params.len() || state.input_norm.mean.len() != self.in_dim() {
+            return Err(format!(
+                "the saved model has {} parameters on {} inputs; this config's has {} on {}",
+                state.params.len(),
+                state.input_norm.mean.len(),
+                self.params.len(),
+                self.in_dim()
+            ));
+        }
+        self.params = state.params;
+        self.input_norm = state.input_norm;
+        self.elites = state.elites;
+        self.adam = state.adam;
+        Ok(())
     }
 
     /// Width of `[s, a]`.
