@@ -121,6 +121,7 @@ fn smoke_preset_values_are_what_the_file_says() {
             max_epochs: 20,
             bound_penalty: 0.01,
             train_every: 100,
+            threads: 1,
         },
         imagine: ImagineConfig {
             samples_per_member: 2,

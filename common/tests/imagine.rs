@@ -28,6 +28,7 @@ fn model(task: &dyn Task, seed: u64) -> DynamicsModel {
         max_epochs: 2,
         bound_penalty: 0.01,
         train_every: 1,
+        threads: 1,
     };
     let s = task.spec();
     DynamicsModel::new(s.obs_dim, s.act_dim, &cfg, &mut StdRng::seed_from_u64(seed))

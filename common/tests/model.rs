@@ -28,6 +28,7 @@ fn config() -> ModelConfig {
         max_epochs: 150,
         bound_penalty: 0.01,
         train_every: 1,
+        threads: 1,
     }
 }
 
@@ -170,4 +171,16 @@ fn early_stopping_stops_and_elites_are_the_best_holdout_members() {
     assert_eq!(report.elites, ranked[..cfg.elites], "{report:?}");
     assert_eq!(model.elites, report.elites);
     assert!(report.holdout_nll.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn two_threads_fit_exactly_what_one_does() {
+    let fit = |threads: usize| {
+        let cfg = ModelConfig { threads, max_epochs: 5, ..config() };
+        let mut rng = StdRng::seed_from_u64(9);
+        let mut model = DynamicsModel::new(OBS, ACT, &cfg, &mut rng);
+        let report = model.fit(&data(600, 1.0, &mut rng), &cfg, &mut rng);
+        (model.params, report.holdout_mse, report.elites)
+    };
+    assert_eq!(fit(1), fit(2));
 }

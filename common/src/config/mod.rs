@@ -255,7 +255,11 @@ fn validate_model(model: &ModelConfig) -> Result<(), ConfigError> {
     float_in("model.bound_penalty", model.bound_penalty, "finite and ≥ 0", |x| {
         x.is_finite() && x >= 0.0
     })?;
-    positive("model.train_every", model.train_every)
+    positive("model.train_every", model.train_every)?;
+    if !(1..=2).contains(&model.threads) {
+        return Err(out_of_range("model.threads", model.threads, "1 or 2"));
+    }
+    Ok(())
 }
 
 fn validate_imagine(imagine: &ImagineConfig) -> Result<(), ConfigError> {

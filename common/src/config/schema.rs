@@ -119,6 +119,8 @@ pub struct ModelConfig {
     pub bound_penalty: f64,
     /// Env steps between refits.
     pub train_every: u64,
+    /// Threads training and evaluating the members (1 or 2; the results do not depend on it).
+    pub threads: usize,
 }
 
 /// `[imagine]`: transition sets, the imaginary pool and the updates on it (DESIGN.md §3, §5).

@@ -21,6 +21,8 @@ use serde::{Deserialize, Serialize};
 pub use standardizer::Standardizer;
 
 use crate::config::ModelConfig;
+use rayon::prelude::*;
+
 use crate::nn::{
     Activation, Adam, AdamConfig, Ensemble, GaussianCache, GaussianMlp, Init, PredictScratch,
     WeightDecay, gaussian_nll,
@@ -94,8 +96,8 @@ pub struct ModelState {
     pub input_norm: Standardizer,
     /// The elite members, best first.
     pub elites: Vec<usize>,
-    /// Adam's moments and step count.
-    pub adam: Adam<f32>,
+    /// Every member's Adam moments and step count.
+    pub adams: Vec<Adam<f32>>,
 }
 
 /// The ensemble, its input standardisation, optimiser and elite members.
@@ -109,24 +111,40 @@ pub struct DynamicsModel {
     pub input_norm: Standardizer,
     /// The elite members, best first.
     pub elites: Vec<usize>,
-    adam: Adam<f32>,
     obs_dim: usize,
     act_dim: usize,
-    scratch: FitScratch,
+    /// Train and evaluate the members on rayon's pool (same arithmetic, same results).
+    parallel: bool,
+    lanes: Vec<MemberLane>,
 }
 
-#[derive(Debug, Clone, Default)]
-struct FitScratch {
-    caches: Vec<GaussianCache<f32>>,
+/// One member's optimiser and buffers: members share nothing, so they train concurrently.
+#[derive(Debug, Clone)]
+struct MemberLane {
+    adam: Adam<f32>,
+    cache: GaussianCache<f32>,
     x: Vec<f32>,
     y: Vec<f32>,
-    d_mean: Vec<Vec<f32>>,
-    d_logvar: Vec<Vec<f32>>,
+    d_mean: Vec<f32>,
+    d_logvar: Vec<f32>,
     grad: Vec<f32>,
     predict: PredictScratch<f32>,
     raw: Vec<f32>,
     mean: Vec<f32>,
     logvar: Vec<f32>,
+}
+
+/// Runs `f` on every item, on rayon's pool if `parallel`; results in item order.
+fn each<I: Send, R: Send>(
+    parallel: bool,
+    items: Vec<I>,
+    f: impl Fn(I) -> R + Sync + Send,
+) -> Vec<R> {
+    if parallel {
+        items.into_par_iter().map(f).collect()
+    } else {
+        items.into_iter().map(f).collect()
+    }
 }
 
 impl DynamicsModel {
@@ -136,20 +154,38 @@ impl DynamicsModel {
         let ensemble = Ensemble::new(member, config.members);
         let mut params = vec![0.0; ensemble.num_params()];
         ensemble.init(&mut params, Init::XavierUniform, rng);
-        let decay = config.weight_decay.clone();
-        let adam = Adam::new(AdamConfig { lr: config.lr, ..AdamConfig::default() }, params.len())
-            .with_layer_decay(ensemble.layout(), 0, |layer| {
-                decay.get(layer).map(|&l| WeightDecay::L2(l))
-            });
+        let decay = &config.weight_decay;
+        let member = ensemble.member();
+        let lanes = (0..config.members)
+            .map(|_| MemberLane {
+                adam: Adam::new(
+                    AdamConfig { lr: config.lr, ..AdamConfig::default() },
+                    member.num_params(),
+                )
+                .with_layer_decay(member.layout(), 0, |layer| {
+                    decay.get(layer).map(|&l| WeightDecay::L2(l))
+                }),
+                cache: GaussianCache::default(),
+                x: Vec::new(),
+                y: Vec::new(),
+                d_mean: Vec::new(),
+                d_logvar: Vec::new(),
+                grad: vec![0.0; member.num_params()],
+                predict: PredictScratch::default(),
+                raw: Vec::new(),
+                mean: Vec::new(),
+                logvar: Vec::new(),
+            })
+            .collect();
         Self {
             ensemble,
             params,
             input_norm: Standardizer::identity(obs_dim + act_dim),
             elites: (0..config.elites).collect(),
-            adam,
             obs_dim,
             act_dim,
-            scratch: FitScratch::default(),
+            parallel: config.threads > 1,
+            lanes,
         }
     }
 
@@ -159,13 +195,16 @@ impl DynamicsModel {
             params: self.params.clone(),
             input_norm: self.input_norm.clone(),
             elites: self.elites.clone(),
-            adam: self.adam.clone(),
+            adams: self.lanes.iter().map(|l| l.adam.clone()).collect(),
         }
     }
 
     /// Continues from a saved state of a model of the same shape.
     pub fn restore(&mut self, state: ModelState) -> Result<(), String> {
-        if state.params.len() != self.params.len() || state.input_norm.mean.len() != self.in_dim() {
+        if state.params.len() != self.params.len()
+            || state.input_norm.mean.len() != self.in_dim()
+            || state.adams.len() != self.lanes.len()
+        {
             return Err(format!(
                 "the saved model has {} parameters on {} inputs; this config's has {} on {}",
                 state.params.len(),
@@ -177,7 +216,9 @@ impl DynamicsModel {
         self.params = state.params;
         self.input_norm = state.input_norm;
         self.elites = state.elites;
-        self.adam = state.adam;
+        for (lane, adam) in self.lanes.iter_mut().zip(state.adams) {
+            lane.adam = adam;
+        }
         Ok(())
     }
 
@@ -250,8 +291,8 @@ impl DynamicsModel {
         }
     }
 
-    /// One pass over every member's bootstrap sample in minibatches (all members step
-    /// together; the last, shorter minibatch is kept).
+    /// One pass over every member's bootstrap sample in minibatches (the last, shorter one
+    /// is kept); each member steps on its own minibatch with its own Adam.
     fn epoch(
         &mut self,
         boots: &[Vec<usize>],
@@ -259,47 +300,32 @@ impl DynamicsModel {
         targets: &[f32],
         config: &ModelConfig,
     ) {
-        let (in_dim, d, members) = (self.in_dim(), self.obs_dim, boots.len());
+        let (in_dim, d) = (self.in_dim(), self.obs_dim);
         let n = boots.first().map_or(0, Vec::len);
-        let s = &mut self.scratch;
-        s.d_mean.resize_with(members, Vec::new);
-        s.d_logvar.resize_with(members, Vec::new);
-        s.grad.resize(self.params.len(), 0.0);
+        let member = self.ensemble.member();
+        let per = member.num_params();
+        let penalty = config.bound_penalty as f32;
         for start in (0..n).step_by(config.batch_size) {
             let rows = config.batch_size.min(n - start);
-            s.x.clear();
-            s.y.clear();
-            for boot in boots {
+            let jobs: Vec<_> =
+                self.params.chunks_mut(per).zip(&mut self.lanes).zip(boots).collect();
+            each(self.parallel, jobs, |((p, lane), boot)| {
+                lane.x.clear();
+                lane.y.clear();
                 for &r in &boot[start..start + rows] {
-                    s.x.extend_from_slice(&inputs[r * in_dim..(r + 1) * in_dim]);
-                    s.y.extend_from_slice(&targets[r * d..(r + 1) * d]);
+                    lane.x.extend_from_slice(&inputs[r * in_dim..(r + 1) * in_dim]);
+                    lane.y.extend_from_slice(&targets[r * d..(r + 1) * d]);
                 }
-            }
-            let counts = vec![rows; members];
-            self.ensemble.forward_grouped(&self.params, &s.x, &counts, &mut s.caches);
-            s.grad.fill(0.0);
-            for b in 0..members {
-                let c = &s.caches[b];
-                s.d_mean[b].resize(d * rows, 0.0);
-                s.d_logvar[b].resize(d * rows, 0.0);
-                let y = &s.y[b * rows * d..(b + 1) * rows * d];
-                gaussian_nll(&c.mean, &c.logvar, y, &mut s.d_mean[b], &mut s.d_logvar[b]);
-                let r = self.ensemble.range(b);
-                let head = self.ensemble.member().head();
-                head.bound_penalty(
-                    &self.params[r.clone()],
-                    config.bound_penalty as f32,
-                    &mut s.grad[r],
-                );
-            }
-            self.ensemble.backward_grouped(
-                &self.params,
-                &mut s.caches,
-                &s.d_mean,
-                &s.d_logvar,
-                &mut s.grad,
-            );
-            self.adam.step(&mut self.params, &s.grad);
+                member.forward(p, &lane.x, rows, &mut lane.cache);
+                lane.d_mean.resize(d * rows, 0.0);
+                lane.d_logvar.resize(d * rows, 0.0);
+                let c = &lane.cache;
+                gaussian_nll(&c.mean, &c.logvar, &lane.y, &mut lane.d_mean, &mut lane.d_logvar);
+                lane.grad.fill(0.0);
+                member.head().bound_penalty(p, penalty, &mut lane.grad);
+                member.backward(p, &mut lane.cache, &lane.d_mean, &lane.d_logvar, &mut lane.grad);
+                lane.adam.step(p, &lane.grad);
+            });
         }
     }
 
@@ -310,24 +336,29 @@ impl DynamicsModel {
         if n == 0 {
             return (vec![f64::NAN; members], vec![f64::NAN; members]);
         }
-        let s = &mut self.scratch;
-        s.mean.resize(d * n, 0.0);
-        s.logvar.resize(d * n, 0.0);
-        let (mut mse, mut nll) = (Vec::with_capacity(members), Vec::with_capacity(members));
-        for b in 0..members {
-            let p = &self.params[self.ensemble.range(b)];
-            let member = self.ensemble.member();
-            member.predict(p, x, n, &mut s.mean, &mut s.logvar, &mut s.predict, &mut s.raw);
+        let member = self.ensemble.member();
+        let jobs: Vec<_> = self.params.chunks(member.num_params()).zip(&mut self.lanes).collect();
+        let scores = each(self.parallel, jobs, |(p, lane)| {
+            lane.mean.resize(d * n, 0.0);
+            lane.logvar.resize(d * n, 0.0);
+            member.predict(
+                p,
+                x,
+                n,
+                &mut lane.mean,
+                &mut lane.logvar,
+                &mut lane.predict,
+                &mut lane.raw,
+            );
             let (mut se, mut nl) = (0.0f64, 0.0f64);
-            for ((&m, &lv), &t) in s.mean.iter().zip(&s.logvar).zip(y) {
+            for ((&m, &lv), &t) in lane.mean.iter().zip(&lane.logvar).zip(y) {
                 let e = f64::from(m - t);
                 se += e * e;
                 nl += e * e * f64::from(-lv).exp() + f64::from(lv);
             }
-            mse.push(se / (d * n) as f64);
-            nll.push(nl / (d * n) as f64);
-        }
-        (mse, nll)
+            (se / (d * n) as f64, nl / (d * n) as f64)
+        });
+        scores.into_iter().unzip()
     }
 
     /// Mean and log-variance of `Δs` from member `b` for `n` raw inputs `[s, a]` (`x`), into

@@ -9,8 +9,6 @@
 //!
 //! `d` is the termination flag only: a truncated episode still bootstraps.
 
-use std::sync::{Mutex, PoisonError};
-
 use crate::nn::{Activation, Mlp, MlpCache, PredictScratch, Real, TanhGaussian};
 
 /// The networks of SAC: twin critics `Q(s, a)` (one layout, two parameter blocks) and the
@@ -81,32 +79,20 @@ struct Lane<T> {
     d_input: Vec<T>,
 }
 
-/// `[f(0, a0), f(1, a1)]`, on two threads if `parallel` (on this one alone if a second cannot
-/// be started). The results come back in order, so sums over them do not depend on threads.
+/// `[f(0, a0), f(1, a1)]`, the second on rayon's pool if `parallel` (its threads persist, so
+/// their GEMM packing buffers stay allocated). The results come back in order, so sums over
+/// them do not depend on threads.
 fn both<A: Send, R: Send>(
     parallel: bool,
     [a0, a1]: [A; 2],
     f: impl Fn(usize, A) -> R + Sync,
 ) -> [R; 2] {
-    if !parallel {
-        return [f(0, a0), f(1, a1)];
-    }
-    let second = Mutex::new(Some(a1));
-    let take = || second.lock().unwrap_or_else(PoisonError::into_inner).take();
-    std::thread::scope(|scope| {
-        let worker = std::thread::Builder::new().spawn_scoped(scope, || take().map(|a| f(1, a)));
-        let r0 = f(0, a0);
-        let r1 = match worker.map(|w| w.join()) {
-            Ok(Ok(Some(r1))) => r1,
-            Ok(Err(panic)) => std::panic::resume_unwind(panic),
-            // The thread was refused, so the argument is still in its slot.
-            _ => match take() {
-                Some(a1) => f(1, a1),
-                None => unreachable!("the second critic's buffers were taken but not used"),
-            },
-        };
+    if parallel {
+        let (r0, r1) = rayon::join(|| f(0, a0), || f(1, a1));
         [r0, r1]
-    })
+    } else {
+        [f(0, a0), f(1, a1)]
+    }
 }
 
 /// Scalars of one critic pass.
