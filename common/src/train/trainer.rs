@@ -162,79 +162,15 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
         Run::fresh(config, options.run_dir)?
     };
     let total = config.run.steps;
-    let random_steps = config.sac.random_steps;
-    let mut batch = Batch::default();
-    let spec = run.task.spec().clone();
-    let (mut obs, mut next_obs) = (vec![0.0f32; spec.obs_dim], vec![0.0f32; spec.obs_dim]);
-    let mut unit = vec![0.0f32; spec.act_dim];
-    let mut action = vec![0.0f64; spec.act_dim];
+    let mut buffers = StepBuffers::new(run.task.spec().obs_dim, run.task.spec().act_dim);
     while run.env_steps < total {
         if options.stop.load(Ordering::Relaxed) {
             run.checkpoint()?;
             return Ok(Outcome::Interrupted { env_steps: run.env_steps });
         }
-        run.task.observation_f32(&mut obs);
-        let mut rng = stream(config.run.seed, Role::Actor, run.env_steps);
-        if run.env_steps < random_steps {
-            unit.iter_mut().for_each(|u| *u = rng.random_range(-1.0..=1.0));
-        } else {
-            run.sac.act(&obs, 1, Some(&mut rng), 1.0, &mut unit);
-        }
-        spec.action_from_unit(&unit, &mut action);
-        let step = run.task.step(&action)?;
-        run.task.observation_f32(&mut next_obs);
-        run.replay.push(Transition {
-            obs: &obs,
-            action: &unit,
-            reward: step.reward as f32,
-            next_obs: &next_obs,
-            terminated: step.terminated,
-            truncated: step.truncated,
-        })?;
-        run.env_steps += 1;
-        run.episode_return += step.reward;
-        run.episode_length += 1;
-        if step.terminated || step.truncated {
-            run.end_episode()?;
-        }
-        if run.env_steps >= random_steps {
-            let real_updates = match run.model_based.as_mut() {
-                None => config.sac.updates_per_step,
-                Some(mb) => {
-                    // Algorithm 1 without the weight block: refit, imagine, K updates.
-                    if (run.env_steps - random_steps).is_multiple_of(config.model.train_every) {
-                        let report = mb.refit(config, &run.replay);
-                        run.writers[3].write(&mb.row(run.env_steps, &report))?;
-                    }
-                    mb.imagine(
-                        config,
-                        run.env_steps,
-                        run.task.as_ref(),
-                        &run.replay,
-                        &mut run.sac,
-                    )?;
-                    for _ in 0..config.imagine.updates_per_step {
-                        if let Some(stats) = mb.update(config, &mut run.sac) {
-                            run.interval.add_update(&stats);
-                        }
-                    }
-                    config.imagine.real_updates_per_step
-                }
-            };
-            for _ in 0..real_updates {
-                let mut rng = stream(config.run.seed, Role::Learner, run.sac.state.updates);
-                run.replay.sample(config.sac.batch_size, &mut rng, &mut batch)?;
-                let view = SacBatch {
-                    n: batch.n,
-                    obs: &batch.obs,
-                    actions: &batch.actions,
-                    rewards: &batch.rewards,
-                    next_obs: &batch.next_obs,
-                    terminated: &batch.terminated,
-                };
-                let stats = run.sac.update(&view, None, &mut rng);
-                run.interval.add_update(&stats);
-            }
+        run.interact(&mut buffers)?;
+        if run.env_steps >= config.sac.random_steps {
+            run.learn(&mut buffers.batch)?;
         }
         let at = |every: u64| run.env_steps.is_multiple_of(every) || run.env_steps == total;
         let (log_now, eval_now, checkpoint_now) =
@@ -260,7 +196,99 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
     Ok(Outcome::Completed(summary))
 }
 
+/// The per-step buffers of the loop, allocated once.
+struct StepBuffers {
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    unit: Vec<f32>,
+    action: Vec<f64>,
+    batch: Batch,
+}
+
+impl StepBuffers {
+    fn new(obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            obs: vec![0.0; obs_dim],
+            next_obs: vec![0.0; obs_dim],
+            unit: vec![0.0; act_dim],
+            action: vec![0.0; act_dim],
+            batch: Batch::default(),
+        }
+    }
+}
+
 impl Run {
+    /// One env step: uniform random actions during `sac.random_steps`, then the policy's
+    /// samples; the transition goes to the replay buffer, a finished episode is logged.
+    fn interact(&mut self, b: &mut StepBuffers) -> anyhow::Result<()> {
+        let spec = self.task.spec();
+        self.task.observation_f32(&mut b.obs);
+        let mut rng = stream(self.config.run.seed, Role::Actor, self.env_steps);
+        if self.env_steps < self.config.sac.random_steps {
+            b.unit.iter_mut().for_each(|u| *u = rng.random_range(-1.0..=1.0));
+        } else {
+            self.sac.act(&b.obs, 1, Some(&mut rng), 1.0, &mut b.unit);
+        }
+        spec.action_from_unit(&b.unit, &mut b.action);
+        let step = self.task.step(&b.action)?;
+        self.task.observation_f32(&mut b.next_obs);
+        self.replay.push(Transition {
+            obs: &b.obs,
+            action: &b.unit,
+            reward: step.reward as f32,
+            next_obs: &b.next_obs,
+            terminated: step.terminated,
+            truncated: step.truncated,
+        })?;
+        self.env_steps += 1;
+        self.episode_return += step.reward;
+        self.episode_length += 1;
+        if step.terminated || step.truncated {
+            self.end_episode()?;
+        }
+        Ok(())
+    }
+
+    /// The updates of one env step: SAC's `sac.updates_per_step` real ones, or PE-SAC's
+    /// refit, imagination, `K` imaginary and `imagine.real_updates_per_step` real ones
+    /// (Algorithm 1 without the weight block).
+    fn learn(&mut self, batch: &mut Batch) -> anyhow::Result<()> {
+        let config = &self.config;
+        let real_updates = match self.model_based.as_mut() {
+            None => config.sac.updates_per_step,
+            Some(mb) => {
+                let since_random = self.env_steps - config.sac.random_steps;
+                if since_random.is_multiple_of(config.model.train_every) {
+                    let report = mb.refit(config, &self.replay);
+                    self.writers[3].write(&mb.row(self.env_steps, &report))?;
+                }
+                let task = self.task.as_ref();
+                mb.imagine(config, self.env_steps, task, &self.replay, &mut self.sac)?;
+                for _ in 0..config.imagine.updates_per_step {
+                    if let Some(stats) = mb.update(config, &mut self.sac) {
+                        self.interval.add_update(&stats);
+                    }
+                }
+                config.imagine.real_updates_per_step
+            }
+        };
+        for _ in 0..real_updates {
+            let mut rng = stream(config.run.seed, Role::Learner, self.sac.state.updates);
+            self.replay.sample(config.sac.batch_size, &mut rng, batch)?;
+            let view = SacBatch {
+                n: batch.n,
+                obs: &batch.obs,
+                actions: &batch.actions,
+                rewards: &batch.rewards,
+                next_obs: &batch.next_obs,
+                terminated: &batch.terminated,
+            };
+            let stats = self.sac.update(&view, None, &mut rng);
+            self.interval.add_update(&stats);
+        }
+        Ok(())
+    }
+
     fn fresh(config: &Config, root: &Path) -> anyhow::Result<Self> {
         let dir = RunDir::create(root, config)?;
         let mut task = make_task(&config.run.task)?;
