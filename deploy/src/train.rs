@@ -135,8 +135,7 @@ fn default_run_dir(config: &Config) -> PathBuf {
 struct ProgressDisplay {
     bar: Option<ProgressBar>,
     line_every: u64,
-    started: std::time::Instant,
-    first_step: Option<u64>,
+    first_step: Option<(u64, std::time::Instant)>,
 }
 
 impl ProgressDisplay {
@@ -150,12 +149,7 @@ impl ProgressDisplay {
             bar.set_style(style);
             bar
         });
-        Self {
-            bar,
-            line_every: config.log.train_every,
-            started: std::time::Instant::now(),
-            first_step: None,
-        }
+        Self { bar, line_every: config.log.train_every, first_step: None }
     }
 
     fn message(p: &Progress) -> String {
@@ -164,6 +158,9 @@ impl ProgressDisplay {
     }
 
     fn update(&mut self, p: &Progress) {
+        // The rate counts from this process's first step (a resumed run starts mid-way).
+        let (first, since) =
+            *self.first_step.get_or_insert((p.env_steps - 1, std::time::Instant::now()));
         match &self.bar {
             Some(bar) => {
                 bar.set_position(p.env_steps);
@@ -172,8 +169,7 @@ impl ProgressDisplay {
                 }
             }
             None if p.env_steps.is_multiple_of(self.line_every) => {
-                let secs = self.started.elapsed().as_secs_f64().max(1e-9);
-                let first = *self.first_step.get_or_insert(p.env_steps - 1);
+                let secs = since.elapsed().as_secs_f64().max(1e-9);
                 let rate = (p.env_steps - first) as f64 / secs;
                 let eta = (p.total_steps - p.env_steps) as f64 / rate.max(1e-9);
                 eprintln!(
