@@ -82,7 +82,7 @@ struct Lane<T> {
 /// `[f(0, a0), f(1, a1)]`, the second on rayon's pool if `parallel` (its threads persist, so
 /// their GEMM packing buffers stay allocated). The results come back in order, so sums over
 /// them do not depend on threads.
-fn both<A: Send, R: Send>(
+pub(super) fn both<A: Send, R: Send>(
     parallel: bool,
     [a0, a1]: [A; 2],
     f: impl Fn(usize, A) -> R + Sync,

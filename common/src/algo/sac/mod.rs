@@ -3,9 +3,9 @@
 //! [`Sac`] the learner's state and its update.
 //!
 //! One [`Sac::update`] follows Stable-Baselines3's order: the temperature used by the targets
-//! and the actor loss is `α` before this update's temperature step; the critics step first,
-//! the actor then differentiates through the updated critics, and the target critics move last
-//! by Polyak averaging.
+//! and the actor loss is `α` before this update's temperature step; the critics step first
+//! (each target critic following its critic by Polyak averaging right away — nothing after
+//! reads the targets), then the actor differentiates through the updated critics.
 
 pub mod losses;
 
@@ -29,8 +29,8 @@ pub struct SacState<T> {
     pub policy: Vec<T>,
     /// `log α`.
     pub log_alpha: T,
-    /// Adam of the critics.
-    pub adam_q: Adam<T>,
+    /// Adam of each critic.
+    pub adam_q: [Adam<T>; 2],
     /// Adam of the policy.
     pub adam_policy: Adam<T>,
     /// Adam of `log α`.
@@ -95,7 +95,7 @@ impl<T: Real> Sac<T> {
         let adam = AdamConfig { lr: config.lr, ..AdamConfig::default() };
         let state = SacState {
             q_target: q.clone(),
-            adam_q: Adam::new(adam, q.len()),
+            adam_q: [Adam::new(adam, per), Adam::new(adam, per)],
             adam_policy: Adam::new(adam, policy.len()),
             adam_alpha: Adam::new(adam, 1),
             q,
@@ -168,7 +168,16 @@ impl<T: Real> Sac<T> {
             &mut self.ws,
             &mut self.grad_q,
         );
-        s.adam_q.step(&mut s.q, &self.grad_q);
+        // Each critic steps and its target follows (the actor below reads neither target).
+        let (q1, q2) = s.q.split_at_mut(self.nets.critic.num_params());
+        let (t1, t2) = s.q_target.split_at_mut(q1.len());
+        let (g1, g2) = self.grad_q.split_at(q1.len());
+        let [a1, a2] = s.adam_q.each_mut();
+        let tau = self.tau;
+        losses::both(self.ws.parallel, [(q1, t1, g1, a1), (q2, t2, g2, a2)], |_, (q, t, g, a)| {
+            a.step(q, g);
+            polyak(t, q, tau);
+        });
 
         self.grad_policy.fill(T::zero());
         let actor = self.nets.actor_loss(
@@ -190,7 +199,6 @@ impl<T: Real> Sac<T> {
         s.adam_alpha.step(&mut log_alpha, &[g_alpha]);
         s.log_alpha = log_alpha[0];
 
-        polyak(&mut s.q_target, &s.q, self.tau);
         s.updates += 1;
         SacStats {
             critic_loss: critic.loss.f64(),
