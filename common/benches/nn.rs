@@ -265,6 +265,7 @@ fn sac_update(c: &mut Criterion) {
         target_entropy_scale: 1.0,
         random_steps: 0,
         updates_per_step: 1,
+        squash_epsilon: 1e-6,
         critic_threads: 1,
     };
     let (n, obs, act) = (256, 11, 3);

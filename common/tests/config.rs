@@ -104,6 +104,7 @@ fn smoke_preset_values_are_what_the_file_says() {
             target_entropy_scale: 1.0,
             random_steps: 100,
             updates_per_step: 1,
+            squash_epsilon: 1e-6,
             critic_threads: 1,
         },
         replay: ReplayConfig { capacity: 10000 },

@@ -216,6 +216,7 @@ fn explore_rollouts_are_reproducible_by_seed() {
         target_entropy_scale: 1.0,
         random_steps: 0,
         updates_per_step: 1,
+        squash_epsilon: 1e-6,
         critic_threads: 1,
     };
     let run = |seed: u64| {

@@ -201,7 +201,7 @@ fn tanh_gaussian_log_prob_and_reparameterised_sample_gradients() {
     use rewsac_common::nn::TanhGaussian;
     let mut rng = StdRng::seed_from_u64(10);
     let (a_dim, n) = (3, 4);
-    let policy = TanhGaussian { act_dim: a_dim };
+    let policy = TanhGaussian { act_dim: a_dim, squash_epsilon: 0.0 };
     let raw: Vec<f64> = (0..2 * a_dim * n)
         .map(|i| {
             if (i / a_dim) % 2 == 1 {
@@ -375,5 +375,49 @@ fn ensemble_gradients_and_indexed_evaluation() {
         ens.member().forward(&p[ens.range(b)], &x[4 * r..4 * r + 4], 1, &mut cache);
         assert_eq!(&mean[2 * r..2 * r + 2], &cache.mean[..], "row {r}");
         assert_eq!(&logvar[2 * r..2 * r + 2], &cache.logvar[..], "row {r}");
+    }
+}
+
+#[test]
+fn tanh_gaussian_with_a_squash_epsilon_matches_its_formula_and_finite_differences() {
+    use rewsac_common::nn::TanhGaussian;
+    let mut rng = StdRng::seed_from_u64(11);
+    let (a_dim, n, epsilon) = (2, 3, 1e-6);
+    let policy = TanhGaussian { act_dim: a_dim, squash_epsilon: epsilon };
+    // Means up to 9 saturate tanh, where ε changes the correction.
+    let raw: Vec<f64> = (0..2 * a_dim * n)
+        .map(|i| {
+            if (i / a_dim) % 2 == 1 {
+                rng.random_range(-1.5..0.0)
+            } else {
+                rng.random_range(-9.0..9.0)
+            }
+        })
+        .collect();
+    let eps = randn(&mut rng, a_dim * n);
+    let (ca, cl) = (randn(&mut rng, a_dim * n), randn(&mut rng, n));
+    let objective = |r: &[f64]| {
+        let (mut a, mut lp) = (vec![0.0; a_dim * n], vec![0.0; n]);
+        policy.sample(r, &eps, n, 1.0, &mut a, &mut lp);
+        a.iter().zip(&ca).map(|(a, c)| a * c).sum::<f64>()
+            + lp.iter().zip(&cl).map(|(l, c)| l * c).sum::<f64>()
+    };
+    let mut d_raw = vec![0.0; raw.len()];
+    policy.backward(&raw, &eps, n, 1.0, &ca, &cl, &mut d_raw);
+    assert_gradient("policy ε = 1e-6", &mut |r| objective(r), &raw, &d_raw, TOL);
+    let (mut a, mut lp) = (vec![0.0; a_dim * n], vec![0.0; n]);
+    policy.sample(&raw, &eps, n, 1.0, &mut a, &mut lp);
+    for r in 0..n {
+        let mut expected = 0.0;
+        for i in 0..a_dim {
+            let (mu, ls, e) =
+                (raw[r * 2 * a_dim + i], raw[r * 2 * a_dim + a_dim + i], eps[r * a_dim + i]);
+            let u = mu + ls.exp() * e;
+            expected += -0.5 * e * e
+                - ls
+                - 0.5 * (2.0 * std::f64::consts::PI).ln()
+                - (1.0 - u.tanh().powi(2) + epsilon).ln();
+        }
+        assert!((lp[r] - expected).abs() < 1e-10, "log π {} vs {expected}", lp[r]);
     }
 }

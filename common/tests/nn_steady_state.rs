@@ -76,7 +76,7 @@ fn training_steps_allocate_nothing_after_warm_up() {
     let xg = uniform(&mut rng, 10 * 8 * 5);
     let dh = uniform(&mut rng, 16 * 8 * 5);
     let (mut gcache, mut gg) = (GruCache::default(), vec![0.0; pg.len()]);
-    let policy = TanhGaussian { act_dim: 3 };
+    let policy = TanhGaussian { act_dim: 3, squash_epsilon: 0.0 };
     let (raw, eps) = (uniform(&mut rng, 6 * 16), uniform(&mut rng, 3 * 16));
     let (mut a, mut lp, mut d_raw) = (vec![0.0; 48], vec![0.0; 16], vec![0.0; 96]);
     let n = allocations_during(&mut || {

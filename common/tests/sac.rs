@@ -24,6 +24,7 @@ fn config() -> SacConfig {
         target_entropy_scale: 1.0,
         random_steps: 0,
         updates_per_step: 1,
+        squash_epsilon: 1e-6,
         critic_threads: 1,
     }
 }

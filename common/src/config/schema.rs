@@ -84,6 +84,9 @@ pub struct SacConfig {
     pub random_steps: u64,
     /// Gradient updates per env step once learning has started.
     pub updates_per_step: usize,
+    /// ε of the policy's squashing correction `log(1 − tanh² u + ε)`: 1e-6 as Stable-Baselines3
+    /// and CleanRL, 0 for the exact `log(1 − tanh² u)`.
+    pub squash_epsilon: f64,
     /// Threads of the twin critics: 2 runs each pass of the two critics concurrently (the
     /// arithmetic, and so every result, is the same as with 1).
     pub critic_threads: usize,

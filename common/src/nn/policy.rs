@@ -6,7 +6,10 @@
 //! (π_e of DESIGN.md §3 scales the pre-tanh std by `√λ`):
 //! `u = μ + √λ σ ε`, `a = tanh u`,
 //! `log π(a|s) = Σᵢ [−½εᵢ² − log(√λ σᵢ) − ½ log 2π − log(1 − tanh² uᵢ)]`,
-//! with `log(1 − tanh² u) = 2(log 2 − u − softplus(−2u))` (stable for large |u|).
+//! with `log(1 − tanh² u) = 2(log 2 − u − softplus(−2u))` (stable for large |u|) — or, with a
+//! `squash_epsilon` ε > 0, `log(1 − tanh² u + ε)` as Stable-Baselines3 and CleanRL compute it
+//! (ε = 1e-6): the correction then stops growing once the action saturates, so a saturated
+//! action costs no extra entropy and feels no pull back towards the unsaturated range.
 //! The deterministic action is `tanh μ`.
 
 use super::Real;
@@ -18,10 +21,12 @@ pub const LOG_STD_MIN: f64 = -20.0;
 pub const LOG_STD_MAX: f64 = 2.0;
 
 /// The head for `act_dim` actions.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TanhGaussian {
     /// Number of action dimensions `A`.
     pub act_dim: usize,
+    /// ε of the squashing correction `log(1 − tanh² u + ε)`; 0 for the exact correction.
+    pub squash_epsilon: f64,
 }
 
 /// `log(1 − tanh² u)`, stable.
@@ -31,6 +36,20 @@ fn log_one_minus_tanh_sq<T: Real>(u: T) -> T {
 }
 
 impl TanhGaussian {
+    /// `log(1 − tanh² u [+ ε])` and its derivative in `u`, given `a = tanh u`.
+    fn squash_correction<T: Real>(&self, u: T, a: T) -> (T, T) {
+        if self.squash_epsilon == 0.0 {
+            // d/du log(1 − tanh² u) = −2 tanh u.
+            (log_one_minus_tanh_sq(u), T::of(-2.0) * a)
+        } else {
+            // 1 − tanh² u = sech² u = 4t / (1 + t)² with t = e^{−2|u|}: no cancellation.
+            let t = (T::of(-2.0) * u.abs()).exp();
+            let one_minus = T::of(4.0) * t / ((T::one() + t) * (T::one() + t));
+            let eps = T::of(self.squash_epsilon);
+            ((one_minus + eps).ln(), T::of(-2.0) * a * one_minus / (one_minus + eps))
+        }
+    }
+
     fn log_std<T: Real>(raw: T) -> (T, bool) {
         let (lo, hi) = (T::of(LOG_STD_MIN), T::of(LOG_STD_MAX));
         if raw < lo {
@@ -63,9 +82,10 @@ impl TanhGaussian {
                 let (ls, _) = Self::log_std(col[a_dim + i]);
                 let e = eps[r * a_dim + i];
                 let u = col[i] + scale * ls.exp() * e;
-                actions[r * a_dim + i] = u.tanh();
-                lp +=
-                    T::of(-0.5) * e * e - ls - scale.ln() - half_log_2pi - log_one_minus_tanh_sq(u);
+                let a = u.tanh();
+                actions[r * a_dim + i] = a;
+                let (correction, _) = self.squash_correction(u, a);
+                lp += T::of(-0.5) * e * e - ls - scale.ln() - half_log_2pi - correction;
             }
             log_prob[r] = lp;
         }
@@ -96,7 +116,6 @@ impl TanhGaussian {
     ) {
         let a_dim = self.act_dim;
         let scale = temperature.sqrt();
-        let two = T::of(2.0);
         for r in 0..n {
             let col = &raw[r * 2 * a_dim..(r + 1) * 2 * a_dim];
             let out = &mut d_raw[r * 2 * a_dim..(r + 1) * 2 * a_dim];
@@ -105,9 +124,11 @@ impl TanhGaussian {
                 let (ls, free) = Self::log_std(col[a_dim + i]);
                 let e = eps[r * a_dim + i];
                 let std_e = scale * ls.exp() * e;
-                let a = (col[i] + std_e).tanh();
-                // ∂a/∂u = 1 − a²; ∂ log π/∂u = 2a (from −log(1 − tanh² u)).
-                let du = d_actions[r * a_dim + i] * (T::one() - a * a) + gl * two * a;
+                let u = col[i] + std_e;
+                let a = u.tanh();
+                // ∂a/∂u = 1 − a²; ∂ log π/∂u = −∂(correction)/∂u.
+                let (_, d_correction) = self.squash_correction(u, a);
+                let du = d_actions[r * a_dim + i] * (T::one() - a * a) - gl * d_correction;
                 out[i] = du;
                 // u depends on log σ through σε; log π has −log σ directly.
                 out[a_dim + i] = if free { du * std_e - gl } else { T::zero() };

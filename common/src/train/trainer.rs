@@ -326,7 +326,8 @@ impl Run {
         let mut task = make_task(&config.run.task)?;
         task.restore_state(&ck.task_state)?;
         let spec = task.spec().clone();
-        let nets = crate::algo::sac::SacNets::new(spec.obs_dim, spec.act_dim, &config.sac.hidden);
+        let nets = crate::algo::sac::SacNets::new(spec.obs_dim, spec.act_dim, &config.sac.hidden)
+            .with_squash_epsilon(config.sac.squash_epsilon);
         if nets.twin_len() != ck.sac.q.len() || nets.policy.num_params() != ck.sac.policy.len() {
             anyhow::bail!(
                 "the checkpoint's networks do not match [sac] hidden = {:?}",

@@ -132,7 +132,8 @@ fn weight<T: Real>(weights: Option<&[T]>, r: usize) -> T {
 }
 
 impl SacNets {
-    /// Critics and policy with ReLU hidden layers of widths `hidden`.
+    /// Critics and policy with ReLU hidden layers of widths `hidden`, the exact squashing
+    /// correction (see [`SacNets::with_squash_epsilon`]).
     pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize]) -> Self {
         let dims = |input: usize, output: usize| -> Vec<usize> {
             std::iter::once(input).chain(hidden.iter().copied()).chain([output]).collect()
@@ -142,8 +143,14 @@ impl SacNets {
             act_dim,
             critic: Mlp::new(&dims(obs_dim + act_dim, 1), Activation::Relu, Activation::Identity),
             policy: Mlp::new(&dims(obs_dim, 2 * act_dim), Activation::Relu, Activation::Identity),
-            head: TanhGaussian { act_dim },
+            head: TanhGaussian { act_dim, squash_epsilon: 0.0 },
         }
+    }
+
+    /// The same networks with the policy's squashing correction `log(1 − tanh² u + ε)`.
+    pub fn with_squash_epsilon(mut self, epsilon: f64) -> Self {
+        self.head.squash_epsilon = epsilon;
+        self
     }
 
     /// Length of the twin-critic vector `[θ_Q1 | θ_Q2]`.
