@@ -227,3 +227,65 @@ fn two_critic_threads_compute_exactly_what_one_does() {
     };
     assert_eq!(run(1), run(2));
 }
+
+/// The f32 update (AVX-512 GEMM and kernels) against the f64 one (portable code, the one the
+/// finite-difference checks cover), from the same parameters and batch: the paths must agree
+/// to f32 precision, so a bug on the fast path cannot hide behind the f64 checks.
+#[test]
+fn the_f32_update_agrees_with_the_f64_update() {
+    let (obs, act, n) = (11, 3, 64);
+    let cfg = SacConfig { hidden: vec![64, 64], batch_size: n, ..config() };
+    let mut rng = StdRng::seed_from_u64(21);
+    let mut wide = Sac::<f64>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(22));
+    let mut narrow = Sac::<f32>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(22));
+    let to32 = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    narrow.state.q = to32(&wide.state.q);
+    narrow.state.q_target = to32(&wide.state.q_target);
+    narrow.state.policy = to32(&wide.state.policy);
+    let data: Vec<Vec<f64>> = [obs * n, act * n, n, obs * n]
+        .iter()
+        .map(|&len| uniform(&mut rng, len, -0.9, 0.9))
+        .collect();
+    let mut terminated = vec![0.0; n];
+    terminated[3] = 1.0;
+    let d32: Vec<Vec<f32>> = data.iter().map(|v| to32(v)).collect();
+    let t32 = to32(&terminated);
+    for step in 0..3 {
+        let b64 = SacBatch {
+            n,
+            obs: &data[0],
+            actions: &data[1],
+            rewards: &data[2],
+            next_obs: &data[3],
+            terminated: &terminated,
+        };
+        let b32 = SacBatch {
+            n,
+            obs: &d32[0],
+            actions: &d32[1],
+            rewards: &d32[2],
+            next_obs: &d32[3],
+            terminated: &t32,
+        };
+        let s64 = wide.update(&b64, None, &mut StdRng::seed_from_u64(30 + step));
+        let s32 = narrow.update(&b32, None, &mut StdRng::seed_from_u64(30 + step));
+        for (what, a, b) in [
+            ("critic loss", s64.critic_loss, s32.critic_loss),
+            ("actor loss", s64.actor_loss, s32.actor_loss),
+            ("entropy", s64.entropy, s32.entropy),
+        ] {
+            assert!(
+                (a - b).abs() <= 1e-4 * (1.0 + a.abs()),
+                "step {step} {what}: f64 {a} vs f32 {b}"
+            );
+        }
+        for (what, a, b) in [
+            ("critics", &wide.state.q, &narrow.state.q),
+            ("policy", &wide.state.policy, &narrow.state.policy),
+        ] {
+            let worst =
+                a.iter().zip(b.iter()).map(|(x, &y)| (x - y as f64).abs()).fold(0.0, f64::max);
+            assert!(worst < 1e-5, "step {step} {what}: parameters differ by {worst:e}");
+        }
+    }
+}
