@@ -483,14 +483,24 @@ pub struct AdamStep {
     pub decoupled: f32,
 }
 
+/// Zero for |x| < 1e-30: a parameter whose gradient stays zero (a dead ReLU unit) would decay
+/// its moments by β each step into subnormal numbers, and arithmetic on subnormals takes a
+/// microcode assist (~100× slower; measured: Adam went from 7 % to 15 % of a training step).
+/// The flushed values would change a step by less than 1e-22 relative.
+#[inline(always)]
+fn flush_tiny(x: f32) -> f32 {
+    if x.abs() < 1e-30 { 0.0 } else { x }
+}
+
 kernel!(
-    /// One Adam update of a range (PyTorch's order of operations).
+    /// One Adam update of a range (PyTorch's order of operations, moments below 1e-30 flushed
+    /// to zero).
     adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], s: AdamStep) {
         let (b1, b2) = s.beta;
         for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
             let gi = g + s.l2 * *p;
-            *m = b1 * *m + (1.0 - b1) * gi;
-            *v = b2 * *v + (1.0 - b2) * gi * gi;
+            *m = flush_tiny(b1 * *m + (1.0 - b1) * gi);
+            *v = flush_tiny(b2 * *v + (1.0 - b2) * gi * gi);
             let denom = v.sqrt() / s.bias2_sqrt + s.eps;
             *p = *p * (1.0 - s.decoupled) - s.step_size * *m / denom;
         }
