@@ -184,3 +184,13 @@ fn two_threads_fit_exactly_what_one_does() {
     };
     assert_eq!(fit(1), fit(2));
 }
+
+#[test]
+fn fitting_no_data_leaves_the_model_as_it_is() {
+    let mut rng = StdRng::seed_from_u64(10);
+    let mut model = DynamicsModel::new(OBS, ACT, &config(), &mut rng);
+    let before = model.params.clone();
+    let report = model.fit(&ModelData::default(), &config(), &mut rng);
+    assert_eq!((report.epochs, report.train_size), (0, 0));
+    assert_eq!(model.params, before);
+}

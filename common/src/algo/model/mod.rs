@@ -233,6 +233,18 @@ impl DynamicsModel {
         let started = Instant::now();
         let (in_dim, d, members) = (self.in_dim(), self.obs_dim, config.members);
         let n = data.len(d);
+        if n == 0 {
+            // Nothing to fit: the model stays as it is.
+            return FitReport {
+                train_size: 0,
+                holdout_size: 0,
+                epochs: 0,
+                holdout_mse: vec![f64::NAN; members],
+                holdout_nll: vec![f64::NAN; members],
+                elites: self.elites.clone(),
+                wall_s: 0.0,
+            };
+        }
         let mut order: Vec<usize> = (0..n).collect();
         order.shuffle(rng);
         let holdout_size =
