@@ -124,15 +124,7 @@ impl ModelBased {
         if self.batch.n == 0 {
             return None;
         }
-        let b = &self.batch;
-        let view = SacBatch {
-            n: b.n,
-            obs: &b.obs,
-            actions: &b.actions,
-            rewards: &b.rewards,
-            next_obs: &b.next_obs,
-            terminated: &b.terminated,
-        };
+        let view = SacBatch::from(&self.batch);
         // PE-SAC: every weight is 1, so the plain update is the weighted one.
         let weights = self.weights.iter().any(|&w| w != 1.0).then_some(&self.weights[..]);
         Some(sac.update(&view, weights, &mut rng))

@@ -275,15 +275,7 @@ impl Run {
         for _ in 0..real_updates {
             let mut rng = stream(config.run.seed, Role::Learner, self.sac.state.updates);
             self.replay.sample(config.sac.batch_size, &mut rng, batch)?;
-            let view = SacBatch {
-                n: batch.n,
-                obs: &batch.obs,
-                actions: &batch.actions,
-                rewards: &batch.rewards,
-                next_obs: &batch.next_obs,
-                terminated: &batch.terminated,
-            };
-            let stats = self.sac.update(&view, None, &mut rng);
+            let stats = self.sac.update(&SacBatch::from(&*batch), None, &mut rng);
             self.interval.add_update(&stats);
         }
         Ok(())
@@ -326,8 +318,7 @@ impl Run {
         let mut task = make_task(&config.run.task)?;
         task.restore_state(&ck.task_state)?;
         let spec = task.spec().clone();
-        let nets = crate::algo::sac::SacNets::new(spec.obs_dim, spec.act_dim, &config.sac.hidden)
-            .with_squash_epsilon(config.sac.squash_epsilon);
+        let nets = crate::algo::sac::SacNets::for_config(spec.obs_dim, spec.act_dim, &config.sac);
         if nets.twin_len() != ck.sac.q.len() || nets.policy.num_params() != ck.sac.policy.len() {
             anyhow::bail!(
                 "the checkpoint's networks do not match [sac] hidden = {:?}",

@@ -44,6 +44,20 @@ pub struct SacBatch<'a, T> {
     pub terminated: &'a [T],
 }
 
+impl<'a> From<&'a crate::replay::Batch> for SacBatch<'a, f32> {
+    /// A replay (or imaginary-pool) minibatch as SAC reads it.
+    fn from(b: &'a crate::replay::Batch) -> Self {
+        Self {
+            n: b.n,
+            obs: &b.obs,
+            actions: &b.actions,
+            rewards: &b.rewards,
+            next_obs: &b.next_obs,
+            terminated: &b.terminated,
+        }
+    }
+}
+
 /// Buffers of the losses, sized on first use and reused (no allocation in steady state).
 #[derive(Debug, Clone, Default)]
 pub struct SacWorkspace<T> {
@@ -145,6 +159,12 @@ impl SacNets {
             policy: Mlp::new(&dims(obs_dim, 2 * act_dim), Activation::Relu, Activation::Identity),
             head: TanhGaussian { act_dim, squash_epsilon: 0.0 },
         }
+    }
+
+    /// The networks `config` describes (widths and squashing correction): what a fresh learner
+    /// and a restored one are built from.
+    pub fn for_config(obs_dim: usize, act_dim: usize, config: &crate::config::SacConfig) -> Self {
+        Self::new(obs_dim, act_dim, &config.hidden).with_squash_epsilon(config.squash_epsilon)
     }
 
     /// The same networks with the policy's squashing correction `log(1 − tanh² u + ε)`.

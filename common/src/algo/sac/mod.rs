@@ -84,8 +84,7 @@ impl<T: Real> Sac<T> {
     /// A fresh learner for `obs_dim`-wide observations and `act_dim` actions; initial
     /// parameters are drawn from `rng` (PyTorch's default initialisation, as the references).
     pub fn new(obs_dim: usize, act_dim: usize, config: &SacConfig, rng: &mut dyn Rng) -> Self {
-        let nets = SacNets::new(obs_dim, act_dim, &config.hidden)
-            .with_squash_epsilon(config.squash_epsilon);
+        let nets = SacNets::for_config(obs_dim, act_dim, config);
         let mut q = vec![T::zero(); nets.twin_len()];
         let per = nets.critic.num_params();
         for i in 0..2 {
