@@ -86,6 +86,26 @@ fn gemm_shapes(c: &mut Criterion) {
             })
         });
     }
+    // A SiLU layer's forward product with its activation fused into the store, against the
+    // product followed by the activation as a pass of its own.
+    let (m, k, n) = (200, 200, 256);
+    let layer = Linear::new(&mut ParamLayout::new(), "layer", 0, k, m);
+    let p = uniform(&mut rng, m * k + m);
+    let x = uniform(&mut rng, k * n);
+    let (mut z, mut y) = (vec![0.0f32; m * n], vec![0.0f32; m * n]);
+    g.throughput(Throughput::Elements((2 * m * k * n) as u64));
+    g.bench_function("linear 200x200x256 silu fused", |bch| {
+        bch.iter(|| layer.forward_activated(&p, &x, n, Activation::Silu, &mut z, &mut y))
+    });
+    g.bench_function("linear 200x200x256 silu separate", |bch| {
+        bch.iter(|| {
+            layer.forward(&p, &x, n, &mut z);
+            Activation::Silu.forward(&z, &mut y);
+        })
+    });
+    g.bench_function("linear 200x200x256 no activation", |bch| {
+        bch.iter(|| layer.forward(&p, &x, n, &mut z))
+    });
     g.finish();
 }
 
@@ -122,7 +142,7 @@ impl GemmSequence {
             let (lo, hi) = self.acts.split_at_mut(l + 1);
             let x = Mat::col_major(&lo[l], d[l], n);
             let dy = Mat::col_major(&hi[0], d[l + 1], n);
-            gemm(1.0, dy, x.t(), 1.0, &mut MatMut::col_major(&mut self.grads[l], d[l + 1], d[l]));
+            gemm(1.0, dy, x.t(), 0.0, &mut MatMut::col_major(&mut self.grads[l], d[l + 1], d[l]));
             if l > 0 {
                 let w = Mat::col_major(&self.weights[l], d[l + 1], d[l]);
                 gemm(1.0, w.t(), dy, 0.0, &mut MatMut::col_major(&mut lo[l], d[l], n));
@@ -154,7 +174,6 @@ fn networks(c: &mut Criterion) {
         b.iter(|| {
             let out = mlp.forward(&p, &x, 256, &mut cache);
             mse(out, &y, &mut dy);
-            grad.fill(0.0);
             mlp.backward(&p, &mut cache, &dy, &mut grad, None);
         })
     });
@@ -162,7 +181,6 @@ fn networks(c: &mut Criterion) {
         b.iter(|| {
             let out = mlp.forward(&p, &x, 256, &mut cache);
             mse(out, &y, &mut dy);
-            grad.fill(0.0);
             mlp.backward(&p, &mut cache, &dy, &mut grad, None);
             adam.step(&mut p, &grad);
         })
@@ -200,9 +218,29 @@ fn networks(c: &mut Criterion) {
                     &mut dl[m],
                 );
             }
-            ge.fill(0.0);
             ens.backward_grouped(&pe, &mut caches, &dm, &dl, &mut ge);
             adam_e.step(&mut pe, &ge);
+        })
+    });
+
+    // The model trainer's order: each member's forward, loss, backward and Adam step in turn
+    // (its activations and gradient still in cache for the backward pass and the step).
+    let member = ens.member().clone();
+    let per = member.num_params();
+    let mut member_caches: Vec<GaussianCache<f32>> = vec![GaussianCache::default(); 7];
+    let mut member_adams: Vec<Adam<f32>> =
+        (0..7).map(|_| Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, per)).collect();
+    g.bench_function("ensemble 7x(4x200 silu) b256 member by member", |b| {
+        b.iter(|| {
+            for m in 0..7 {
+                let (p, gm) = (&mut pe[m * per..(m + 1) * per], &mut ge[m * per..(m + 1) * per]);
+                let cache = &mut member_caches[m];
+                member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, cache);
+                let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
+                gaussian_nll(&cache.mean, &cache.logvar, t, &mut dm[m], &mut dl[m]);
+                member.backward(p, cache, &dm[m], &dl[m], gm);
+                member_adams[m].step(p, gm);
+            }
         })
     });
 

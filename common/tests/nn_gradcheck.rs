@@ -4,7 +4,7 @@
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rewsac_common::nn::gradcheck::assert_gradient;
-use rewsac_common::nn::{Activation, Init, Mlp, MlpCache, gaussian_nll, mse};
+use rewsac_common::nn::{Activation, Init, Mlp, MlpCache, Real, gaussian_nll, mse};
 
 const TOL: f64 = 1e-6;
 
@@ -69,22 +69,27 @@ fn single_linear_layer_gradient() {
 }
 
 #[test]
-fn backward_accumulates_into_the_gradient() {
-    let mut rng = StdRng::seed_from_u64(5);
-    let mlp = Mlp::new(&[3, 8, 2], Activation::Tanh, Activation::Identity);
-    let p = randn(&mut rng, mlp.num_params());
-    let x = randn(&mut rng, 3 * 6);
-    let c = randn(&mut rng, 2 * 6);
-    let mut cache = MlpCache::default();
-    let mut once = vec![0.0; p.len()];
-    mlp.forward(&p, &x, 6, &mut cache);
-    mlp.backward(&p, &mut cache, &c, &mut once, None);
-    let mut twice = vec![0.0; p.len()];
-    mlp.backward(&p, &mut cache, &c, &mut twice, None);
-    mlp.backward(&p, &mut cache, &c, &mut twice, None);
-    for (a, b) in once.iter().zip(&twice) {
-        assert!((2.0 * a - b).abs() < 1e-12);
+fn backward_overwrites_the_gradient() {
+    // Whatever the gradient buffer held (here NaN, or a previous gradient), backward writes
+    // every value of it: in f64 (portable kernel) and in f32 (AVX-512 kernel where present).
+    fn check<T: Real>(rng: &mut StdRng) {
+        let mlp = Mlp::new(&[3, 40, 2], Activation::Tanh, Activation::Identity);
+        let of = |v: Vec<f64>| v.into_iter().map(T::of).collect::<Vec<T>>();
+        let p = of(randn(rng, mlp.num_params()));
+        let (x, c) = (of(randn(rng, 3 * 6)), of(randn(rng, 2 * 6)));
+        let mut cache = MlpCache::default();
+        mlp.forward(&p, &x, 6, &mut cache);
+        let mut from_zero = vec![T::zero(); p.len()];
+        mlp.backward(&p, &mut cache, &c, &mut from_zero, None);
+        let mut from_nan = vec![T::of(f64::NAN); p.len()];
+        mlp.backward(&p, &mut cache, &c, &mut from_nan, None);
+        assert_eq!(from_nan, from_zero);
+        mlp.backward(&p, &mut cache, &c, &mut from_nan, None);
+        assert_eq!(from_nan, from_zero);
     }
+    let mut rng = StdRng::seed_from_u64(5);
+    check::<f64>(&mut rng);
+    check::<f32>(&mut rng);
 }
 
 #[test]
@@ -172,15 +177,18 @@ fn gaussian_head_soft_bounds_gradients() {
     raw[d] = 2.5;
     raw[2 * d + d + 1] = -13.0;
     let target = randn(&mut rng, d * n);
-    let run = |p: &[f64], raw: &[f64], grads: Option<(&mut [f64], &mut [f64])>| -> f64 {
+    let run = |p: &[f64], raw: &[f64], mut grads: Option<(&mut [f64], &mut [f64])>| -> f64 {
         let (mut mean, mut logvar) = (vec![0.0; d * n], vec![0.0; d * n]);
         head.forward(p, raw, n, &mut mean, &mut logvar);
         let (mut gm, mut gl) = (vec![0.0; d * n], vec![0.0; d * n]);
         let nll = gaussian_nll(&mean, &logvar, &target, &mut gm, &mut gl);
-        let mut gp = vec![0.0; p.len()];
-        let penalty = head.bound_penalty(p, 0.01, &mut gp);
-        if let Some((g, d_raw)) = grads {
+        // The backward pass writes the bounds' gradients; the penalty adds to them after.
+        let mut gp = vec![f64::NAN; p.len()];
+        if let Some((_, d_raw)) = grads.as_mut() {
             head.backward(p, raw, n, &gm, &gl, &mut gp, d_raw);
+        }
+        let penalty = head.bound_penalty(p, 0.01, &mut gp);
+        if let Some((g, _)) = grads {
             g.copy_from_slice(&gp);
         }
         nll + penalty
@@ -334,14 +342,18 @@ fn ensemble_gradients_and_indexed_evaluation() {
                 &mut gm,
                 &mut gl,
             );
-            let r = ens.range(b);
-            total += ens.member().head().bound_penalty(&p[r.clone()], 0.01, &mut g[r]);
             dm.push(gm);
             dl.push(gl);
             at += n;
         }
-        if let Some(out) = grads {
+        if grads.is_some() {
             ens.backward_grouped(p, &mut caches, &dm, &dl, &mut g);
+        }
+        for b in 0..counts.len() {
+            let r = ens.range(b);
+            total += ens.member().head().bound_penalty(&p[r.clone()], 0.01, &mut g[r]);
+        }
+        if let Some(out) = grads {
             out.copy_from_slice(&g);
         }
         total

@@ -53,13 +53,7 @@ impl Activation {
                 Activation::Sigmoid => fast_f32::sigmoid_forward(z, y),
             };
         }
-        match self {
-            Activation::Identity => y.copy_from_slice(z),
-            Activation::Relu => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z.max(T::zero())),
-            Activation::Silu => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z * sigmoid(z)),
-            Activation::Tanh => y.iter_mut().zip(z).for_each(|(y, &z)| *y = z.fast_tanh()),
-            Activation::Sigmoid => y.iter_mut().zip(z).for_each(|(y, &z)| *y = sigmoid(z)),
-        }
+        y.iter_mut().zip(z).for_each(|(y, &z)| *y = self.value(z));
     }
 
     /// In place: `d ← d · f'(z)`, given the pre-activation `z` and the output `y = f(z)`.
@@ -74,19 +68,42 @@ impl Activation {
                 Activation::Sigmoid => fast_f32::sigmoid_backward(y, d),
             };
         }
+        for ((d, &z), &y) in d.iter_mut().zip(z).zip(y) {
+            *d = self.times_slope(*d, z, y);
+        }
+    }
+
+    /// `f(z)` of one value.
+    #[inline(always)]
+    pub fn value<T: Real>(self, z: T) -> T {
         match self {
-            Activation::Identity => {}
-            Activation::Relu => d.iter_mut().zip(z).for_each(|(d, &z)| {
-                if z <= T::zero() {
-                    *d = T::zero()
+            Activation::Identity => z,
+            Activation::Relu => z.max(T::zero()),
+            Activation::Silu => z * sigmoid(z),
+            Activation::Tanh => z.fast_tanh(),
+            Activation::Sigmoid => sigmoid(z),
+        }
+    }
+
+    /// `d · f'(z)` of one value, given `z` and `y = f(z)`. ReLU selects rather than multiplies,
+    /// so a dead unit passes exactly zero whatever `d` is.
+    #[inline(always)]
+    pub fn times_slope<T: Real>(self, d: T, z: T, y: T) -> T {
+        match self {
+            Activation::Identity => d,
+            Activation::Relu => {
+                if z > T::zero() {
+                    d
+                } else {
+                    T::zero()
                 }
-            }),
-            Activation::Silu => d.iter_mut().zip(z).for_each(|(d, &z)| {
+            }
+            Activation::Silu => {
                 let s = sigmoid(z);
-                *d *= s * (T::one() + z * (T::one() - s));
-            }),
-            Activation::Tanh => d.iter_mut().zip(y).for_each(|(d, &y)| *d *= T::one() - y * y),
-            Activation::Sigmoid => d.iter_mut().zip(y).for_each(|(d, &y)| *d *= y * (T::one() - y)),
+                d * (s * (T::one() + z * (T::one() - s)))
+            }
+            Activation::Tanh => d * (T::one() - y * y),
+            Activation::Sigmoid => d * (y * (T::one() - y)),
         }
     }
 }

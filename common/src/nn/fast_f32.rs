@@ -151,11 +151,14 @@ pub fn silu_backward(z: &[f32], y: &[f32], d: &mut [f32]) {
     }
 }
 
-/// SiLU with AVX-512 intrinsics: `2ᵏ` by `vscalefps`, reciprocals by `vrcp14ps` and one
-/// Newton step (28 bits), masked loads and stores for the tail.
+/// Activations with AVX-512 intrinsics: `2ᵏ` by `vscalefps`, reciprocals by `vrcp14ps` and one
+/// Newton step (28 bits), masked loads and stores for the tail. The 16-lane [`avx512::activate`]
+/// and [`avx512::times_slope`] are also what the GEMM kernel applies to a finished tile.
 #[cfg(target_arch = "x86_64")]
-mod avx512 {
+pub(crate) mod avx512 {
     use std::arch::x86_64::*;
+
+    use crate::nn::Activation;
 
     /// `1/x` to f32 precision: 14-bit estimate, one Newton step.
     #[inline]
@@ -182,6 +185,52 @@ mod avx512 {
         _mm512_scalef_ps(e_r, k)
     }
 
+    /// `f(z)` of 16 lanes, as [`Activation::value`] (reciprocals to f32 precision).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub(crate) fn activate(f: Activation, z: __m512) -> __m512 {
+        let one = _mm512_set1_ps(1.0);
+        match f {
+            Activation::Identity => z,
+            Activation::Relu => _mm512_max_ps(z, _mm512_setzero_ps()),
+            Activation::Silu => _mm512_mul_ps(
+                z,
+                reciprocal(_mm512_add_ps(one, exp(_mm512_sub_ps(_mm512_setzero_ps(), z)))),
+            ),
+            Activation::Tanh => {
+                let e = exp(_mm512_add_ps(z, z));
+                _mm512_fnmadd_ps(_mm512_set1_ps(2.0), reciprocal(_mm512_add_ps(e, one)), one)
+            }
+            Activation::Sigmoid => {
+                reciprocal(_mm512_add_ps(one, exp(_mm512_sub_ps(_mm512_setzero_ps(), z))))
+            }
+        }
+    }
+
+    /// `d · f'(z)` of 16 lanes given `y = f(z)`, as [`Activation::times_slope`] (SiLU's
+    /// `σ(z) = y / z` recovered by one reciprocal instead of an exponential, `σ(0) = ½`).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub(crate) fn times_slope(f: Activation, d: __m512, z: __m512, y: __m512) -> __m512 {
+        let (zero, one) = (_mm512_setzero_ps(), _mm512_set1_ps(1.0));
+        match f {
+            Activation::Identity => d,
+            Activation::Relu => _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(z, zero), d),
+            Activation::Silu => {
+                let at_zero = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(z, zero);
+                let s = _mm512_mask_blend_ps(
+                    at_zero,
+                    _mm512_mul_ps(y, reciprocal(z)),
+                    _mm512_set1_ps(0.5),
+                );
+                let ds = _mm512_fmadd_ps(z, _mm512_sub_ps(one, s), one);
+                _mm512_mul_ps(d, _mm512_mul_ps(s, ds))
+            }
+            Activation::Tanh => _mm512_mul_ps(d, _mm512_fnmadd_ps(y, y, one)),
+            Activation::Sigmoid => _mm512_mul_ps(d, _mm512_mul_ps(y, _mm512_sub_ps(one, y))),
+        }
+    }
+
     fn tail_mask(n: usize, start: usize) -> __mmask16 {
         if n - start >= 16 { 0xFFFF } else { (1u16 << (n - start)) - 1 }
     }
@@ -189,14 +238,12 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn silu_forward(z: &[f32], y: &mut [f32]) {
         let n = z.len().min(y.len());
-        let one = _mm512_set1_ps(1.0);
         for start in (0..n).step_by(16) {
             let mask = tail_mask(n, start);
             // SAFETY: the mask limits every access to indices below n.
             unsafe {
                 let zv = _mm512_maskz_loadu_ps(mask, z.as_ptr().add(start));
-                let e = exp(_mm512_sub_ps(_mm512_setzero_ps(), zv));
-                let out = _mm512_mul_ps(zv, reciprocal(_mm512_add_ps(one, e)));
+                let out = activate(Activation::Silu, zv);
                 _mm512_mask_storeu_ps(y.as_mut_ptr().add(start), mask, out);
             }
         }
@@ -205,7 +252,6 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn silu_backward(z: &[f32], y: &[f32], d: &mut [f32]) {
         let n = z.len().min(y.len()).min(d.len());
-        let (one, half) = (_mm512_set1_ps(1.0), _mm512_set1_ps(0.5));
         for start in (0..n).step_by(16) {
             let mask = tail_mask(n, start);
             // SAFETY: the mask limits every access to indices below n.
@@ -213,10 +259,7 @@ mod avx512 {
                 let zv = _mm512_maskz_loadu_ps(mask, z.as_ptr().add(start));
                 let yv = _mm512_maskz_loadu_ps(mask, y.as_ptr().add(start));
                 let dv = _mm512_maskz_loadu_ps(mask, d.as_ptr().add(start));
-                let at_zero = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(zv, _mm512_setzero_ps());
-                let s = _mm512_mask_blend_ps(at_zero, _mm512_mul_ps(yv, reciprocal(zv)), half);
-                let ds = _mm512_fmadd_ps(zv, _mm512_sub_ps(one, s), one);
-                let out = _mm512_mul_ps(dv, _mm512_mul_ps(s, ds));
+                let out = times_slope(Activation::Silu, dv, zv, yv);
                 _mm512_mask_storeu_ps(d.as_mut_ptr().add(start), mask, out);
             }
         }
@@ -321,7 +364,7 @@ kernel!(
 
 kernel!(
     /// The head's backward pass (see [`super::GaussianHead::backward`]): writes `∂L/∂raw` and
-    /// accumulates the bounds' gradients into `g_max`, `g_min`.
+    /// adds the bounds' gradients into `g_max`, `g_min`.
     head_backward(max: &[f32], min: &[f32], raw: &[f32], d_mean: &[f32], d_logvar: &[f32], d_raw: &mut [f32], g_max: &mut [f32], g_min: &mut [f32]) {
         let d = max.len();
         let block = if d * COLUMNS <= SPAN { COLUMNS } else { 1 };
@@ -454,13 +497,25 @@ kernel!(
     gaussian_nll(mean: &[f32], logvar: &[f32], target: &[f32], grad_mean: &mut [f32], grad_logvar: &mut [f32]) -> f32 {
         let inv_n = 1.0 / mean.len() as f32;
         let mut partial = [0.0f32; 16];
-        let lanes = mean.iter().zip(logvar).zip(target).zip(grad_mean.iter_mut().zip(grad_logvar.iter_mut()));
-        for (k, (((&m, &lv), &t), (gm, gl))) in lanes.enumerate() {
+        // Element k adds into partial[k % 16]; whole blocks of 16 make that the lane index, so
+        // the loop vectorises (an index taken modulo 16 per element kept it scalar).
+        let mut lane = |k: usize, (m, lv, t): (f32, f32, f32), gm: &mut f32, gl: &mut f32| {
             let e = m - t;
             let inv_var = exp(-lv);
-            partial[k % 16] += e * e * inv_var + lv;
+            partial[k] += e * e * inv_var + lv;
             *gm = 2.0 * e * inv_var * inv_n;
             *gl = (1.0 - e * e * inv_var) * inv_n;
+        };
+        let blocks = mean.chunks_exact(16).zip(logvar.chunks_exact(16)).zip(target.chunks_exact(16));
+        let out = grad_mean.chunks_exact_mut(16).zip(grad_logvar.chunks_exact_mut(16));
+        for (((m, lv), t), (gm, gl)) in blocks.zip(out) {
+            for k in 0..16 {
+                lane(k, (m[k], lv[k], t[k]), &mut gm[k], &mut gl[k]);
+            }
+        }
+        let done = mean.len() / 16 * 16;
+        for k in done..mean.len() {
+            lane(k - done, (mean[k], logvar[k], target[k]), &mut grad_mean[k], &mut grad_logvar[k]);
         }
         partial.iter().sum::<f32>() * inv_n
     }

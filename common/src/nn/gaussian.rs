@@ -73,7 +73,7 @@ impl GaussianHead {
         }
     }
 
-    /// Given `∂L/∂mean` and `∂L/∂logvar`, writes `∂L/∂raw` and accumulates the bounds'
+    /// Given `∂L/∂mean` and `∂L/∂logvar`, writes `∂L/∂raw` and the bounds'
     /// gradients into `g`.
     #[allow(clippy::too_many_arguments)]
     pub fn backward<T: Real>(
@@ -87,6 +87,8 @@ impl GaussianHead {
         d_raw: &mut [T],
     ) {
         let d = self.dim;
+        g[self.max..self.max + d].fill(T::zero());
+        g[self.min..self.min + d].fill(T::zero());
         if let (true, Some(p), Some(raw), Some(dm), Some(dl), Some(g), Some(d_raw)) = (
             self.min == self.max + d && d <= fast_f32::HEAD_MAX_DIM,
             as_f32(p),
@@ -120,7 +122,8 @@ impl GaussianHead {
         }
     }
 
-    /// `coef · (Σ max − Σ min)`, its gradient accumulated into `g`.
+    /// `coef · (Σ max − Σ min)`, its gradient added into `g` (after the backward pass, which
+    /// writes the bounds' gradients).
     pub fn bound_penalty<T: Real>(&self, p: &[T], coef: T, g: &mut [T]) -> T {
         let mut sum = T::zero();
         for i in 0..self.dim {

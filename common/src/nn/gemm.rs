@@ -6,7 +6,8 @@
 //! `KC`-deep slabs of `B` packed into `NR`-wide column panels and `MC × KC` blocks of `A` packed
 //! into `MR`-tall row panels (zero-padded at the edges), and a register-blocked micro-kernel
 //! multiplies one `A` panel by one `B` panel into an `MR × NR` tile of `C`; the first slab
-//! applies `β` and the row bias in the kernel's store, later slabs accumulate. For f32 on
+//! applies `β` and the row bias in the kernel's store, later slabs accumulate, and the last one
+//! applies a [`Pointwise`] step (a layer's activation, or its derivative) before the store. For f32 on
 //! AVX-512 the micro-kernel is 32 × 12 (24 zmm accumulators, two vector loads of `A` and twelve
 //! broadcasts of `B` per step), with a 16 × 12 variant for the last ≤ 16 rows of a block. Other
 //! cases (f64, CPUs without AVX-512) use a portable 8 × 4 kernel that the compiler vectorises.
@@ -14,6 +15,7 @@
 use std::cell::RefCell;
 
 use super::Real;
+use super::activation::Activation;
 
 /// Depth of a packed slab (`k` per pass).
 const KC: usize = 256;
@@ -72,30 +74,83 @@ pub(crate) trait MicroKernel<T: Real> {
     }
 }
 
-/// What a kernel does with its tile: `C ← α·AB + β·C + bias` (bias per row, optional).
+/// What a kernel does with its tile: `C ← α·AB + β·C + bias` (bias per row, optional), then
+/// the [`Pointwise`] step.
 #[derive(Clone, Copy)]
-pub(crate) struct Epilogue<T> {
+pub struct Epilogue<T> {
     /// `β`; with `β = 0`, `C` is not read.
     pub(crate) beta: T,
     /// The bias of the tile's first row, or null for none.
     pub(crate) bias: *const T,
+    /// The element-wise step on the finished sum.
+    pub(crate) pointwise: Pointwise<T>,
 }
 
-/// `c ← α·v + β·c + bias[i]` for row `i` of a tile.
+/// An element-wise step on the finished tile, while it is still in registers: a layer's
+/// activation (forward) or its derivative (backward) costs no pass of its own over memory.
+/// Pointers address the element at the tile's origin of a matrix laid out like `C` (same
+/// column stride).
+#[derive(Clone, Copy)]
+pub enum Pointwise<T> {
+    /// `C` as summed.
+    None,
+    /// `C ← f(C)`.
+    Apply(Activation),
+    /// `C` keeps the sum `z` and `Y ← f(z)`.
+    Into(Activation, *mut T),
+    /// `C ← C · f'(z)` from a layer's cached `Z` and `Y = f(Z)`.
+    Slope(Activation, *const T, *const T),
+}
+
+impl<T: Real> Epilogue<T> {
+    /// The epilogue of the tile whose origin is row `row`, element `offset` of `C`.
+    ///
+    /// # Safety
+    /// The shifted pointers stay inside their matrices (the tile lies inside `C`).
+    unsafe fn at(self, row: usize, offset: usize) -> Self {
+        // SAFETY: the caller's contract.
+        unsafe {
+            Self {
+                beta: self.beta,
+                bias: if self.bias.is_null() { self.bias } else { self.bias.add(row) },
+                pointwise: match self.pointwise {
+                    Pointwise::Into(f, y) => Pointwise::Into(f, y.add(offset)),
+                    Pointwise::Slope(f, z, y) => Pointwise::Slope(f, z.add(offset), y.add(offset)),
+                    other => other,
+                },
+            }
+        }
+    }
+}
+
+/// `c ← α·v + β·c + bias[i]`, then the pointwise step, for row `i` of a tile; `at` is the
+/// element's offset from the tile's origin.
 ///
 /// # Safety
-/// A non-null `out.bias` holds at least `i + 1` values.
+/// `c` is the tile's origin and `c + at` is inside it; a non-null `out.bias` holds at least
+/// `i + 1` values; `out.pointwise`'s matrices hold the element `at`.
 #[inline(always)]
-unsafe fn update<T: Real>(c: &mut T, v: T, alpha: T, out: Epilogue<T>, i: usize) {
-    let mut x = alpha * v;
-    if out.beta != T::zero() {
-        x += out.beta * *c;
+unsafe fn update<T: Real>(c: *mut T, at: usize, v: T, alpha: T, out: Epilogue<T>, i: usize) {
+    // SAFETY (whole body): the caller's contract.
+    unsafe {
+        let c = &mut *c.add(at);
+        let mut x = alpha * v;
+        if out.beta != T::zero() {
+            x += out.beta * *c;
+        }
+        if !out.bias.is_null() {
+            x += *out.bias.add(i);
+        }
+        *c = match out.pointwise {
+            Pointwise::None => x,
+            Pointwise::Apply(f) => f.value(x),
+            Pointwise::Into(f, y) => {
+                *y.add(at) = f.value(x);
+                x
+            }
+            Pointwise::Slope(f, z, y) => f.times_slope(x, *z.add(at), *y.add(at)),
+        };
     }
-    if !out.bias.is_null() {
-        // SAFETY: the caller's contract.
-        x += unsafe { *out.bias.add(i) };
-    }
-    *c = x;
 }
 
 /// The portable kernel.
@@ -133,7 +188,7 @@ impl<T: Real> MicroKernel<T> for Portable {
         for (j, col) in acc.iter().enumerate().take(cols) {
             for (i, &v) in col.iter().enumerate().take(rows) {
                 // SAFETY: i < rows, j < cols: inside the tile (and the bias rows).
-                unsafe { update(&mut *c.add(i + j * csc), v, alpha, out, i) };
+                unsafe { update(c, i + j * csc, v, alpha, out, i) };
             }
         }
     }
@@ -143,7 +198,8 @@ impl<T: Real> MicroKernel<T> for Portable {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::{Epilogue, MicroKernel};
+    use super::{Epilogue, MicroKernel, Pointwise};
+    use crate::nn::fast_f32::avx512::{activate, times_slope};
 
     /// Packs `w` rows that are contiguous along the depth (row `x` at `from + x·sx`) into
     /// step-major panel order (`panel[p·w + x]`): 16 × 16 blocks are transposed in registers
@@ -287,7 +343,7 @@ mod avx512 {
         cols: usize,
     ) {
         // SAFETY (whole body): panel reads stay within kc·16H and kc·12 values; tile writes
-        // stay within rows × cols of the caller's tile, or go to the local buffer.
+        // stay within rows × cols of the caller's tile (row-masked stores, columns below cols).
         unsafe {
             let mut acc = [[_mm512_setzero_ps(); H]; 12];
             let (mut ap, mut bp) = (a, b);
@@ -308,44 +364,43 @@ mod avx512 {
                 ap = ap.add(16 * H);
                 bp = bp.add(12);
             }
-            let va = _mm512_set1_ps(alpha);
-            if rows == 16 * H && cols == 12 {
-                let vb = _mm512_set1_ps(out.beta);
-                let mut bias = [_mm512_setzero_ps(); H];
+            // The store: masked by rows (so an edge tile takes the same vector path), one
+            // column at a time up to `cols`.
+            let (va, vb) = (_mm512_set1_ps(alpha), _mm512_set1_ps(out.beta));
+            let mut mask = [0 as __mmask16; H];
+            let mut bias = [_mm512_setzero_ps(); H];
+            for h in 0..H {
+                let live = rows.saturating_sub(16 * h).min(16);
+                mask[h] = ((1u32 << live) - 1) as __mmask16;
                 if !out.bias.is_null() {
-                    for (h, b) in bias.iter_mut().enumerate() {
-                        *b = _mm512_loadu_ps(out.bias.add(16 * h));
-                    }
+                    bias[h] = _mm512_maskz_loadu_ps(mask[h], out.bias.add(16 * h));
                 }
-                for (j, acc) in acc.iter().enumerate() {
-                    let col = c.add(j * csc);
-                    for (h, &v) in acc.iter().enumerate() {
-                        let at = col.add(16 * h);
-                        let with_c = if out.beta == 0.0 {
-                            bias[h]
-                        } else {
-                            _mm512_fmadd_ps(vb, _mm512_loadu_ps(at), bias[h])
-                        };
-                        _mm512_storeu_ps(at, _mm512_fmadd_ps(v, va, with_c));
+            }
+            for (j, acc) in acc.iter().enumerate().take(cols) {
+                for (h, &v) in acc.iter().enumerate() {
+                    let (m, at) = (mask[h], j * csc + 16 * h);
+                    if m == 0 {
+                        continue;
                     }
-                }
-            } else {
-                let mut tile = [0.0f32; 32 * 12];
-                for (j, acc) in acc.iter().enumerate() {
-                    for (h, &v) in acc.iter().enumerate() {
-                        _mm512_storeu_ps(tile.as_mut_ptr().add(j * 16 * H + 16 * h), v);
-                    }
-                }
-                for j in 0..cols {
-                    for i in 0..rows {
-                        super::update(
-                            &mut *c.add(i + j * csc),
-                            tile[i + j * 16 * H],
-                            alpha,
-                            out,
-                            i,
-                        );
-                    }
+                    let with_c = if out.beta == 0.0 {
+                        bias[h]
+                    } else {
+                        _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m, c.add(at)), bias[h])
+                    };
+                    let x = _mm512_fmadd_ps(v, va, with_c);
+                    let x = match out.pointwise {
+                        Pointwise::None => x,
+                        Pointwise::Apply(f) => activate(f, x),
+                        Pointwise::Into(f, y) => {
+                            _mm512_mask_storeu_ps(y.add(at), m, activate(f, x));
+                            x
+                        }
+                        Pointwise::Slope(f, z, y) => {
+                            let z = _mm512_maskz_loadu_ps(m, z.add(at));
+                            times_slope(f, x, z, _mm512_maskz_loadu_ps(m, y.add(at)))
+                        }
+                    };
+                    _mm512_mask_storeu_ps(c.add(at), m, x);
                 }
             }
         }
@@ -441,7 +496,7 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
         if k == 0 || alpha == T::zero() {
             for j in 0..n {
                 for i in 0..m {
-                    update(&mut *c.add(i + j * csc), T::zero(), T::zero(), out, i);
+                    update(c, i + j * csc, T::zero(), T::zero(), out, i);
                 }
             }
             return;
@@ -452,12 +507,12 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
             let b_panels = nc.div_ceil(nr);
             for pc in (0..k).step_by(KC) {
                 let kc = KC.min(k - pc);
-                // The first slab applies β and the bias; later slabs accumulate onto it.
-                let here =
-                    if pc == 0 { out } else { Epilogue { beta: T::one(), bias: std::ptr::null() } };
-                let at_row = |row: usize| Epilogue {
-                    beta: here.beta,
-                    bias: if here.bias.is_null() { here.bias } else { here.bias.add(row) },
+                // The first slab applies β and the bias, later slabs accumulate onto it, and the
+                // last one ends with the pointwise step.
+                let here = Epilogue {
+                    beta: if pc == 0 { out.beta } else { T::one() },
+                    bias: if pc == 0 { out.bias } else { std::ptr::null() },
+                    pointwise: if pc + kc == k { out.pointwise } else { Pointwise::None },
                 };
                 let b_len = b_panels * nr * kc;
                 if buf.b.len() < b_len {
@@ -501,7 +556,7 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
                                 alpha,
                                 ap,
                                 bp,
-                                at_row(ic + ip * mr),
+                                here.at(ic + ip * mr, ic + ip * mr + col0),
                                 c.add(ic + ip * mr + col0),
                                 csc,
                                 mr,
@@ -511,7 +566,7 @@ unsafe fn blocked<T: Real, K: MicroKernel<T>>(
                         if rest > 0 {
                             let (ap, tile) =
                                 (buf.a.as_ptr().add(a_full), c.add(ic + full * mr + col0));
-                            let out = at_row(ic + full * mr);
+                            let out = here.at(ic + full * mr, ic + full * mr + col0);
                             if tail_w == mr {
                                 K::run(kc, alpha, ap, bp, out, tile, csc, rest, cols);
                             } else {
@@ -717,5 +772,76 @@ mod tests {
         check::<f32>(200, 300, 40, false, true, 1.0, &mut rng);
         check::<f32>(40, 520, 3100, true, false, 0.0, &mut rng);
         check::<f64>(197, 261, 29, true, true, 0.5, &mut rng);
+    }
+
+    /// The fused activation and derivative equal the product followed by the slice kernels,
+    /// on full tiles, edge tiles and a depth of two slabs (where only the last may activate).
+    fn fused_matches_unfused<T: Real>(rng: &mut StdRng, tol: f64) {
+        use crate::nn::Activation;
+        use crate::nn::real::{Fused, product};
+        let all = [
+            Activation::Identity,
+            Activation::Relu,
+            Activation::Silu,
+            Activation::Tanh,
+            Activation::Sigmoid,
+        ];
+        for &(m, k, n) in &[(64, 40, 24), (45, 17, 29), (33, 300, 14), (7, 1, 3)] {
+            let a: Vec<T> = (0..m * k).map(|_| T::of(rng.random_range(-1.0..1.0))).collect();
+            let b: Vec<T> = (0..k * n).map(|_| T::of(rng.random_range(-1.0..1.0))).collect();
+            let bias: Vec<T> = (0..m).map(|_| T::of(rng.random_range(-1.0..1.0))).collect();
+            let d: Vec<T> = (0..m * n).map(|_| T::of(rng.random_range(-1.0..1.0))).collect();
+            let (am, bm) = (Mat::col_major(&a, m, k), Mat::col_major(&b, k, n));
+            let mut z = vec![T::zero(); m * n];
+            crate::nn::gemm_bias(am, bm, &bias, &mut MatMut::col_major(&mut z, m, n));
+            let close = |got: &[T], want: &[T], what: &str| {
+                for (i, (g, w)) in got.iter().zip(want).enumerate() {
+                    let (g, w) = (g.f64(), w.f64());
+                    assert!(
+                        (g - w).abs() <= tol * (1.0 + w.abs()),
+                        "{what} {m}x{k}x{n} [{i}]: {g} vs {w}"
+                    );
+                }
+            };
+            for f in all {
+                let mut y_want = vec![T::zero(); m * n];
+                f.forward(&z, &mut y_want);
+                let (mut z_got, mut y_got) = (vec![T::zero(); m * n], vec![T::zero(); m * n]);
+                let mut c = MatMut::col_major(&mut z_got, m, n);
+                product(
+                    T::one(),
+                    am,
+                    bm,
+                    T::zero(),
+                    Some(&bias),
+                    Fused::Into(f, &mut y_got),
+                    &mut c,
+                );
+                close(&z_got, &z, "z");
+                close(&y_got, &y_want, &format!("{f:?} into"));
+                let mut applied = vec![T::zero(); m * n];
+                let mut c = MatMut::col_major(&mut applied, m, n);
+                product(T::one(), am, bm, T::zero(), Some(&bias), Fused::Apply(f), &mut c);
+                close(&applied, &y_want, &format!("{f:?} apply"));
+                // The derivative: with `d` as the product, c = d · f'(z).
+                let eye: Vec<T> = (0..m * m)
+                    .map(|i| if i % (m + 1) == 0 { T::one() } else { T::zero() })
+                    .collect();
+                let mut want = d.clone();
+                f.backward(&z, &y_want, &mut want);
+                let mut got = vec![T::zero(); m * n];
+                let (em, dm) = (Mat::col_major(&eye, m, m), Mat::col_major(&d, m, n));
+                let mut c = MatMut::col_major(&mut got, m, n);
+                product(T::one(), em, dm, T::zero(), None, Fused::Slope(f, &z, &y_want), &mut c);
+                close(&got, &want, &format!("{f:?} slope"));
+            }
+        }
+    }
+
+    #[test]
+    fn fused_activations_match_the_separate_passes() {
+        let mut rng = StdRng::seed_from_u64(4);
+        fused_matches_unfused::<f32>(&mut rng, 2e-6);
+        fused_matches_unfused::<f64>(&mut rng, 0.0);
     }
 }

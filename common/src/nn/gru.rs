@@ -189,7 +189,7 @@ impl Gru {
     }
 
     /// Backpropagation through time: `dh_out` is `∂L/∂h_t` for every step (step-major, like
-    /// the hidden states); accumulates `∂L/∂θ` into `g`, writes `∂L/∂x` if asked, and leaves
+    /// the hidden states); writes `∂L/∂θ` into `g` and `∂L/∂x` if asked, and leaves
     /// `∂L/∂h_{−1}` in `cache.initial_state_grad()`.
     pub fn backward<T: Real>(
         &self,
@@ -204,6 +204,8 @@ impl Gru {
         cache.d_gh.resize(h3 * n, T::zero());
         cache.dh.clear();
         cache.dh.resize(hd * n, T::zero()); // ∂L/∂h_t flowing back from step t + 1
+        // The steps add their contributions; the tensors are contiguous from `w_i` to `b_h`.
+        g[self.w_i..self.b_h + h3].fill(T::zero());
         for t in (0..steps).rev() {
             let gates = &cache.gates[t * h3 * n..(t + 1) * h3 * n];
             let hn = &cache.hn[t * hd * n..(t + 1) * hd * n];

@@ -2,12 +2,14 @@
 //!
 //! Shapes (column-major, one column per sample): `x` is `in × n`, `W` is `out × in`, `b` is
 //! `out`, `y` is `out × n`. Backward, for an upstream gradient `dy`:
-//! `dW += dy · xᵀ`, `db += dy · 1`, `dx = Wᵀ · dy`.
+//! `dW = dy · xᵀ`, `db = dy · 1`, `dx = Wᵀ · dy` (the parameter gradient is written, not added,
+//! so no caller zeroes it first).
 
 use super::Real;
+use super::activation::Activation;
 use super::fast_f32;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias};
+use super::real::{Fused, Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias, product};
 
 /// `g += Σ_columns m` for a column-major `m` with `g.len()` rows: the gradient of a bias
 /// broadcast over the columns.
@@ -67,7 +69,40 @@ impl Linear {
         gemm_bias(self.weight(p), x, bias, &mut y);
     }
 
-    /// Accumulates `dW += dy xᵀ` and `db += Σ dy` into `g`, and writes `dx = Wᵀ dy` if asked.
+    /// `z = W x + b` and `y = f(z)` for `n` samples, in one pass (the activation is applied
+    /// in the product's store).
+    pub fn forward_activated<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        n: usize,
+        f: Activation,
+        z: &mut [T],
+        y: &mut [T],
+    ) {
+        self.product_with_bias(p, x, n, Fused::Into(f, &mut y[..self.out_dim * n]), z);
+    }
+
+    /// `y = f(W x + b)` for `n` samples, without keeping `W x + b` (inference).
+    pub fn forward_apply<T: Real>(&self, p: &[T], x: &[T], n: usize, f: Activation, y: &mut [T]) {
+        self.product_with_bias(p, x, n, Fused::Apply(f), y);
+    }
+
+    fn product_with_bias<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        n: usize,
+        fused: Fused<'_, T>,
+        out: &mut [T],
+    ) {
+        let bias = &p[self.b..self.b + self.out_dim];
+        let x = Mat::col_major(x, self.in_dim, n);
+        let mut out = MatMut::col_major(&mut out[..self.out_dim * n], self.out_dim, n);
+        product(T::one(), self.weight(p), x, T::zero(), Some(bias), fused, &mut out);
+    }
+
+    /// Writes `dW = dy xᵀ` and `db = Σ dy` into `g`, and `dx = Wᵀ dy` if asked.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
@@ -77,6 +112,50 @@ impl Linear {
         g: &mut [T],
         dx: Option<&mut [T]>,
     ) {
+        self.param_gradient(x, dy, n, g);
+        if let Some(dx) = dx {
+            self.backward_input(p, dy, n, dx);
+        }
+    }
+
+    /// As [`Linear::backward`], with `dx` continued through the activation that produced
+    /// `x`: `dx = (Wᵀ dy) ⊙ f'(z)`, given that layer's `z` and `x = f(z)` (one pass over `dx`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_through<T: Real>(
+        &self,
+        p: &[T],
+        x: &[T],
+        dy: &[T],
+        n: usize,
+        g: &mut [T],
+        f: Activation,
+        z: &[T],
+        dx: &mut [T],
+    ) {
+        self.param_gradient(x, dy, n, g);
+        self.backward_input_through(p, dy, n, f, z, x, dx);
+    }
+
+    /// `dx = (Wᵀ dy) ⊙ f'(z)` only, given the previous layer's `z` and `x = f(z)`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_input_through<T: Real>(
+        &self,
+        p: &[T],
+        dy: &[T],
+        n: usize,
+        f: Activation,
+        z: &[T],
+        x: &[T],
+        dx: &mut [T],
+    ) {
+        let dy = Mat::col_major(dy, self.out_dim, n);
+        let mut dx = MatMut::col_major(&mut dx[..self.in_dim * n], self.in_dim, n);
+        let fused = Fused::Slope(f, z, x);
+        product(T::one(), self.weight(p).t(), dy, T::zero(), None, fused, &mut dx);
+    }
+
+    /// `dW = dy xᵀ` and `db = Σ dy` into `g`.
+    fn param_gradient<T: Real>(&self, x: &[T], dy: &[T], n: usize, g: &mut [T]) {
         let dy_m = Mat::col_major(dy, self.out_dim, n);
         let x_m = Mat::col_major(x, self.in_dim, n);
         let gw = &mut g[self.w..self.w + self.out_dim * self.in_dim];
@@ -84,15 +163,12 @@ impl Linear {
             T::one(),
             dy_m,
             x_m.t(),
-            T::one(),
+            T::zero(),
             &mut MatMut::col_major(gw, self.out_dim, self.in_dim),
         );
-        add_column_sums(&dy[..self.out_dim * n], &mut g[self.b..self.b + self.out_dim]);
-        if let Some(dx) = dx {
-            let dx = MatMut::col_major(&mut dx[..self.in_dim * n], self.in_dim, n);
-            let mut dx = dx;
-            gemm(T::one(), self.weight(p).t(), dy_m, T::zero(), &mut dx);
-        }
+        let gb = &mut g[self.b..self.b + self.out_dim];
+        gb.fill(T::zero());
+        add_column_sums(&dy[..self.out_dim * n], gb);
     }
 
     /// Writes `dx = Wᵀ dy` only: the input gradient without the parameter gradient.

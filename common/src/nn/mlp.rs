@@ -55,7 +55,6 @@ impl<T: Real> MlpCache<T> {
 /// Reusable buffers of [`Mlp::predict`].
 #[derive(Debug, Clone, Default)]
 pub struct PredictScratch<T> {
-    z: Vec<T>,
     a: Vec<T>,
     b: Vec<T>,
 }
@@ -153,14 +152,13 @@ impl Mlp {
             fit(&mut cache.a[l], layer.out_dim * n);
             let (done, rest) = cache.a.split_at_mut(l);
             let input = if l == 0 { &cache.x[..] } else { &done[l - 1][..] };
-            layer.forward(p, input, n, &mut cache.z[l]);
-            self.activation(l).forward(&cache.z[l], &mut rest[0]);
+            layer.forward_activated(p, input, n, self.activation(l), &mut cache.z[l], &mut rest[0]);
         }
         cache.output()
     }
 
-    /// Backpropagates `dy = ∂L/∂y` (`out × n`) through the last forward pass: accumulates
-    /// `∂L/∂θ` into `g` and writes `∂L/∂x` into `dx` if asked.
+    /// Backpropagates `dy = ∂L/∂y` (`out × n`) through the last forward pass: writes `∂L/∂θ`
+    /// into `g` (every value of the MLP's layout) and `∂L/∂x` into `dx` if asked.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
@@ -184,8 +182,8 @@ impl Mlp {
                 let (below, above) = cache.delta.split_at_mut(l);
                 let d_below = &mut below[l - 1];
                 fit(d_below, layer.in_dim * n);
-                layer.backward(p, input, &above[0], n, g, Some(&mut d_below[..]));
-                self.activation(l - 1).backward(&cache.z[l - 1], &cache.a[l - 1], d_below);
+                let (f, z) = (self.activation(l - 1), &cache.z[l - 1]);
+                layer.backward_through(p, input, &above[0], n, g, f, z, d_below);
             }
         }
     }
@@ -208,8 +206,8 @@ impl Mlp {
             let (below, above) = cache.delta.split_at_mut(l);
             let d_below = &mut below[l - 1];
             fit(d_below, self.layers[l].in_dim * n);
-            self.layers[l].backward_input(p, &above[0], n, d_below);
-            self.activation(l - 1).backward(&cache.z[l - 1], &cache.a[l - 1], d_below);
+            let (f, z, a) = (self.activation(l - 1), &cache.z[l - 1], &cache.a[l - 1]);
+            self.layers[l].backward_input_through(p, &above[0], n, f, z, a, d_below);
         }
         self.layers[0].backward_input(p, &cache.delta[0], n, dx);
     }
@@ -226,28 +224,22 @@ impl Mlp {
     ) {
         const CHUNK: usize = 256;
         let widest = self.layers.iter().map(|l| l.out_dim).max().unwrap_or(0);
-        for b in [&mut scratch.z, &mut scratch.a, &mut scratch.b] {
+        for b in [&mut scratch.a, &mut scratch.b] {
             fit(b, widest * CHUNK);
         }
         let (in_dim, out_dim) = (self.in_dim(), self.out_dim());
         for start in (0..n).step_by(CHUNK) {
             let c = CHUNK.min(n - start);
-            let mut input_is_x = true;
             for (l, layer) in self.layers.iter().enumerate() {
-                let z = &mut scratch.z[..layer.out_dim * c];
-                if input_is_x {
-                    layer.forward(p, &x[start * in_dim..(start + c) * in_dim], c, z);
-                } else {
-                    layer.forward(p, &scratch.a[..layer.in_dim * c], c, z);
-                }
+                let input =
+                    if l == 0 { &x[start * in_dim..(start + c) * in_dim] } else { &scratch.a[..] };
                 let dst = if l + 1 == self.layers.len() {
                     &mut out[start * out_dim..(start + c) * out_dim]
                 } else {
                     &mut scratch.b[..layer.out_dim * c]
                 };
-                self.activation(l).forward(z, dst);
+                layer.forward_apply(p, input, c, self.activation(l), dst);
                 std::mem::swap(&mut scratch.a, &mut scratch.b);
-                input_is_x = false;
             }
         }
     }

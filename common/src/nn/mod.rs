@@ -2,8 +2,8 @@
 //!
 //! Every network is a *structure* (shapes and offsets) plus a flat parameter slice `p: &[T]`;
 //! gradients are a slice of the same layout. Activations are column-major `features × batch`
-//! (each sample's features contiguous). Forward passes fill a cache; backward passes accumulate
-//! into the gradient slice with `+=`. Everything is generic over [`Real`] (`f32` for training,
+//! (each sample's features contiguous). Forward passes fill a cache; backward passes write
+//! the gradient slice (they overwrite it: no caller zeroes it first). Everything is generic over [`Real`] (`f32` for training,
 //! `f64` for the finite-difference tests).
 //!
 //! ```

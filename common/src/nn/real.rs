@@ -10,7 +10,8 @@
 
 use std::fmt::Debug;
 
-use super::gemm::{Epilogue, Operand};
+use super::activation::Activation;
+use super::gemm::{Epilogue, Operand, Pointwise};
 
 /// A floating-point scalar of the networks.
 pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'static {
@@ -30,11 +31,13 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
     fn put_le(self, out: &mut Vec<u8>);
     /// Reads from the first `BYTES` little-endian bytes.
     fn get_le(bytes: &[u8]) -> Self;
-    /// `c = alpha · a · b + beta · c (+ bias per row)` on raw strided storage.
+    /// `c = alpha · a · b + beta · c (+ bias per row)`, then `out`'s pointwise step, on raw
+    /// strided storage.
     ///
     /// # Safety
     /// Every element addressed by the shapes and strides must lie inside the allocations, `c`
-    /// must not alias `a` or `b`, and a non-null `bias` holds `m` values.
+    /// must not alias `a` or `b`, a non-null `out.bias` holds `m` values, and the pointwise
+    /// matrices hold `m × n` values with `c`'s column stride.
     #[allow(clippy::too_many_arguments)]
     unsafe fn gemm_raw(
         m: usize,
@@ -47,8 +50,7 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
         b: *const Self,
         rsb: isize,
         csb: isize,
-        beta: Self,
-        bias: *const Self,
+        out: Epilogue<Self>,
         c: *mut Self,
         rsc: isize,
         csc: isize,
@@ -98,8 +100,7 @@ macro_rules! impl_real {
                 b: *const Self,
                 rsb: isize,
                 csb: isize,
-                beta: Self,
-                bias: *const Self,
+                out: Epilogue<Self>,
                 c: *mut Self,
                 rsc: isize,
                 csc: isize,
@@ -108,7 +109,7 @@ macro_rules! impl_real {
                 let (a, b) =
                     (Operand { ptr: a, rs: rsa, cs: csa }, Operand { ptr: b, rs: rsb, cs: csb });
                 // SAFETY: forwarded from the caller's contract.
-                unsafe { $gemm(m, k, n, alpha, a, b, Epilogue { beta, bias }, c, csc as usize) }
+                unsafe { $gemm(m, k, n, alpha, a, b, out, c, csc as usize) }
             }
         }
     };
@@ -218,7 +219,7 @@ impl<'a, T: Real> MatMut<'a, T> {
 /// # Panics
 /// If the shapes do not match.
 pub fn gemm<T: Real>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut MatMut<'_, T>) {
-    product(alpha, a, b, beta, None, c)
+    product(alpha, a, b, beta, None, Fused::None, c)
 }
 
 /// `c = a · b + bias 1ᵀ`: the bias of each row added in the product's last step, so a layer's
@@ -227,16 +228,32 @@ pub fn gemm<T: Real>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut Ma
 /// # Panics
 /// If the shapes do not match or `bias` has fewer than `c`'s rows.
 pub fn gemm_bias<T: Real>(a: Mat<'_, T>, b: Mat<'_, T>, bias: &[T], c: &mut MatMut<'_, T>) {
-    assert!(bias.len() >= c.rows, "gemm_bias: {} rows, {} biases", c.rows, bias.len());
-    product(T::one(), a, b, T::zero(), Some(bias), c)
+    product(T::one(), a, b, T::zero(), Some(bias), Fused::None, c)
 }
 
-fn product<T: Real>(
+/// An element-wise step fused into a product's store (see [`product`]).
+pub(crate) enum Fused<'a, T> {
+    /// None.
+    None,
+    /// `c ← f(c)`.
+    Apply(Activation),
+    /// `c` keeps `z`, and `y ← f(z)` (`y` laid out like `c`).
+    Into(Activation, &'a mut [T]),
+    /// `c ← c · f'(z)` given `z` and `y = f(z)` (laid out like `c`).
+    Slope(Activation, &'a [T], &'a [T]),
+}
+
+/// `c = alpha · a · b + beta · c (+ bias per row)`, then the fused step, in one pass over `c`.
+///
+/// # Panics
+/// If the shapes do not match, or `bias` or a fused matrix is too short.
+pub(crate) fn product<T: Real>(
     alpha: T,
     a: Mat<'_, T>,
     b: Mat<'_, T>,
     beta: T,
     bias: Option<&[T]>,
+    fused: Fused<'_, T>,
     c: &mut MatMut<'_, T>,
 ) {
     assert_eq!(
@@ -255,12 +272,34 @@ fn product<T: Real>(
         b.rows,
         b.cols
     );
+    if let Some(bias) = bias {
+        assert!(bias.len() >= c.rows, "gemm: {} rows, {} biases", c.rows, bias.len());
+    }
     if c.rows == 0 || c.cols == 0 {
         return;
     }
-    let bias_ptr = bias.map_or(std::ptr::null(), |b| b.as_ptr());
+    let len = c.rows * c.cols;
+    let pointwise = match fused {
+        Fused::None => Pointwise::None,
+        Fused::Apply(f) => Pointwise::Apply(f),
+        Fused::Into(f, y) => {
+            assert!(y.len() >= len, "gemm: activations need {len} values, got {}", y.len());
+            Pointwise::Into(f, y.as_mut_ptr())
+        }
+        Fused::Slope(f, z, y) => {
+            assert!(
+                z.len() >= len && y.len() >= len,
+                "gemm: the derivative needs {len} pre-activations and outputs, got {} and {}",
+                z.len(),
+                y.len()
+            );
+            Pointwise::Slope(f, z.as_ptr(), y.as_ptr())
+        }
+    };
+    let out = Epilogue { beta, bias: bias.map_or(std::ptr::null(), |b| b.as_ptr()), pointwise };
     // SAFETY: the constructors checked that every (i, j) inside the shapes is in bounds; `c` is
-    // borrowed mutably, so it cannot alias `a` or `b`; the bias has c.rows values (checked).
+    // borrowed mutably, so it cannot alias `a` or `b` (nor the fused `y`); the bias and the
+    // fused matrices have enough values (checked above) and share `c`'s column stride.
     unsafe {
         T::gemm_raw(
             a.rows,
@@ -273,8 +312,7 @@ fn product<T: Real>(
             b.data.as_ptr(),
             b.rs as isize,
             b.cs as isize,
-            beta,
-            bias_ptr,
+            out,
             c.data.as_mut_ptr(),
             1,
             c.rows as isize,

@@ -333,9 +333,8 @@ impl DynamicsModel {
                 lane.d_logvar.resize(d * rows, 0.0);
                 let c = &lane.cache;
                 gaussian_nll(&c.mean, &c.logvar, &lane.y, &mut lane.d_mean, &mut lane.d_logvar);
-                lane.grad.fill(0.0);
-                member.head().bound_penalty(p, penalty, &mut lane.grad);
                 member.backward(p, &mut lane.cache, &lane.d_mean, &lane.d_logvar, &mut lane.grad);
+                member.head().bound_penalty(p, penalty, &mut lane.grad);
                 lane.adam.step(p, &lane.grad);
             });
         }

@@ -241,8 +241,8 @@ impl SacNets {
         }
     }
 
-    /// `J_Q` at critic parameters `q` against fixed targets `y`; accumulates `∂J_Q/∂θ_Q`
-    /// into `grad` (twin length). The critics' caches stay in `ws` (for per-sample dots).
+    /// `J_Q` at critic parameters `q` against fixed targets `y`; writes `∂J_Q/∂θ_Q` into
+    /// `grad` (twin length). The critics' caches stay in `ws` (for per-sample dots).
     pub fn critic_loss<T: Real>(
         &self,
         q: &[T],
@@ -284,7 +284,7 @@ impl SacNets {
     }
 
     /// `J_π` at policy parameters `policy` with fixed critics `q`, temperature `alpha` and
-    /// noise `eps` (`A × n`); accumulates `∂J_π/∂θ_π` into `grad`. Leaves `log π(â|s)` in
+    /// noise `eps` (`A × n`); writes `∂J_π/∂θ_π` into `grad`. Leaves `log π(â|s)` in
     /// `ws.log_prob`.
     #[allow(clippy::too_many_arguments)]
     pub fn actor_loss<T: Real>(

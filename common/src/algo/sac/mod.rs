@@ -159,7 +159,6 @@ impl<T: Real> Sac<T> {
             &mut self.ws,
             &mut self.targets,
         );
-        self.grad_q.fill(T::zero());
         let critic = self.nets.critic_loss(
             &s.q,
             batch,
@@ -179,7 +178,6 @@ impl<T: Real> Sac<T> {
             polyak(t, q, tau);
         });
 
-        self.grad_policy.fill(T::zero());
         let actor = self.nets.actor_loss(
             &s.policy,
             &s.q,
