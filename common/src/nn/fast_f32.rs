@@ -526,6 +526,8 @@ kernel!(
 pub struct AdamStep {
     /// β₁, β₂.
     pub beta: (f32, f32),
+    /// `1 − β₁`, `1 − β₂`, rounded from f64 (as PyTorch: `1 − f32(0.999)` is 1.3e-5 off).
+    pub one_minus_beta: (f32, f32),
     /// `lr / (1 − β₁ᵗ)`.
     pub step_size: f32,
     /// `√(1 − β₂ᵗ)`.
@@ -551,11 +553,11 @@ kernel!(
     /// One Adam update of a range (PyTorch's order of operations, moments below 1e-30 flushed
     /// to zero).
     adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], s: AdamStep) {
-        let (b1, b2) = s.beta;
+        let ((b1, b2), (c1, c2)) = (s.beta, s.one_minus_beta);
         for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
             let gi = g + s.l2 * *p;
-            *m = flush_tiny(b1 * *m + (1.0 - b1) * gi);
-            *v = flush_tiny(b2 * *v + (1.0 - b2) * gi * gi);
+            *m = flush_tiny(b1 * *m + c1 * gi);
+            *v = flush_tiny(b2 * *v + c2 * gi * gi);
             let denom = v.sqrt() / s.bias2_sqrt + s.eps;
             *p = *p * (1.0 - s.decoupled) - s.step_size * *m / denom;
         }

@@ -328,6 +328,9 @@ mod avx512 {
         }
     }
 
+    /// How many depth steps ahead the kernel prefetches its `A` panel.
+    const PREFETCH_STEPS: usize = 8;
+
     /// `H` zmm registers (16 rows each) per column of the 12-column tile.
     #[target_feature(enable = "avx512f")]
     #[inline]
@@ -351,6 +354,11 @@ mod avx512 {
                 let mut av = [_mm512_setzero_ps(); H];
                 for (h, v) in av.iter_mut().enumerate() {
                     *v = _mm512_loadu_ps(ap.add(16 * h));
+                    // The A panel streams from L2: ask for it PREFETCH_STEPS steps ahead
+                    // (a prefetch never faults, so running past the panel's end is harmless).
+                    _mm_prefetch::<_MM_HINT_T0>(
+                        ap.wrapping_add(16 * (H * PREFETCH_STEPS + h)) as *const i8
+                    );
                 }
                 macro_rules! column {
                     ($($j:literal)*) => {$(

@@ -99,6 +99,7 @@ impl<T: Real> Adam<T> {
         self.t += 1;
         let c = self.config;
         let (b1, b2) = (T::of(c.beta1), T::of(c.beta2));
+        let (c1, c2) = (T::of(1.0 - c.beta1), T::of(1.0 - c.beta2));
         let bias1 = T::one() - T::of(c.beta1.powi(self.t as i32));
         let bias2_sqrt = T::of((1.0 - c.beta2.powi(self.t as i32)).sqrt());
         let step_size = T::of(c.lr) / bias1;
@@ -113,6 +114,7 @@ impl<T: Real> Adam<T> {
             ) {
                 let s = fast_f32::AdamStep {
                     beta: (c.beta1 as f32, c.beta2 as f32),
+                    one_minus_beta: ((1.0 - c.beta1) as f32, (1.0 - c.beta2) as f32),
                     step_size: step_size.f64() as f32,
                     bias2_sqrt: bias2_sqrt.f64() as f32,
                     eps: c.eps as f32,
@@ -123,8 +125,8 @@ impl<T: Real> Adam<T> {
             }
             for i in range {
                 let gi = g[i] + l2 * p[i];
-                self.m[i] = b1 * self.m[i] + (T::one() - b1) * gi;
-                self.v[i] = b2 * self.v[i] + (T::one() - b2) * gi * gi;
+                self.m[i] = b1 * self.m[i] + c1 * gi;
+                self.v[i] = b2 * self.v[i] + c2 * gi * gi;
                 let denom = self.v[i].sqrt() / bias2_sqrt + eps;
                 p[i] = p[i] * (T::one() - decoupled) - step_size * self.m[i] / denom;
             }
