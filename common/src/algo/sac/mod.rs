@@ -146,6 +146,39 @@ impl<T: Real> Sac<T> {
         self.eps_next.resize(a_dim * n, T::zero());
         normal_noise(rng, &mut self.eps_next);
         normal_noise(rng, &mut self.eps);
+        self.step(batch, weights)
+    }
+
+    /// [`Sac::update`] with given noise: `eps_next` for the next actions of the critic
+    /// targets and `eps` for the actor's actions (each `A × n`), as `update` draws them in
+    /// that order. Parity tests inject a reference implementation's noise here.
+    ///
+    /// # Panics
+    /// If a noise slice is not `A × n` long.
+    pub fn update_with_noise(
+        &mut self,
+        batch: &SacBatch<'_, T>,
+        weights: Option<&[T]>,
+        eps_next: &[T],
+        eps: &[T],
+    ) -> SacStats {
+        let len = self.nets.act_dim * batch.n;
+        assert!(
+            eps_next.len() == len && eps.len() == len,
+            "SAC noise: {len} values each expected, got {} and {}",
+            eps_next.len(),
+            eps.len()
+        );
+        self.eps_next.clear();
+        self.eps_next.extend_from_slice(eps_next);
+        self.eps.clear();
+        self.eps.extend_from_slice(eps);
+        self.step(batch, weights)
+    }
+
+    /// The update on the noise already in `self.eps_next` and `self.eps`.
+    fn step(&mut self, batch: &SacBatch<'_, T>, weights: Option<&[T]>) -> SacStats {
+        let n = batch.n;
         let alpha = self.alpha();
         let s = &mut self.state;
 
