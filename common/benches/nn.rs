@@ -223,8 +223,8 @@ fn networks(c: &mut Criterion) {
         })
     });
 
-    // The model trainer's order: each member's forward, loss, backward and Adam step in turn
-    // (its activations and gradient still in cache for the backward pass and the step).
+    // The model trainer's order: each member's forward, loss, backward pass and Adam step in
+    // turn.
     let member = ens.member().clone();
     let per = member.num_params();
     let mut member_caches: Vec<GaussianCache<f32>> = vec![GaussianCache::default(); 7];
@@ -304,7 +304,7 @@ fn sac_update(c: &mut Criterion) {
         random_steps: 0,
         updates_per_step: 1,
         squash_epsilon: 1e-6,
-        critic_threads: 1,
+        threads: 1,
     };
     let (n, obs, act) = (256, 11, 3);
     let mut sac = Sac::<f32>::new(obs, act, &config, &mut rng);
@@ -316,11 +316,16 @@ fn sac_update(c: &mut Criterion) {
     g.bench_function("update obs11 act3 2x256 b256", |b| {
         b.iter(|| sac.update(&batch, None, &mut rng))
     });
-    // The twin critics on two threads (needs a second free core).
-    let two = rewsac_common::config::SacConfig { critic_threads: 2, ..config };
+    // Two threads (needs a second free core): the twin critics at once, the policy's
+    // products split by columns.
+    let two = rewsac_common::config::SacConfig { threads: 2, ..config };
     let mut sac2 = Sac::<f32>::new(obs, act, &two, &mut rng);
-    g.bench_function("update obs11 act3 2x256 b256 2 critic threads", |b| {
+    g.bench_function("update obs11 act3 2x256 b256 2 threads", |b| {
         b.iter(|| sac2.update(&batch, None, &mut rng))
+    });
+    // Only the products split (the critics one after the other), for comparison.
+    g.bench_function("update obs11 act3 2x256 b256 2 gemm threads", |b| {
+        b.iter(|| with_gemm_threads(2, || sac.update(&batch, None, &mut rng)))
     });
     g.finish();
 }

@@ -105,7 +105,7 @@ fn smoke_preset_values_are_what_the_file_says() {
             random_steps: 100,
             updates_per_step: 1,
             squash_epsilon: 1e-6,
-            critic_threads: 1,
+            threads: 1,
         },
         replay: ReplayConfig { capacity: 10000 },
         model: ModelConfig {

@@ -217,7 +217,7 @@ fn explore_rollouts_are_reproducible_by_seed() {
         random_steps: 0,
         updates_per_step: 1,
         squash_epsilon: 1e-6,
-        critic_threads: 1,
+        threads: 1,
     };
     let run = |seed: u64| {
         let mut sac =

@@ -25,7 +25,7 @@ fn config() -> SacConfig {
         random_steps: 0,
         updates_per_step: 1,
         squash_epsilon: 1e-6,
-        critic_threads: 1,
+        threads: 1,
     }
 }
 
@@ -216,13 +216,30 @@ fn the_nets_have_the_requested_shapes() {
 }
 
 #[test]
-fn two_critic_threads_compute_exactly_what_one_does() {
+fn two_threads_compute_exactly_what_one_does() {
     let run = |threads: usize| {
-        let cfg = SacConfig { critic_threads: threads, ..config() };
+        let cfg = SacConfig { threads, ..config() };
         let mut rng = StdRng::seed_from_u64(15);
         let mut sac = Sac::<f64>::new(OBS, ACT, &cfg, &mut StdRng::seed_from_u64(16));
         let data = Data::new(&mut rng);
         let stats: Vec<_> = (0..4).map(|_| sac.update(&data.batch(), None, &mut rng)).collect();
+        (stats, sac.state)
+    };
+    assert_eq!(run(1), run(2));
+    // At the real size in f32 the products are also split by columns (AVX-512 kernel).
+    let (obs, act, n) = (11, 3, 256);
+    let run = |threads: usize| {
+        let cfg = SacConfig { threads, hidden: vec![256, 256], batch_size: n, ..config() };
+        let mut rng = StdRng::seed_from_u64(17);
+        let mut sac = Sac::<f32>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(18));
+        let mut draw =
+            |len: usize| (0..len).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<f32>>();
+        let (o, a, r, o2) = (draw(obs * n), draw(act * n), draw(n), draw(obs * n));
+        let d: Vec<f32> = (0..n).map(|i| (i % 7 == 0) as u8 as f32).collect();
+        let batch =
+            SacBatch { n, obs: &o, actions: &a, rewards: &r, next_obs: &o2, terminated: &d };
+        let mut noise = StdRng::seed_from_u64(19);
+        let stats: Vec<_> = (0..3).map(|_| sac.update(&batch, None, &mut noise)).collect();
         (stats, sac.state)
     };
     assert_eq!(run(1), run(2));

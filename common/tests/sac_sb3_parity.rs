@@ -90,7 +90,7 @@ fn three_updates_match_stable_baselines3() {
         random_steps: 0,
         updates_per_step: 1,
         squash_epsilon: 1e-6,
-        critic_threads: 1,
+        threads: 1,
     };
     let mut sac = Sac::<f64>::new(obs, act, &config, &mut StdRng::seed_from_u64(0));
     let critic_dims: Vec<usize> =

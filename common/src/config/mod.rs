@@ -198,8 +198,8 @@ impl Config {
         positive("sac.updates_per_step", sac.updates_per_step as u64)?;
         let eps = sac.squash_epsilon;
         float_in("sac.squash_epsilon", eps, "finite and ≥ 0", |x| x.is_finite() && x >= 0.0)?;
-        if !(1..=2).contains(&sac.critic_threads) {
-            return Err(out_of_range("sac.critic_threads", sac.critic_threads, "1 or 2"));
+        if !(1..=2).contains(&sac.threads) {
+            return Err(out_of_range("sac.threads", sac.threads, "1 or 2"));
         }
         positive("replay.capacity", replay.capacity as u64)?;
         positive("eval.every", eval.every)?;

@@ -87,9 +87,11 @@ pub struct SacConfig {
     /// ε of the policy's squashing correction `log(1 − tanh² u + ε)`: 1e-6 as Stable-Baselines3
     /// and CleanRL, 0 for the exact `log(1 − tanh² u)`.
     pub squash_epsilon: f64,
-    /// Threads of the twin critics: 2 runs each pass of the two critics concurrently (the
-    /// arithmetic, and so every result, is the same as with 1).
-    pub critic_threads: usize,
+    /// Threads of one update, 1 or 2: with 2 the twin critics of every pass run at once and
+    /// the policy's products are split by columns (the arithmetic, and so every result, is the
+    /// same as with 1). Was `critic_threads`, which old configs may still name.
+    #[serde(alias = "critic_threads")]
+    pub threads: usize,
 }
 
 /// `[model]`: the bootstrapped ensemble (DESIGN.md §3, §5).

@@ -432,6 +432,108 @@ thread_local! {
     static PACK_F64: RefCell<PackBuffers<f64>> = const { RefCell::new(PackBuffers::new()) };
 }
 
+thread_local! {
+    /// Threads the products of this thread may use ([`with_gemm_threads`]); 1 by default.
+    static THREADS: std::cell::Cell<usize> = const { std::cell::Cell::new(1) };
+}
+
+/// Products smaller than this many multiply–adds stay on one thread (waking another costs
+/// more than it saves).
+const PARALLEL_MIN_MACS: usize = 1 << 20;
+
+/// Runs `f` with this thread's GEMMs split over `threads` threads (1 or 2: the columns of
+/// `C` are cut in two and the first half runs on [`crate::par`]'s helper). Each column is computed by
+/// the same arithmetic either way, so results are bit-identical to one thread.
+pub fn with_gemm_threads<R>(threads: usize, f: impl FnOnce() -> R) -> R {
+    /// Restores the previous setting, also when `f` unwinds.
+    struct Restore(usize);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            THREADS.with(|t| t.set(self.0));
+        }
+    }
+    let _restore = Restore(THREADS.with(|t| t.replace(threads.clamp(1, 2))));
+    f()
+}
+
+/// A product's operands as a value a second thread may take (raw pointers are not `Send`).
+struct Job<T> {
+    m: usize,
+    k: usize,
+    n: usize,
+    alpha: T,
+    a: Operand<T>,
+    b: Operand<T>,
+    out: Epilogue<T>,
+    c: *mut T,
+    csc: usize,
+}
+
+// SAFETY: a job is only sent to a thread that runs it while the sender waits (par::join),
+// on columns of `C` no other thread touches.
+unsafe impl<T: Send> Send for Job<T> {}
+
+impl<T: Real> Job<T> {
+    /// Columns `from..from + n` of this product.
+    ///
+    /// # Safety
+    /// `from + n ≤ self.n`.
+    unsafe fn columns(&self, from: usize, n: usize) -> Self {
+        // SAFETY: the columns lie inside B and C (caller's contract).
+        unsafe {
+            Job {
+                b: Operand { ptr: self.b.ptr.offset(from as isize * self.b.cs), ..self.b },
+                out: self.out.at(0, from * self.csc),
+                c: self.c.add(from * self.csc),
+                n,
+                ..*self
+            }
+        }
+    }
+
+    /// Runs the product with `K` on this thread's packing buffers.
+    ///
+    /// # Safety
+    /// As [`gemm_f32`].
+    unsafe fn run<K: MicroKernel<T>>(
+        self,
+        buffers: &'static std::thread::LocalKey<RefCell<PackBuffers<T>>>,
+    ) {
+        buffers.with(|buf| {
+            let Job { m, k, n, alpha, a, b, out, c, csc } = self;
+            // SAFETY: forwarded.
+            unsafe { blocked::<T, K>(m, k, n, alpha, a, b, out, c, csc, &mut buf.borrow_mut()) }
+        })
+    }
+
+    /// Runs the product, its columns split over two threads when [`with_gemm_threads`] asks
+    /// for it and the product is large enough.
+    ///
+    /// # Safety
+    /// As [`gemm_f32`].
+    unsafe fn dispatch<K: MicroKernel<T>>(
+        self,
+        buffers: &'static std::thread::LocalKey<RefCell<PackBuffers<T>>>,
+    ) {
+        let split = THREADS.with(|t| t.get()) > 1
+            && self.n >= 2 * K::NR
+            && self.m * self.k * self.n >= PARALLEL_MIN_MACS;
+        if !split {
+            // SAFETY: forwarded.
+            return unsafe { self.run::<K>(buffers) };
+        }
+        // The first half a whole number of column panels, so both halves pack full panels.
+        let half = (self.n / 2).div_ceil(K::NR) * K::NR;
+        // SAFETY: both halves lie inside the product; they write disjoint columns of C.
+        let (left, right) = unsafe { (self.columns(0, half), self.columns(half, self.n - half)) };
+        crate::par::join(
+            // SAFETY: forwarded (each half is a valid product of its own).
+            || unsafe { left.run::<K>(buffers) },
+            || unsafe { right.run::<K>(buffers) },
+        );
+    }
+}
+
 /// `C = α · A · B + β · C` (`m × k` times `k × n`), `C` column-major with column stride `csc`.
 ///
 /// # Safety
@@ -448,18 +550,14 @@ pub(crate) unsafe fn gemm_f32(
     c: *mut f32,
     csc: usize,
 ) {
-    PACK_F32.with(|buf| {
-        let mut buf = buf.borrow_mut();
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: forwarded; the kernel's CPU feature was just detected.
-            return unsafe {
-                blocked::<f32, avx512::Avx512>(m, k, n, alpha, a, b, out, c, csc, &mut buf)
-            };
-        }
-        // SAFETY: forwarded.
-        unsafe { blocked::<f32, Portable>(m, k, n, alpha, a, b, out, c, csc, &mut buf) }
-    })
+    let job = Job { m, k, n, alpha, a, b, out, c, csc };
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: forwarded; the kernel's CPU feature was just detected.
+        return unsafe { job.dispatch::<avx512::Avx512>(&PACK_F32) };
+    }
+    // SAFETY: forwarded.
+    unsafe { job.dispatch::<Portable>(&PACK_F32) }
 }
 
 /// The f64 product (used by the gradient checks), with the portable kernel.
@@ -478,12 +576,8 @@ pub(crate) unsafe fn gemm_f64(
     c: *mut f64,
     csc: usize,
 ) {
-    PACK_F64.with(|buf| {
-        // SAFETY: forwarded.
-        unsafe {
-            blocked::<f64, Portable>(m, k, n, alpha, a, b, out, c, csc, &mut buf.borrow_mut())
-        }
-    })
+    // SAFETY: forwarded.
+    unsafe { Job { m, k, n, alpha, a, b, out, c, csc }.dispatch::<Portable>(&PACK_F64) }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -851,5 +945,27 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(4);
         fused_matches_unfused::<f32>(&mut rng, 2e-6);
         fused_matches_unfused::<f64>(&mut rng, 0.0);
+    }
+
+    #[test]
+    fn two_threads_give_bit_identical_products() {
+        use crate::nn::with_gemm_threads;
+        let mut rng = StdRng::seed_from_u64(5);
+        for &(m, k, n) in &[(256, 256, 256), (200, 37, 301), (64, 300, 25)] {
+            let a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let bias: Vec<f32> = (0..m).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let run = |threads| {
+                let (mut z, mut y) = (vec![0.0f32; m * n], vec![0.0f32; m * n]);
+                with_gemm_threads(threads, || {
+                    let (am, bm) = (Mat::col_major(&a, m, k), Mat::col_major(&b, k, n));
+                    let fused = crate::nn::real::Fused::Into(crate::nn::Activation::Silu, &mut y);
+                    let mut c = MatMut::col_major(&mut z, m, n);
+                    crate::nn::real::product(1.0, am, bm, 0.0, Some(&bias), fused, &mut c);
+                });
+                (z, y)
+            };
+            assert_eq!(run(2), run(1), "{m}x{k}x{n}");
+        }
     }
 }

@@ -93,16 +93,16 @@ struct Lane<T> {
     d_input: Vec<T>,
 }
 
-/// `[f(0, a0), f(1, a1)]`, the second on rayon's pool if `parallel` (its threads persist, so
-/// their GEMM packing buffers stay allocated). The results come back in order, so sums over
-/// them do not depend on threads.
+/// `[f(0, a0), f(1, a1)]`, the first on [`crate::par`]'s helper thread if `parallel` (it
+/// persists, so its GEMM packing buffers stay allocated). The results come back in order, so
+/// sums over them do not depend on threads.
 pub(super) fn both<A: Send, R: Send>(
     parallel: bool,
     [a0, a1]: [A; 2],
     f: impl Fn(usize, A) -> R + Sync,
 ) -> [R; 2] {
     if parallel {
-        let (r0, r1) = rayon::join(|| f(0, a0), || f(1, a1));
+        let (r0, r1) = crate::par::join(|| f(0, a0), || f(1, a1));
         [r0, r1]
     } else {
         [f(0, a0), f(1, a1)]

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 pub use losses::{ActorPass, CriticPass, SacBatch, SacNets, SacWorkspace};
 
 use crate::config::SacConfig;
-use crate::nn::{Adam, AdamConfig, Init, Real, polyak};
+use crate::nn::{Adam, AdamConfig, Init, Real, polyak, with_gemm_threads};
 
 /// Everything of a SAC learner that a checkpoint must hold: parameters and optimiser moments.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -116,7 +116,7 @@ impl<T: Real> Sac<T> {
             grad_policy: vec![T::zero(); state.policy.len()],
             nets,
             state,
-            ws: SacWorkspace::new(config.critic_threads > 1),
+            ws: SacWorkspace::new(config.threads > 1),
             eps: Vec::new(),
             eps_next: Vec::new(),
             targets: Vec::new(),
@@ -176,8 +176,14 @@ impl<T: Real> Sac<T> {
         self.step(batch, weights)
     }
 
-    /// The update on the noise already in `self.eps_next` and `self.eps`.
+    /// The update on the noise already in `self.eps_next` and `self.eps`, on two threads if
+    /// the workspace is parallel (the critics in `losses::both`, the other products split).
     fn step(&mut self, batch: &SacBatch<'_, T>, weights: Option<&[T]>) -> SacStats {
+        let threads = if self.ws.parallel { 2 } else { 1 };
+        with_gemm_threads(threads, || self.step_on_noise(batch, weights))
+    }
+
+    fn step_on_noise(&mut self, batch: &SacBatch<'_, T>, weights: Option<&[T]>) -> SacStats {
         let n = batch.n;
         let alpha = self.alpha();
         let s = &mut self.state;
