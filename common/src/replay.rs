@@ -38,9 +38,11 @@
 //!
 //! # Checkpoints
 //!
-//! The buffer derives `serde::Serialize` / `Deserialize`; the round trip is exact (all values are
-//! stored bit for bit). Deserialisation checks the invariants (array lengths, ring position, flag
-//! values) and rejects an inconsistent checkpoint with [`ReplayError::Corrupt`].
+//! The buffer implements `serde::Serialize` / `Deserialize`; the round trip is exact (all values
+//! are stored bit for bit). Only the `len` slots in use are written (a checkpoint at 10⁵ of 10⁶
+//! transitions is a tenth of the arrays; they were written whole, 106 MB for Hopper, before).
+//! Deserialisation checks the invariants (array lengths, ring position, flag values) and
+//! rejects an inconsistent checkpoint with [`ReplayError::Corrupt`].
 
 use rand::Rng;
 use rand::RngExt;
@@ -194,7 +196,7 @@ impl SequenceBatch {
 }
 
 /// Ring buffer of real transitions (structure of arrays). See the [module docs](self).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 #[serde(try_from = "RawReplayBuffer")]
 pub struct ReplayBuffer {
     obs_dim: usize,
@@ -212,6 +214,44 @@ pub struct ReplayBuffer {
     next_obs: Vec<f32>,
     terminated: Vec<u8>,
     episode_end: Vec<u8>,
+}
+
+/// What a checkpoint stores: the fields, with the arrays cut to the `len` slots in use.
+#[derive(serde::Serialize)]
+struct StoredReplayBuffer<'a> {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    len: usize,
+    head: usize,
+    pushed: u64,
+    obs: &'a [f32],
+    actions: &'a [f32],
+    rewards: &'a [f32],
+    next_obs: &'a [f32],
+    terminated: &'a [u8],
+    episode_end: &'a [u8],
+}
+
+impl serde::Serialize for ReplayBuffer {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let (n, o, a) = (self.len, self.obs_dim, self.act_dim);
+        StoredReplayBuffer {
+            obs_dim: o,
+            act_dim: a,
+            capacity: self.capacity,
+            len: n,
+            head: self.head,
+            pushed: self.pushed,
+            obs: &self.obs[..n * o],
+            actions: &self.actions[..n * a],
+            rewards: &self.rewards[..n],
+            next_obs: &self.next_obs[..n * o],
+            terminated: &self.terminated[..n],
+            episode_end: &self.episode_end[..n],
+        }
+        .serialize(serializer)
+    }
 }
 
 /// The serialised fields, checked by `TryFrom` before they become a [`ReplayBuffer`].
@@ -234,7 +274,7 @@ struct RawReplayBuffer {
 impl TryFrom<RawReplayBuffer> for ReplayBuffer {
     type Error = ReplayError;
 
-    fn try_from(raw: RawReplayBuffer) -> Result<Self, ReplayError> {
+    fn try_from(mut raw: RawReplayBuffer) -> Result<Self, ReplayError> {
         let corrupt = |what: String| Err(ReplayError::Corrupt(what));
         // Same checks as `new` (dimensions, overflow).
         let (obs_len, act_len) =
@@ -254,18 +294,30 @@ impl TryFrom<RawReplayBuffer> for ReplayBuffer {
                 raw.head, raw.pushed
             ));
         }
-        for (name, got, want) in [
-            ("obs", raw.obs.len(), obs_len),
-            ("actions", raw.actions.len(), act_len),
-            ("rewards", raw.rewards.len(), cap),
-            ("next_obs", raw.next_obs.len(), obs_len),
-            ("terminated", raw.terminated.len(), cap),
-            ("episode_end", raw.episode_end.len(), cap),
+        // The slots in use (what `serialize` writes), or every slot (older checkpoints).
+        let n = raw.len;
+        for (name, got, per) in [
+            ("obs", raw.obs.len(), raw.obs_dim),
+            ("actions", raw.actions.len(), raw.act_dim),
+            ("rewards", raw.rewards.len(), 1),
+            ("next_obs", raw.next_obs.len(), raw.obs_dim),
+            ("terminated", raw.terminated.len(), 1),
+            ("episode_end", raw.episode_end.len(), 1),
         ] {
-            if got != want {
-                return corrupt(format!("{name} has {got} values, expected {want}"));
+            if got != n * per && got != cap * per {
+                return corrupt(format!(
+                    "{name} has {got} values, expected {} ({n} stored transitions) or {} (all {cap})",
+                    n * per,
+                    cap * per
+                ));
             }
         }
+        raw.obs.resize(obs_len, 0.0);
+        raw.actions.resize(act_len, 0.0);
+        raw.rewards.resize(cap, 0.0);
+        raw.next_obs.resize(obs_len, 0.0);
+        raw.terminated.resize(cap, 0);
+        raw.episode_end.resize(cap, 0);
         for (s, (&t, &e)) in raw.terminated.iter().zip(&raw.episode_end).enumerate() {
             if t > 1 || e > 1 || t > e {
                 return corrupt(format!(

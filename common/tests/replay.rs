@@ -510,6 +510,38 @@ fn serde_round_trip_is_exact() {
 }
 
 #[test]
+fn a_partly_filled_buffer_stores_only_its_transitions() {
+    let buf = filled(1000, 30);
+    let stored: serde_json::Value = serde_json::to_value(&buf).unwrap();
+    assert_eq!(stored["obs"].as_array().map(Vec::len), Some(30 * OBS));
+    assert_eq!(stored["rewards"].as_array().map(Vec::len), Some(30));
+    let back: ReplayBuffer = serde_json::from_value(stored.clone()).unwrap();
+    assert_eq!(back, buf);
+    // It fills on as the original does, past the stored slots and around the ring.
+    let (mut a, mut b) = (buf, back);
+    for k in 30..1100 {
+        let (term, trunc) = flags(k);
+        push_k(&mut a, k, term, trunc);
+        push_k(&mut b, k, term, trunc);
+    }
+    assert_eq!(a, b);
+    // Checkpoints that stored every slot (before the arrays were cut) still load.
+    let mut whole = stored;
+    for (field, per) in [("obs", OBS), ("actions", ACT), ("next_obs", OBS)] {
+        let mut v = whole[field].as_array().cloned().unwrap_or_default();
+        v.resize(1000 * per, 0.0.into());
+        whole[field] = v.into();
+    }
+    for field in ["rewards", "terminated", "episode_end"] {
+        let zero = if field == "rewards" { 0.0.into() } else { 0.into() };
+        let mut v = whole[field].as_array().cloned().unwrap_or_default();
+        v.resize(1000, zero);
+        whole[field] = v.into();
+    }
+    assert_eq!(serde_json::from_value::<ReplayBuffer>(whole).unwrap(), filled(1000, 30));
+}
+
+#[test]
 fn corrupt_checkpoints_are_rejected() {
     let buf = filled(8, 11);
     let good: serde_json::Value = serde_json::to_value(&buf).unwrap();
@@ -520,7 +552,8 @@ fn corrupt_checkpoints_are_rejected() {
     };
     assert!(tamper("head", 0.into()).contains("head 0"), "{}", tamper("head", 0.into()));
     assert!(tamper("len", 5.into()).contains("len 5"));
-    assert!(tamper("rewards", serde_json::json!([1.0, 2.0])).contains("rewards has 2 values"));
+    let msg = tamper("rewards", serde_json::json!([1.0, 2.0]));
+    assert!(msg.contains("rewards has 2 values, expected 8"), "{msg}");
     assert!(tamper("capacity", 0.into()).contains("capacity is 0"));
     let mut flags = good["terminated"].clone();
     flags[0] = 1.into(); // slot 0 holds push 8, which ends no episode
