@@ -439,7 +439,7 @@ thread_local! {
 
 /// Products smaller than this many multiply–adds stay on one thread (waking another costs
 /// more than it saves).
-const PARALLEL_MIN_MACS: usize = 1 << 20;
+const PARALLEL_MIN_MACS: usize = 1 << 17;
 
 /// Runs `f` with this thread's GEMMs split over `threads` threads (1 or 2: the columns of
 /// `C` are cut in two and the first half runs on [`crate::par`]'s helper). Each column is computed by
