@@ -223,6 +223,21 @@ fn networks(c: &mut Criterion) {
         })
     });
 
+    // The same step with every product split by columns and Adam by halves over two threads.
+    g.bench_function("ensemble 7x(4x200 silu) b256 fwd+bwd+adam 2 threads", |b| {
+        b.iter(|| {
+            with_gemm_threads(2, || {
+                ens.forward_grouped(&pe, &xe, &counts, &mut caches);
+                for m in 0..7 {
+                    let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
+                    gaussian_nll(&caches[m].mean, &caches[m].logvar, t, &mut dm[m], &mut dl[m]);
+                }
+                ens.backward_grouped(&pe, &mut caches, &dm, &dl, &mut ge);
+                adam_e.step(&mut pe, &ge);
+            })
+        })
+    });
+
     // The model trainer's order: each member's forward, loss, backward pass and Adam step in
     // turn.
     let member = ens.member().clone();
@@ -255,6 +270,14 @@ fn networks(c: &mut Criterion) {
     g.bench_function("ensemble predict 100k split over 7", |b| {
         b.iter(|| {
             ens.predict_grouped(&pe, &x_big, &split, &mut mean, &mut logvar, &mut scratch, &mut raw)
+        })
+    });
+    g.bench_function("ensemble predict 100k split over 7 2 threads", |b| {
+        b.iter(|| {
+            with_gemm_threads(2, || {
+                let (x, m, l) = (&x_big, &mut mean, &mut logvar);
+                ens.predict_grouped(&pe, x, &split, m, l, &mut scratch, &mut raw)
+            })
         })
     });
 

@@ -437,6 +437,11 @@ thread_local! {
     static THREADS: std::cell::Cell<usize> = const { std::cell::Cell::new(1) };
 }
 
+/// The threads this thread's products may use now (see [`with_gemm_threads`]).
+pub(crate) fn gemm_threads() -> usize {
+    THREADS.with(|t| t.get())
+}
+
 /// Products smaller than this many multiply–adds stay on one thread (waking another costs
 /// more than it saves).
 const PARALLEL_MIN_MACS: usize = 1 << 17;
@@ -515,7 +520,7 @@ impl<T: Real> Job<T> {
         self,
         buffers: &'static std::thread::LocalKey<RefCell<PackBuffers<T>>>,
     ) {
-        let split = THREADS.with(|t| t.get()) > 1
+        let split = gemm_threads() > 1
             && self.n >= 2 * K::NR
             && self.m * self.k * self.n >= PARALLEL_MIN_MACS;
         if !split {

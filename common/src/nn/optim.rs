@@ -121,7 +121,7 @@ impl<T: Real> Adam<T> {
                     l2: l2.f64() as f32,
                     decoupled: decoupled.f64() as f32,
                 };
-                return fast_f32::adam_update(p, g, m, v, s);
+                return adam_update_split(p, g, m, v, s);
             }
             for i in range {
                 let gi = g[i] + l2 * p[i];
@@ -143,6 +143,30 @@ impl<T: Real> Adam<T> {
         }
         update(at..n, T::zero(), T::zero());
     }
+}
+
+/// [`fast_f32::adam_update`], its halves on two threads when [`super::with_gemm_threads`]
+/// allows two and the range is long (element-wise, so the result is the same).
+fn adam_update_split(
+    p: &mut [f32],
+    g: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    s: fast_f32::AdamStep,
+) {
+    const PARALLEL_MIN: usize = 1 << 16;
+    if p.len() < PARALLEL_MIN || super::gemm::gemm_threads() < 2 {
+        return fast_f32::adam_update(p, g, m, v, s);
+    }
+    let half = p.len() / 2;
+    let (p0, p1) = p.split_at_mut(half);
+    let (g0, g1) = g.split_at(half);
+    let (m0, m1) = m.split_at_mut(half);
+    let (v0, v1) = v.split_at_mut(half);
+    crate::par::join(
+        || fast_f32::adam_update(p0, g0, m0, v0, s),
+        || fast_f32::adam_update(p1, g1, m1, v1, s),
+    );
 }
 
 /// `θ ← θ − lr · g`.
