@@ -13,6 +13,7 @@ use rewsac_common::algo::model::DynamicsModel;
 use rewsac_common::algo::sac::Sac;
 use rewsac_common::config::{Preset, resolve};
 use rewsac_common::env::make_task;
+use rewsac_common::nn::with_gemm_threads;
 
 fn rollouts(c: &mut Criterion) {
     let Ok(config) = resolve(Preset::Paper, &Default::default()) else {
@@ -38,6 +39,15 @@ fn rollouts(c: &mut Criterion) {
         b.iter(|| {
             let actions = Actions::Explore { sac: &mut sac, temperature: 10.0 };
             imaginer.rollout(&model, task.as_ref(), &starts, h, m, actions, &mut rng, &mut sets);
+        })
+    });
+    g.bench_function("explore N50 H5 B7 M2 HalfCheetah 2 threads", |b| {
+        b.iter(|| {
+            with_gemm_threads(2, || {
+                let actions = Actions::Explore { sac: &mut sac, temperature: 10.0 };
+                let (task, out) = (task.as_ref(), &mut sets);
+                imaginer.rollout(&model, task, &starts, h, m, actions, &mut rng, out)
+            })
         })
     });
     g.finish();

@@ -10,6 +10,7 @@ use crate::algo::pool::ImaginaryPool;
 use crate::algo::sac::{Sac, SacBatch, SacStats};
 use crate::config::Config;
 use crate::env::Task;
+use crate::nn::with_gemm_threads;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::{Role, stream};
 
@@ -103,16 +104,19 @@ impl ModelBased {
         let mut rng = stream(config.run.seed, Role::Imagine, env_step);
         replay.sample(c.rollouts, &mut rng, &mut self.starts)?;
         let actions = Actions::Explore { sac, temperature: c.explore_temperature as f32 };
-        self.imaginer.rollout(
-            &self.model,
-            task,
-            &self.starts.obs,
-            c.horizon,
-            c.samples_per_member,
-            actions,
-            &mut rng,
-            &mut self.sets,
-        );
+        // The members' and the explore policy's products split over `model.threads`.
+        with_gemm_threads(config.model.threads, || {
+            self.imaginer.rollout(
+                &self.model,
+                task,
+                &self.starts.obs,
+                c.horizon,
+                c.samples_per_member,
+                actions,
+                &mut rng,
+                &mut self.sets,
+            )
+        });
         self.pool.push(std::mem::take(&mut self.sets));
         Ok(())
     }
