@@ -259,6 +259,27 @@ fn networks(c: &mut Criterion) {
         })
     });
 
+    // The model trainer with `model.threads = 2`: whole members on rayon's two threads.
+    g.bench_function("ensemble 7x(4x200 silu) b256 member by member 2 threads", |b| {
+        use rayon::prelude::*;
+        b.iter(|| {
+            let lanes: Vec<_> = pe
+                .chunks_mut(per)
+                .zip(ge.chunks_mut(per))
+                .zip(member_caches.iter_mut().zip(member_adams.iter_mut()))
+                .zip(dm.iter_mut().zip(dl.iter_mut()))
+                .enumerate()
+                .collect();
+            lanes.into_par_iter().for_each(|(m, (((p, gm), (cache, adam)), (dm, dl)))| {
+                member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, cache);
+                let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
+                gaussian_nll(&cache.mean, &cache.logvar, t, dm, dl);
+                member.backward(p, cache, dm, dl, gm);
+                adam.step(p, gm);
+            });
+        })
+    });
+
     // Ensemble forward of 100 000 inputs split across the 7 members.
     let n_total = 100_000;
     let x_big = uniform(&mut rng, 23 * n_total);
