@@ -505,9 +505,8 @@ impl<T: Real> Job<T> {
         buffers: &'static std::thread::LocalKey<RefCell<PackBuffers<T>>>,
     ) {
         buffers.with(|buf| {
-            let Job { m, k, n, alpha, a, b, out, c, csc } = self;
             // SAFETY: forwarded.
-            unsafe { blocked::<T, K>(m, k, n, alpha, a, b, out, c, csc, &mut buf.borrow_mut()) }
+            unsafe { blocked::<T, K>(self, &mut buf.borrow_mut()) }
         })
     }
 
@@ -585,19 +584,12 @@ pub(crate) unsafe fn gemm_f64(
     unsafe { Job { m, k, n, alpha, a, b, out, c, csc }.dispatch::<Portable>(&PACK_F64) }
 }
 
-#[allow(clippy::too_many_arguments)]
-unsafe fn blocked<T: Real, K: MicroKernel<T>>(
-    m: usize,
-    k: usize,
-    n: usize,
-    alpha: T,
-    a: Operand<T>,
-    b: Operand<T>,
-    out: Epilogue<T>,
-    c: *mut T,
-    csc: usize,
-    buf: &mut PackBuffers<T>,
-) {
+/// The blocked product of `job` on one thread with its packing buffers `buf`.
+///
+/// # Safety
+/// As [`gemm_f32`].
+unsafe fn blocked<T: Real, K: MicroKernel<T>>(job: Job<T>, buf: &mut PackBuffers<T>) {
+    let Job { m, k, n, alpha, a, b, out, c, csc } = job;
     // SAFETY (whole body): every index below stays inside the shapes the caller vouched for.
     unsafe {
         if k == 0 || alpha == T::zero() {
