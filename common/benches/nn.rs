@@ -245,17 +245,26 @@ fn networks(c: &mut Criterion) {
     let mut member_caches: Vec<GaussianCache<f32>> = vec![GaussianCache::default(); 7];
     let mut member_adams: Vec<Adam<f32>> =
         (0..7).map(|_| Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, per)).collect();
+    // One member's step: forward, loss, backward pass, Adam.
+    let member_step = |m: usize,
+                       (p, g): (&mut [f32], &mut [f32]),
+                       (cache, adam): (&mut GaussianCache<f32>, &mut Adam<f32>),
+                       (dm, dl): (&mut Vec<f32>, &mut Vec<f32>)| {
+        member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, cache);
+        let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
+        gaussian_nll(&cache.mean, &cache.logvar, t, dm, dl);
+        member.backward(p, cache, dm, dl, g);
+        adam.step(p, g);
+    };
     g.bench_function("ensemble 7x(4x200 silu) b256 member by member", |b| {
         b.iter(|| {
-            for m in 0..7 {
-                let (p, gm) = (&mut pe[m * per..(m + 1) * per], &mut ge[m * per..(m + 1) * per]);
-                let cache = &mut member_caches[m];
-                member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, cache);
-                let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
-                gaussian_nll(&cache.mean, &cache.logvar, t, &mut dm[m], &mut dl[m]);
-                member.backward(p, cache, &dm[m], &dl[m], gm);
-                member_adams[m].step(p, gm);
-            }
+            let lanes = pe
+                .chunks_mut(per)
+                .zip(ge.chunks_mut(per))
+                .zip(member_caches.iter_mut().zip(member_adams.iter_mut()))
+                .zip(dm.iter_mut().zip(dl.iter_mut()))
+                .enumerate();
+            lanes.for_each(|(m, ((pg, lane), grads))| member_step(m, pg, lane, grads));
         })
     });
 
@@ -270,13 +279,9 @@ fn networks(c: &mut Criterion) {
                 .zip(dm.iter_mut().zip(dl.iter_mut()))
                 .enumerate()
                 .collect();
-            lanes.into_par_iter().for_each(|(m, (((p, gm), (cache, adam)), (dm, dl)))| {
-                member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, cache);
-                let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
-                gaussian_nll(&cache.mean, &cache.logvar, t, dm, dl);
-                member.backward(p, cache, dm, dl, gm);
-                adam.step(p, gm);
-            });
+            lanes
+                .into_par_iter()
+                .for_each(|(m, ((pg, lane), grads))| member_step(m, pg, lane, grads));
         })
     });
 

@@ -1,4 +1,4 @@
-//! [`join`]: two closures at once, the second on a helper thread that spins for work.
+//! [`join`]: two closures at once, the first on a helper thread that spins for work.
 //!
 //! A SAC update hands work to a second core about thirty times in 3–5 ms (its twin critics,
 //! the column halves of its products). Rayon's workers fall asleep between such hand-offs and

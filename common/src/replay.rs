@@ -44,6 +44,8 @@
 //! Deserialisation checks the invariants (array lengths, ring position, flag values) and
 //! rejects an inconsistent checkpoint with [`ReplayError::Corrupt`].
 
+use std::borrow::Cow;
+
 use rand::Rng;
 use rand::RngExt;
 use rand::seq::SliceRandom;
@@ -197,7 +199,7 @@ impl SequenceBatch {
 
 /// Ring buffer of real transitions (structure of arrays). See the [module docs](self).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
-#[serde(try_from = "RawReplayBuffer")]
+#[serde(try_from = "StoredReplayBuffer<'static>")]
 pub struct ReplayBuffer {
     obs_dim: usize,
     act_dim: usize,
@@ -217,7 +219,9 @@ pub struct ReplayBuffer {
 }
 
 /// What a checkpoint stores: the fields, with the arrays cut to the `len` slots in use.
-#[derive(serde::Serialize)]
+/// Serialising borrows the buffer's arrays; deserialising owns them, and `TryFrom` checks them
+/// before they become a [`ReplayBuffer`].
+#[derive(serde::Serialize, serde::Deserialize)]
 struct StoredReplayBuffer<'a> {
     obs_dim: usize,
     act_dim: usize,
@@ -225,12 +229,12 @@ struct StoredReplayBuffer<'a> {
     len: usize,
     head: usize,
     pushed: u64,
-    obs: &'a [f32],
-    actions: &'a [f32],
-    rewards: &'a [f32],
-    next_obs: &'a [f32],
-    terminated: &'a [u8],
-    episode_end: &'a [u8],
+    obs: Cow<'a, [f32]>,
+    actions: Cow<'a, [f32]>,
+    rewards: Cow<'a, [f32]>,
+    next_obs: Cow<'a, [f32]>,
+    terminated: Cow<'a, [u8]>,
+    episode_end: Cow<'a, [u8]>,
 }
 
 impl serde::Serialize for ReplayBuffer {
@@ -243,38 +247,28 @@ impl serde::Serialize for ReplayBuffer {
             len: n,
             head: self.head,
             pushed: self.pushed,
-            obs: &self.obs[..n * o],
-            actions: &self.actions[..n * a],
-            rewards: &self.rewards[..n],
-            next_obs: &self.next_obs[..n * o],
-            terminated: &self.terminated[..n],
-            episode_end: &self.episode_end[..n],
+            obs: Cow::Borrowed(&self.obs[..n * o]),
+            actions: Cow::Borrowed(&self.actions[..n * a]),
+            rewards: Cow::Borrowed(&self.rewards[..n]),
+            next_obs: Cow::Borrowed(&self.next_obs[..n * o]),
+            terminated: Cow::Borrowed(&self.terminated[..n]),
+            episode_end: Cow::Borrowed(&self.episode_end[..n]),
         }
         .serialize(serializer)
     }
 }
 
-/// The serialised fields, checked by `TryFrom` before they become a [`ReplayBuffer`].
-#[derive(serde::Deserialize)]
-struct RawReplayBuffer {
-    obs_dim: usize,
-    act_dim: usize,
-    capacity: usize,
-    len: usize,
-    head: usize,
-    pushed: u64,
-    obs: Vec<f32>,
-    actions: Vec<f32>,
-    rewards: Vec<f32>,
-    next_obs: Vec<f32>,
-    terminated: Vec<u8>,
-    episode_end: Vec<u8>,
+/// A stored array grown with zeros to the `len` values of the buffer's full capacity.
+fn padded<T: Clone + Default>(stored: Cow<'static, [T]>, len: usize) -> Vec<T> {
+    let mut v = stored.into_owned();
+    v.resize(len, T::default());
+    v
 }
 
-impl TryFrom<RawReplayBuffer> for ReplayBuffer {
+impl TryFrom<StoredReplayBuffer<'static>> for ReplayBuffer {
     type Error = ReplayError;
 
-    fn try_from(mut raw: RawReplayBuffer) -> Result<Self, ReplayError> {
+    fn try_from(raw: StoredReplayBuffer<'static>) -> Result<Self, ReplayError> {
         let corrupt = |what: String| Err(ReplayError::Corrupt(what));
         // Same checks as `new` (dimensions, overflow).
         let (obs_len, act_len) =
@@ -312,13 +306,8 @@ impl TryFrom<RawReplayBuffer> for ReplayBuffer {
                 ));
             }
         }
-        raw.obs.resize(obs_len, 0.0);
-        raw.actions.resize(act_len, 0.0);
-        raw.rewards.resize(cap, 0.0);
-        raw.next_obs.resize(obs_len, 0.0);
-        raw.terminated.resize(cap, 0);
-        raw.episode_end.resize(cap, 0);
-        for (s, (&t, &e)) in raw.terminated.iter().zip(&raw.episode_end).enumerate() {
+        let (terminated, episode_end) = (padded(raw.terminated, cap), padded(raw.episode_end, cap));
+        for (s, (&t, &e)) in terminated.iter().zip(&episode_end).enumerate() {
             if t > 1 || e > 1 || t > e {
                 return corrupt(format!(
                     "slot {s}: terminated {t}, episode_end {e} (flags are 0/1 and terminated implies episode_end)"
@@ -332,12 +321,12 @@ impl TryFrom<RawReplayBuffer> for ReplayBuffer {
             len: raw.len,
             head: raw.head,
             pushed: raw.pushed,
-            obs: raw.obs,
-            actions: raw.actions,
-            rewards: raw.rewards,
-            next_obs: raw.next_obs,
-            terminated: raw.terminated,
-            episode_end: raw.episode_end,
+            obs: padded(raw.obs, obs_len),
+            actions: padded(raw.actions, act_len),
+            rewards: padded(raw.rewards, cap),
+            next_obs: padded(raw.next_obs, obs_len),
+            terminated,
+            episode_end,
         })
     }
 }

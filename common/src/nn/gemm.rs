@@ -7,8 +7,8 @@
 //! into `MR`-tall row panels (zero-padded at the edges), and a register-blocked micro-kernel
 //! multiplies one `A` panel by one `B` panel into an `MR × NR` tile of `C`; the first slab
 //! applies `β` and the row bias in the kernel's store, later slabs accumulate, and the last one
-//! applies a [`Pointwise`] step (a layer's activation, or its derivative) before the store. For f32 on
-//! AVX-512 the micro-kernel is 32 × 12 (24 zmm accumulators, two vector loads of `A` and twelve
+//! applies a [`Pointwise`] step (a layer's activation, or its derivative) before the store. For
+//! f32 on AVX-512 the micro-kernel is 32 × 12 (24 zmm accumulators, two vector loads of `A` and twelve
 //! broadcasts of `B` per step), with a 16 × 12 variant for the last ≤ 16 rows of a block. Other
 //! cases (f64, CPUs without AVX-512) use a portable 8 × 4 kernel that the compiler vectorises.
 
@@ -447,8 +447,8 @@ pub(crate) fn gemm_threads() -> usize {
 const PARALLEL_MIN_MACS: usize = 1 << 17;
 
 /// Runs `f` with this thread's GEMMs split over `threads` threads (1 or 2: the columns of
-/// `C` are cut in two and the first half runs on [`crate::par`]'s helper). Each column is computed by
-/// the same arithmetic either way, so results are bit-identical to one thread.
+/// `C` are cut in two and the first half runs on [`crate::par`]'s helper). Each column is
+/// computed by the same arithmetic either way, so results are bit-identical to one thread.
 pub fn with_gemm_threads<R>(threads: usize, f: impl FnOnce() -> R) -> R {
     /// Restores the previous setting, also when `f` unwinds.
     struct Restore(usize);

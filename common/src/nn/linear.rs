@@ -9,7 +9,7 @@ use super::Real;
 use super::activation::Activation;
 use super::fast_f32;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Fused, Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias, product};
+use super::real::{Fused, Mat, MatMut, as_f32, as_f32_mut, gemm, product};
 
 /// `g += Σ_columns m` for a column-major `m` with `g.len()` rows: the gradient of a bias
 /// broadcast over the columns.
@@ -63,10 +63,7 @@ impl Linear {
 
     /// `y = W x + b` for `n` samples.
     pub fn forward<T: Real>(&self, p: &[T], x: &[T], n: usize, y: &mut [T]) {
-        let bias = &p[self.b..self.b + self.out_dim];
-        let x = Mat::col_major(x, self.in_dim, n);
-        let mut y = MatMut::col_major(&mut y[..self.out_dim * n], self.out_dim, n);
-        gemm_bias(self.weight(p), x, bias, &mut y);
+        self.product_with_bias(p, x, n, Fused::None, y);
     }
 
     /// `z = W x + b` and `y = f(z)` for `n` samples, in one pass (the activation is applied
@@ -88,6 +85,7 @@ impl Linear {
         self.product_with_bias(p, x, n, Fused::Apply(f), y);
     }
 
+    /// `out = W x + b`, then the fused step.
     fn product_with_bias<T: Real>(
         &self,
         p: &[T],
