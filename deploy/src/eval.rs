@@ -53,7 +53,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     let episodes = args.episodes as usize;
-    let result = evaluate(task.as_mut(), &mut sac, episodes, config.run.seed, EXTERNAL_EVAL_ID, 0)?;
+    // A policy snapshot has no critics, so `rewsac eval` does not check them.
+    let (result, _) =
+        evaluate(task.as_mut(), &mut sac, episodes, config.run.seed, EXTERNAL_EVAL_ID, 0, None)?;
     for (e, (r, l)) in result.returns.iter().zip(&result.lengths).enumerate() {
         println!("episode {e}: return {r:.3}, length {l}");
     }

@@ -89,6 +89,15 @@ fn a_smoke_run_writes_the_whole_run_directory() {
         [300, 600]
     );
     assert_eq!(eval.last().unwrap()["return_mean"], summary["final_eval_return_mean"]);
+    // Every evaluation checks the critics against the returns it earned (InvertedPendulum's
+    // early episodes terminate, so every visited state counts).
+    for row in &eval {
+        let states = row["states"].as_u64().unwrap_or(0);
+        assert!(states > 0, "no critic check in {row}");
+        for key in ["q_mean", "return_to_go_mean"] {
+            assert!(row[key].as_f64().is_some_and(f64::is_finite), "{key} in {row}");
+        }
+    }
     // The resolved config is complete and reloads as the same run.
     let config = std::fs::read_to_string(dir.join("config.toml")).unwrap();
     assert!(

@@ -18,7 +18,7 @@ mod run_dir;
 mod trainer;
 
 pub use checkpoint::{CHECKPOINT_VERSION, Checkpoint, CheckpointError};
-pub use evaluate::{EvalResult, evaluate};
+pub use evaluate::{CriticCheck, EvalResult, evaluate};
 pub use metrics::MetricsWriter;
 pub use model_based::ModelBasedState;
 pub use run_dir::{RunDir, Summary};

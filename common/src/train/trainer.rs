@@ -8,7 +8,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::Checkpoint;
-use super::evaluate::{EvalResult, evaluate};
+use super::evaluate::{CriticCheck, EvalResult, evaluate};
 use super::metrics::MetricsWriter;
 use super::model_based::ModelBased;
 use super::run_dir::{RunDir, Summary};
@@ -116,6 +116,15 @@ struct EpisodeRow {
     #[serde(rename = "return")]
     episode_return: f64,
     length: u64,
+}
+
+/// One row of `metrics/eval.jsonl`: the evaluation and the critics' check against it.
+#[derive(Debug, Serialize)]
+struct EvalRow<'a> {
+    #[serde(flatten)]
+    result: &'a EvalResult,
+    #[serde(flatten)]
+    critic: Option<CriticCheck>,
 }
 
 const STREAMS: [&str; 4] = ["train", "episodes", "eval", "model"];
@@ -451,15 +460,16 @@ impl Run {
 
     fn evaluate(&mut self) -> anyhow::Result<()> {
         let (seed, episodes) = (self.config.run.seed, self.config.eval.episodes);
-        let result = evaluate(
+        let (result, critic) = evaluate(
             self.eval_task.as_mut(),
             &mut self.sac,
             episodes,
             seed,
             self.evals,
             self.env_steps,
+            Some(self.config.sac.gamma),
         )?;
-        self.writers[2].write(&result)?;
+        self.writers[2].write(&EvalRow { result: &result, critic })?;
         self.evals += 1;
         self.best_eval_mean = self.best_eval_mean.max(result.return_mean);
         self.last_eval = Some(result);

@@ -355,6 +355,29 @@ impl SacNets {
         -log_prob.iter().fold(T::zero(), |s, &lp| s + lp + target_entropy) / n
     }
 
+    /// `min(Q₁, Q₂)(s, a)` of `n` observations (`obs × n`) and actions (`A × n`) at critic
+    /// parameters `q` (twin length), into `out` (`n`).
+    pub fn q_min<T: Real>(
+        &self,
+        q: &[T],
+        obs: &[T],
+        actions: &[T],
+        n: usize,
+        ws: &mut SacWorkspace<T>,
+        out: &mut [T],
+    ) {
+        stack_columns(obs, self.obs_dim, actions, self.act_dim, n, &mut ws.critic_input);
+        let input = &ws.critic_input;
+        both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
+            resize(&mut lane.q, n);
+            self.critic.predict(self.twin(q, i), input, n, &mut lane.q, &mut lane.predict);
+        });
+        let [q1, q2] = [&ws.lanes[0].q, &ws.lanes[1].q];
+        for (r, out) in out[..n].iter_mut().enumerate() {
+            *out = q1[r].min(q2[r]);
+        }
+    }
+
     /// Actions (`A × n`, in `[−1, 1]`) for `n` observations: `tanh μ(s)` if `eps` is `None`,
     /// else a sample with noise `eps` (`A × n`) at temperature factor `temperature`.
     #[allow(clippy::too_many_arguments)]

@@ -246,6 +246,11 @@ impl<T: Real> Sac<T> {
         }
     }
 
+    /// `min(Q₁, Q₂)(s, a)` of `n` observations and actions (`A × n`, in `[−1, 1]`) into `out`.
+    pub fn q_min(&mut self, obs: &[T], actions: &[T], n: usize, out: &mut [T]) {
+        self.nets.q_min(&self.state.q, obs, actions, n, &mut self.ws, out);
+    }
+
     /// Actions in `[−1, 1]` for `n` observations: deterministic `tanh μ` if `rng` is `None`,
     /// else sampled at temperature factor `temperature` (1 for π, `λ_e` for π_e).
     pub fn act(
