@@ -35,11 +35,13 @@ impl MetricsWriter {
         Ok(Self { path: path.to_path_buf(), out: BufWriter::new(file), bytes: keep_bytes })
     }
 
-    /// Appends one row.
+    /// Appends one row and flushes it, so `tail -f` shows a running job's rows as they come
+    /// (rows are rare: one per episode, evaluation or log interval).
     pub fn write<R: Serialize>(&mut self, row: &R) -> std::io::Result<()> {
         let mut line = serde_json::to_vec(row).map_err(std::io::Error::other)?;
         line.push(b'\n');
         self.out.write_all(&line)?;
+        self.out.flush()?;
         self.bytes += line.len() as u64;
         Ok(())
     }
