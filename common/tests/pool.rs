@@ -35,7 +35,10 @@ fn the_pool_keeps_the_last_iterations() {
     let mut pool = ImaginaryPool::new(3);
     assert!(pool.is_empty());
     for g in 0..5 {
-        pool.push(generation(g, g + 1));
+        let dropped = pool.push(generation(g, g + 1));
+        // The first three fill the pool; then each push hands back the oldest iteration.
+        let expected = (g >= 3).then(|| generation(g - 3, g - 2));
+        assert_eq!(dropped, expected, "push {g}");
     }
     // Generations 2, 3, 4 remain: 3 + 4 + 5 sets of K samples.
     assert_eq!(pool.len(), (3 + 4 + 5) * K);

@@ -34,17 +34,36 @@ impl ImaginaryPool {
         Self { retain: retain.max(1), generations: VecDeque::new(), ends: Vec::new() }
     }
 
-    /// Adds one iteration's sets with weight 1, dropping the oldest iteration beyond `retain`.
-    pub fn push(&mut self, sets: TransitionSets) {
-        let weights = vec![1.0; sets.len()];
-        self.push_weighted(sets, weights);
+    /// Adds one iteration's sets with weight 1, dropping the oldest iteration beyond `retain`;
+    /// returns the dropped sets, so the caller can fill their buffers next (no allocation).
+    pub fn push(&mut self, sets: TransitionSets) -> Option<TransitionSets> {
+        let (dropped, mut weights) = match self.drop_oldest() {
+            Some(g) => (Some(g.sets), g.weights),
+            None => (None, Vec::new()),
+        };
+        weights.clear();
+        weights.resize(sets.len(), 1.0);
+        self.insert(sets, weights);
+        dropped
     }
 
-    /// Adds one iteration's sets with the given per-set weights.
-    pub fn push_weighted(&mut self, sets: TransitionSets, weights: Vec<f32>) {
-        if self.generations.len() == self.retain {
-            self.generations.pop_front();
-        }
+    /// Adds one iteration's sets with the given per-set weights; returns the dropped
+    /// iteration's sets and weights, as [`ImaginaryPool::push`].
+    pub fn push_weighted(
+        &mut self,
+        sets: TransitionSets,
+        weights: Vec<f32>,
+    ) -> Option<(TransitionSets, Vec<f32>)> {
+        let dropped = self.drop_oldest();
+        self.insert(sets, weights);
+        dropped.map(|g| (g.sets, g.weights))
+    }
+
+    fn drop_oldest(&mut self) -> Option<Generation> {
+        if self.generations.len() == self.retain { self.generations.pop_front() } else { None }
+    }
+
+    fn insert(&mut self, sets: TransitionSets, weights: Vec<f32>) {
         self.generations.push_back(Generation { sets, weights });
         self.ends.clear();
         let mut end = 0;

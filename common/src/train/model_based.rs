@@ -117,7 +117,10 @@ impl ModelBased {
                 &mut self.sets,
             )
         });
-        self.pool.push(std::mem::take(&mut self.sets));
+        // The iteration the pool drops lends its buffers to the next rollout.
+        if let Some(dropped) = self.pool.push(std::mem::take(&mut self.sets)) {
+            self.sets = dropped;
+        }
         Ok(())
     }
 
