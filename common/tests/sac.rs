@@ -306,3 +306,100 @@ fn the_f32_update_agrees_with_the_f64_update() {
         }
     }
 }
+
+#[test]
+fn f32_acting_agrees_with_f64_acting_at_the_trainers_shapes() {
+    // Hopper's shapes: the trainer acts on one observation at a time (n = 1), imagination on
+    // many; deterministic and sampled, at π's temperature and π_e's.
+    let (obs, act) = (11, 3);
+    let cfg = SacConfig { hidden: vec![256, 256], batch_size: 256, ..config() };
+    let mut wide = Sac::<f64>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(31));
+    let mut narrow = Sac::<f32>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(31));
+    // Large outputs too: scale the policy so some pre-tanh values saturate.
+    for p in wide.state.policy.iter_mut() {
+        *p *= 3.0;
+    }
+    narrow.state.policy = wide.state.policy.iter().map(|&x| x as f32).collect();
+    let mut rng = StdRng::seed_from_u64(32);
+    for n in [1, 2, 7, 33, 256] {
+        let o64 = uniform(&mut rng, obs * n, -3.0, 3.0);
+        let o32: Vec<f32> = o64.iter().map(|&x| x as f32).collect();
+        for (temperature, noisy) in [(1.0, false), (1.0, true), (10.0, true)] {
+            let (mut a64, mut a32) = (vec![0.0f64; act * n], vec![0.0f32; act * n]);
+            let (mut r64, mut r32) =
+                (StdRng::seed_from_u64(n as u64), StdRng::seed_from_u64(n as u64));
+            let (g64, g32): (Option<&mut dyn rand::Rng>, Option<&mut dyn rand::Rng>) =
+                if noisy { (Some(&mut r64), Some(&mut r32)) } else { (None, None) };
+            wide.act(&o64, n, g64, temperature, &mut a64);
+            narrow.act(&o32, n, g32, temperature as f32, &mut a32);
+            for (i, (&x, &y)) in a64.iter().zip(&a32).enumerate() {
+                assert!(
+                    (x - f64::from(y)).abs() < 2e-5,
+                    "n {n}, temperature {temperature}, noise {noisy}, action {i}: f64 {x} vs f32 {y}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn f32_gradients_agree_with_f64_gradients_at_the_trainers_shapes() {
+    // Hopper's update: 2×256 critics and policy, batch 256, products on two threads (full
+    // AVX-512 tiles and the column split). Gradients, not parameters: Adam's first steps are
+    // ±lr whatever the gradient's size, so parameters would hide a wrong gradient.
+    let (obs, act, n) = (11, 3, 256);
+    let nets = SacNets::new(obs, act, &[256, 256]);
+    let init = Sac::<f64>::new(
+        obs,
+        act,
+        &SacConfig { hidden: vec![256, 256], ..config() },
+        &mut StdRng::seed_from_u64(41),
+    );
+    let (q64, p64) = (init.state.q.clone(), init.state.policy.clone());
+    let to32 = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    let (q32, p32) = (to32(&q64), to32(&p64));
+    let mut rng = StdRng::seed_from_u64(42);
+    let data: Vec<Vec<f64>> = [obs * n, act * n, n, act * n]
+        .iter()
+        .map(|&len| uniform(&mut rng, len, -2.0, 2.0))
+        .collect();
+    let terminated = vec![0.0; n];
+    let batch = SacBatch {
+        n,
+        obs: &data[0],
+        actions: &data[1],
+        rewards: &data[2],
+        next_obs: &data[0],
+        terminated: &terminated,
+    };
+    let d32: Vec<Vec<f32>> = data.iter().map(|v| to32(v)).collect();
+    let t32 = to32(&terminated);
+    let b32 = SacBatch {
+        n,
+        obs: &d32[0],
+        actions: &d32[1],
+        rewards: &d32[2],
+        next_obs: &d32[0],
+        terminated: &t32,
+    };
+    let worst = |a: &[f64], b: &[f32]| {
+        let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let diff = a.iter().zip(b).fold(0.0f64, |m, (x, &y)| m.max((x - f64::from(y)).abs()));
+        diff / scale
+    };
+    rewsac_common::nn::with_gemm_threads(2, || {
+        let (mut w64, mut w32) = (SacWorkspace::new(true), SacWorkspace::new(true));
+        let y: Vec<f64> = data[2].iter().map(|r| 10.0 * r).collect();
+        let (mut g64, mut g32) = (vec![0.0; q64.len()], vec![0.0f32; q32.len()]);
+        nets.critic_loss(&q64, &batch, &y, None, &mut w64, &mut g64);
+        nets.critic_loss(&q32, &b32, &to32(&y), None, &mut w32, &mut g32);
+        let e = worst(&g64, &g32);
+        assert!(e < 1e-5, "critic gradient: f32 off by {e:e} of the largest component");
+        let (mut g64, mut g32) = (vec![0.0; p64.len()], vec![0.0f32; p32.len()]);
+        let eps = &data[3];
+        nets.actor_loss(&p64, &q64, 0.2, &data[0], n, eps, None, &mut w64, &mut g64);
+        nets.actor_loss(&p32, &q32, 0.2, &d32[0], n, &to32(eps), None, &mut w32, &mut g32);
+        let e = worst(&g64, &g32);
+        assert!(e < 1e-5, "actor gradient: f32 off by {e:e} of the largest component");
+    });
+}
