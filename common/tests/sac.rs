@@ -67,6 +67,22 @@ impl Data {
     }
 }
 
+/// `data = [obs, actions, rewards, next_obs, …]` as a batch of `n`.
+fn batch_of<'a, T>(n: usize, data: &'a [Vec<T>], terminated: &'a [T]) -> SacBatch<'a, T> {
+    SacBatch {
+        n,
+        obs: &data[0],
+        actions: &data[1],
+        rewards: &data[2],
+        next_obs: &data[3],
+        terminated,
+    }
+}
+
+fn to32(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
 fn learner(seed: u64) -> Sac<f64> {
     Sac::new(OBS, ACT, &config(), &mut StdRng::seed_from_u64(seed))
 }
@@ -255,7 +271,6 @@ fn the_f32_update_agrees_with_the_f64_update() {
     let mut rng = StdRng::seed_from_u64(21);
     let mut wide = Sac::<f64>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(22));
     let mut narrow = Sac::<f32>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(22));
-    let to32 = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
     narrow.state.q = to32(&wide.state.q);
     narrow.state.q_target = to32(&wide.state.q_target);
     narrow.state.policy = to32(&wide.state.policy);
@@ -268,22 +283,7 @@ fn the_f32_update_agrees_with_the_f64_update() {
     let d32: Vec<Vec<f32>> = data.iter().map(|v| to32(v)).collect();
     let t32 = to32(&terminated);
     for step in 0..3 {
-        let b64 = SacBatch {
-            n,
-            obs: &data[0],
-            actions: &data[1],
-            rewards: &data[2],
-            next_obs: &data[3],
-            terminated: &terminated,
-        };
-        let b32 = SacBatch {
-            n,
-            obs: &d32[0],
-            actions: &d32[1],
-            rewards: &d32[2],
-            next_obs: &d32[3],
-            terminated: &t32,
-        };
+        let (b64, b32) = (batch_of(n, &data, &terminated), batch_of(n, &d32, &t32));
         let s64 = wide.update(&b64, None, &mut StdRng::seed_from_u64(30 + step));
         let s32 = narrow.update(&b32, None, &mut StdRng::seed_from_u64(30 + step));
         for (what, a, b) in [
@@ -356,32 +356,17 @@ fn f32_gradients_agree_with_f64_gradients_at_the_trainers_shapes() {
         &mut StdRng::seed_from_u64(41),
     );
     let (q64, p64) = (init.state.q.clone(), init.state.policy.clone());
-    let to32 = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
     let (q32, p32) = (to32(&q64), to32(&p64));
     let mut rng = StdRng::seed_from_u64(42);
-    let data: Vec<Vec<f64>> = [obs * n, act * n, n, act * n]
+    // [obs, actions, rewards, next_obs, policy noise]
+    let data: Vec<Vec<f64>> = [obs * n, act * n, n, obs * n, act * n]
         .iter()
         .map(|&len| uniform(&mut rng, len, -2.0, 2.0))
         .collect();
     let terminated = vec![0.0; n];
-    let batch = SacBatch {
-        n,
-        obs: &data[0],
-        actions: &data[1],
-        rewards: &data[2],
-        next_obs: &data[0],
-        terminated: &terminated,
-    };
     let d32: Vec<Vec<f32>> = data.iter().map(|v| to32(v)).collect();
     let t32 = to32(&terminated);
-    let b32 = SacBatch {
-        n,
-        obs: &d32[0],
-        actions: &d32[1],
-        rewards: &d32[2],
-        next_obs: &d32[0],
-        terminated: &t32,
-    };
+    let (batch, b32) = (batch_of(n, &data, &terminated), batch_of(n, &d32, &t32));
     let worst = |a: &[f64], b: &[f32]| {
         let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         let diff = a.iter().zip(b).fold(0.0f64, |m, (x, &y)| m.max((x - f64::from(y)).abs()));
@@ -396,7 +381,7 @@ fn f32_gradients_agree_with_f64_gradients_at_the_trainers_shapes() {
         let e = worst(&g64, &g32);
         assert!(e < 1e-5, "critic gradient: f32 off by {e:e} of the largest component");
         let (mut g64, mut g32) = (vec![0.0; p64.len()], vec![0.0f32; p32.len()]);
-        let eps = &data[3];
+        let eps = &data[4];
         nets.actor_loss(&p64, &q64, 0.2, &data[0], n, eps, None, &mut w64, &mut g64);
         nets.actor_loss(&p32, &q32, 0.2, &d32[0], n, &to32(eps), None, &mut w32, &mut g32);
         let e = worst(&g64, &g32);
