@@ -2,7 +2,9 @@
 
 Evaluates the deterministic policy every --eval-every env steps (--eval-episodes episodes on a
 separate env) and prints one JSON line per evaluation, the same fields as rewsac's
-metrics/eval.jsonl. Hyper-parameters are SB3's defaults except --learning-starts.
+metrics/eval.jsonl, its critic check included (mean min(Q1, Q2) over the visited states against
+their discounted return-to-go; states whose return a time limit cut off by more than 1 % are left
+out, as rewsac does). Hyper-parameters are SB3's defaults except --learning-starts.
 
 usage: $HOME/.cache/rewsac-peers/bin/python deploy/peers/sb3_sac_curve.py \
            --env InvertedPendulum-v5 --steps 15000 --seed 1 --learning-starts 5000
@@ -10,6 +12,7 @@ usage: $HOME/.cache/rewsac-peers/bin/python deploy/peers/sb3_sac_curve.py \
 """
 import argparse
 import json
+import math
 import os
 import time
 
@@ -40,22 +43,41 @@ class Evaluate(BaseCallback):
     def _on_step(self):
         if self.num_timesteps % args.eval_every:
             return True
-        returns = []
+        returns, q_values, to_go = [], [], []
+        gamma = self.model.gamma
+        tail = math.ceil(math.log(0.01) / math.log(gamma)) if gamma < 1 else None
         for e in range(args.eval_episodes):
             obs, _ = self.env.reset(seed=10_000 * args.seed + e)
-            done, ret = False, 0.0
+            done, term, visited, actions, rewards = False, False, [], [], []
             while not done:
                 action, _ = self.model.predict(obs, deterministic=True)
+                visited.append(obs)
+                actions.append(self.model.policy.scale_action(action))
                 obs, r, term, trunc, _ = self.env.step(action)
-                ret += r
+                rewards.append(r)
                 done = term or trunc
-            returns.append(ret)
+            returns.append(sum(rewards))
+            counted = len(rewards) if term or tail is None else max(0, len(rewards) - tail)
+            g, g_all = 0.0, [0.0] * len(rewards)
+            for t in reversed(range(len(rewards))):
+                g = rewards[t] + gamma * g
+                g_all[t] = g
+            if counted:
+                with torch.no_grad():
+                    o = torch.as_tensor(np.array(visited[:counted]), dtype=torch.float32)
+                    a = torch.as_tensor(np.array(actions[:counted]), dtype=torch.float32)
+                    q1, q2 = self.model.critic(o, a)
+                q_values.extend(torch.min(q1, q2).squeeze(1).tolist())
+                to_go.extend(g_all[:counted])
         row = {
             "env_step": self.num_timesteps,
             "return_mean": float(np.mean(returns)),
             "return_std": float(np.std(returns)),
             "wall_s": time.perf_counter() - self.start,
         }
+        if q_values:
+            row.update(q_mean=float(np.mean(q_values)), return_to_go_mean=float(np.mean(to_go)),
+                       states=len(q_values))
         print(json.dumps(row), flush=True)
         return True
 
