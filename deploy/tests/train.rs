@@ -133,6 +133,28 @@ fn the_same_seed_gives_the_same_run() {
     assert_ne!(final_policy(&a, 600), final_policy(&c, 600));
 }
 
+#[test]
+fn evaluations_and_checkpoints_do_not_change_training() {
+    // They share the learner (its workspace) and run between updates; a side effect would
+    // show as a different run, which equal schedules (the determinism tests) cannot see.
+    let (a, b) = (run_path("sched-a"), run_path("sched-b"));
+    let often = ["--set", "eval.every=70", "--set", "checkpoint.every=90"];
+    let rarely = ["--set", "eval.every=600", "--set", "checkpoint.every=600"];
+    for pe in [&[][..], &["--algo", "pe-sac", "--task", "Hopper"][..]] {
+        assert!(smoke(&a, &[pe, &often[..]].concat()).status.success());
+        assert!(smoke(&b, &[pe, &rarely[..]].concat()).status.success());
+        assert_eq!(
+            rows(&a, "train"),
+            rows(&b, "train"),
+            "training differs with the schedule {pe:?}"
+        );
+        assert_eq!(final_policy(&a, 600), final_policy(&b, 600), "parameters differ {pe:?}");
+        for dir in [&a, &b] {
+            std::fs::remove_dir_all(dir).unwrap();
+        }
+    }
+}
+
 /// Starts a long smoke run in `dir`, waits for its first checkpoint and a little more, then
 /// sends `signal`; returns the finished process's output.
 fn interrupt(dir: &Path, signal: &str) -> Output {
