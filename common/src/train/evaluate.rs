@@ -28,9 +28,9 @@ pub struct EvalResult {
 /// states: `min(Q₁, Q₂)(s_t, a_t)` and the discounted return-to-go `G_t = Σ_k γᵏ r_{t+k}` of the
 /// deterministic policy. States whose return-to-go a time limit cut off (the missing tail
 /// would weigh more than 1 %, `γ^{T−t} > 0.01`) are left out; after a termination every state
-/// counts. `q_mean − return_to_go_mean` is the critics' bias: SAC's soft Q also counts the
-/// entropy bonus of the stochastic policy (about `α · H / (1 − γ)`), so a small positive gap
-/// is expected and a large one is overestimation.
+/// counts. `q_mean − return_to_go_mean` is the critics' bias plus what soft Q adds for the
+/// stochastic policy's entropy (about `α · H / (1 − γ)`: large early, while α is large). A gap
+/// that is large while α is small is overestimation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CriticCheck {
     /// Mean `min(Q₁, Q₂)(s_t, a_t)` over the counted states.
@@ -94,10 +94,10 @@ impl CriticSums {
     }
 }
 
-/// Runs `episodes` episodes of the deterministic policy; with `critic_gamma = Some(γ)` it
-/// also checks the critics against the earned returns (see [`CriticCheck`]). Episode `e` of evaluation number
-/// `eval_id` resets from the stream `(seed, Evaluation, eval_id · 2¹⁶ + e)`, so evaluations
-/// never touch the training streams and repeat exactly.
+/// Runs `episodes` episodes of the deterministic policy; with `critic_gamma = Some(γ)` it also
+/// checks the critics against the earned returns (see [`CriticCheck`]). Episode `e` of
+/// evaluation number `eval_id` resets from the stream `(seed, Evaluation, eval_id · 2¹⁶ + e)`,
+/// so evaluations never touch the training streams and repeat exactly.
 pub fn evaluate(
     task: &mut dyn Task,
     sac: &mut Sac<f32>,
