@@ -8,9 +8,10 @@
 //! multiplies one `A` panel by one `B` panel into an `MR × NR` tile of `C`; the first slab
 //! applies `β` and the row bias in the kernel's store, later slabs accumulate, and the last one
 //! applies a [`Pointwise`] step (a layer's activation, or its derivative) before the store. For
-//! f32 on AVX-512 the micro-kernel is 32 × 12 (24 zmm accumulators, two vector loads of `A` and twelve
-//! broadcasts of `B` per step), with a 16 × 12 variant for the last ≤ 16 rows of a block. Other
-//! cases (f64, CPUs without AVX-512) use a portable 8 × 4 kernel that the compiler vectorises.
+//! f32 on AVX-512 the micro-kernel is 32 × 12 (24 zmm accumulators, two vector loads of `A` and
+//! twelve broadcasts of `B` per step), with a 16 × 12 variant for the last ≤ 16 rows of a block.
+//! Other cases (f64, CPUs without AVX-512) use a portable 8 × 4 kernel that the compiler
+//! vectorises.
 
 use std::cell::RefCell;
 

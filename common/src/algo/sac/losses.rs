@@ -227,12 +227,7 @@ impl SacNets {
             n,
             &mut ws.critic_input,
         );
-        let input = &ws.critic_input;
-        both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
-            resize(&mut lane.q, n);
-            let q = self.twin(q_target, i);
-            self.critic.predict(q, input, n, &mut lane.q, &mut lane.predict);
-        });
+        self.predict_twins(q_target, n, ws);
         resize(y, n);
         let [q1, q2] = [&ws.lanes[0].q, &ws.lanes[1].q];
         for (r, y) in y.iter_mut().enumerate() {
@@ -355,6 +350,16 @@ impl SacNets {
         -log_prob.iter().fold(T::zero(), |s, &lp| s + lp + target_entropy) / n
     }
 
+    /// Both critics (parameters `q`, twin length) on the `n` stacked inputs in
+    /// `ws.critic_input`, without a backward cache: `Q_i` into lane `i`'s `q`.
+    fn predict_twins<T: Real>(&self, q: &[T], n: usize, ws: &mut SacWorkspace<T>) {
+        let input = &ws.critic_input;
+        both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
+            resize(&mut lane.q, n);
+            self.critic.predict(self.twin(q, i), input, n, &mut lane.q, &mut lane.predict);
+        });
+    }
+
     /// `min(Q₁, Q₂)(s, a)` of `n` observations (`obs × n`) and actions (`A × n`) at critic
     /// parameters `q` (twin length), into `out` (`n`).
     pub fn q_min<T: Real>(
@@ -367,11 +372,7 @@ impl SacNets {
         out: &mut [T],
     ) {
         stack_columns(obs, self.obs_dim, actions, self.act_dim, n, &mut ws.critic_input);
-        let input = &ws.critic_input;
-        both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
-            resize(&mut lane.q, n);
-            self.critic.predict(self.twin(q, i), input, n, &mut lane.q, &mut lane.predict);
-        });
+        self.predict_twins(q, n, ws);
         let [q1, q2] = [&ws.lanes[0].q, &ws.lanes[1].q];
         for (r, out) in out[..n].iter_mut().enumerate() {
             *out = q1[r].min(q2[r]);
