@@ -72,8 +72,9 @@ impl CriticSums {
         if counted == 0 {
             return;
         }
-        v.q.resize(len, 0.0);
-        sac.q_min(&v.obs, &v.actions, len, &mut v.q);
+        // Only the counted states need their Q (they are the episode's first `counted`).
+        v.q.resize(counted, 0.0);
+        sac.q_min(&v.obs, &v.actions, counted, &mut v.q);
         let mut to_go = 0.0;
         for t in (0..len).rev() {
             to_go = v.rewards[t] + gamma * to_go;
