@@ -56,20 +56,31 @@ impl Activation {
         y.iter_mut().zip(z).for_each(|(y, &z)| *y = self.value(z));
     }
 
-    /// In place: `d ← d · f'(z)`, given the pre-activation `z` and the output `y = f(z)`.
-    pub fn backward<T: Real>(self, z: &[T], y: &[T], d: &mut [T]) {
-        debug_assert!(z.len() == d.len() && y.len() == d.len());
-        if let (Some(z), Some(y), Some(d)) = (as_f32(z), as_f32(y), as_f32_mut(d)) {
+    /// Whether the backward pass needs `f'(z)` kept from the forward pass: for every
+    /// activation but SiLU the slope is a function of the output `y = f(z)` alone, so the
+    /// forward pass keeps `y` and nothing else.
+    pub fn needs_slope(self) -> bool {
+        matches!(self, Activation::Silu)
+    }
+
+    /// In place: `d ← d · f'(z)`, given the output `y = f(z)` and, for an activation that
+    /// [needs it](Self::needs_slope), the slope `s = f'(z)` from the forward pass (otherwise
+    /// `s` is not read and may be empty).
+    pub fn backward<T: Real>(self, y: &[T], s: &[T], d: &mut [T]) {
+        debug_assert!(y.len() == d.len() && (!self.needs_slope() || s.len() == d.len()));
+        if let (Some(y), Some(s), Some(d)) = (as_f32(y), as_f32(s), as_f32_mut(d)) {
             return match self {
                 Activation::Identity => {}
-                Activation::Relu => fast_f32::relu_backward(z, d),
-                Activation::Silu => fast_f32::silu_backward(z, y, d),
+                Activation::Relu => fast_f32::relu_backward(y, d),
+                Activation::Silu => fast_f32::times_cached_slope(s, d),
                 Activation::Tanh => fast_f32::tanh_backward(y, d),
                 Activation::Sigmoid => fast_f32::sigmoid_backward(y, d),
             };
         }
-        for ((d, &z), &y) in d.iter_mut().zip(z).zip(y) {
-            *d = self.times_slope(*d, z, y);
+        if self.needs_slope() {
+            d.iter_mut().zip(s).for_each(|(d, &s)| *d *= s);
+        } else {
+            d.iter_mut().zip(y).for_each(|(d, &y)| *d = self.times_slope(*d, y, T::zero()));
         }
     }
 
@@ -85,23 +96,38 @@ impl Activation {
         }
     }
 
-    /// `d · f'(z)` of one value, given `z` and `y = f(z)`. ReLU selects rather than multiplies,
-    /// so a dead unit passes exactly zero whatever `d` is.
+    /// `(f(z), f'(z))` of one value: what the forward pass keeps for an activation that
+    /// [needs its slope](Self::needs_slope). SiLU's slope `σ(1 + z(1 − σ))` is `σ + y(1 − σ)`.
     #[inline(always)]
-    pub fn times_slope<T: Real>(self, d: T, z: T, y: T) -> T {
+    pub fn value_and_slope<T: Real>(self, z: T) -> (T, T) {
+        match self {
+            Activation::Silu => {
+                let s = sigmoid(z);
+                let y = z * s;
+                (y, s + y * (T::one() - s))
+            }
+            f => {
+                let y = f.value(z);
+                (y, f.times_slope(T::one(), y, T::zero()))
+            }
+        }
+    }
+
+    /// `d · f'(z)` of one value, given `y = f(z)` and the kept slope `s` (read by SiLU only).
+    /// ReLU selects rather than multiplies, so a dead unit passes exactly zero whatever `d` is
+    /// (`y > 0` exactly when `z > 0`).
+    #[inline(always)]
+    pub fn times_slope<T: Real>(self, d: T, y: T, s: T) -> T {
         match self {
             Activation::Identity => d,
             Activation::Relu => {
-                if z > T::zero() {
+                if y > T::zero() {
                     d
                 } else {
                     T::zero()
                 }
             }
-            Activation::Silu => {
-                let s = sigmoid(z);
-                d * (s * (T::one() + z * (T::one() - s)))
-            }
+            Activation::Silu => d * s,
             Activation::Tanh => d * (T::one() - y * y),
             Activation::Sigmoid => d * (y * (T::one() - y)),
         }

@@ -117,10 +117,10 @@ kernel!(
 );
 
 kernel!(
-    /// `d ← d · [z > 0]`.
-    relu_backward(z: &[f32], d: &mut [f32]) {
-        for (d, &z) in d.iter_mut().zip(z) {
-            *d = if z > 0.0 { *d } else { 0.0 };
+    /// `d ← d · [y > 0]` (ReLU, from its output: `y > 0` exactly when `z > 0`).
+    relu_backward(y: &[f32], d: &mut [f32]) {
+        for (d, &y) in d.iter_mut().zip(y) {
+            *d = if y > 0.0 { *d } else { 0.0 };
         }
     }
 );
@@ -137,19 +137,14 @@ pub fn silu_forward(z: &[f32], y: &mut [f32]) {
     }
 }
 
-/// `d ← d · σ(z)(1 + z(1 − σ(z)))`, with `σ(z) = y / z` recovered from the forward output
-/// `y = z σ(z)` (one division instead of an exponential; `σ(0) = ½`).
-pub fn silu_backward(z: &[f32], y: &[f32], d: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU supports AVX-512F (just checked).
-        return unsafe { avx512::silu_backward(z, y, d) };
+kernel!(
+    /// `d ← d · s`, with `s = f'(z)` kept by the forward pass (SiLU).
+    times_cached_slope(s: &[f32], d: &mut [f32]) {
+        for (d, &s) in d.iter_mut().zip(s) {
+            *d *= s;
+        }
     }
-    for ((d, &z), &y) in d.iter_mut().zip(z).zip(y) {
-        let s = if z == 0.0 { 0.5 } else { y / z };
-        *d *= s * (1.0 + z * (1.0 - s));
-    }
-}
+);
 
 /// Activations with AVX-512 intrinsics: `2ᵏ` by `vscalefps`, reciprocals by `vrcp14ps` and one
 /// Newton step (28 bits), masked loads and stores for the tail. The 16-lane [`avx512::activate`]
@@ -207,25 +202,37 @@ pub(crate) mod avx512 {
         }
     }
 
-    /// `d · f'(z)` of 16 lanes given `y = f(z)`, as [`Activation::times_slope`] (SiLU's
-    /// `σ(z) = y / z` recovered by one reciprocal instead of an exponential, `σ(0) = ½`).
+    /// `(f(z), f'(z))` of 16 lanes, as [`Activation::value_and_slope`]: what the forward pass
+    /// keeps for an activation that needs its slope (SiLU: `σ + y(1 − σ)`).
     #[inline]
     #[target_feature(enable = "avx512f")]
-    pub(crate) fn times_slope(f: Activation, d: __m512, z: __m512, y: __m512) -> __m512 {
-        let (zero, one) = (_mm512_setzero_ps(), _mm512_set1_ps(1.0));
+    pub(crate) fn activate_with_slope(f: Activation, z: __m512) -> (__m512, __m512) {
+        let one = _mm512_set1_ps(1.0);
+        match f {
+            Activation::Silu => {
+                let s = reciprocal(_mm512_add_ps(one, exp(_mm512_sub_ps(_mm512_setzero_ps(), z))));
+                let y = _mm512_mul_ps(z, s);
+                (y, _mm512_fmadd_ps(y, _mm512_sub_ps(one, s), s))
+            }
+            f => {
+                let y = activate(f, z);
+                (y, times_slope(f, one, y, one))
+            }
+        }
+    }
+
+    /// `d · f'(z)` of 16 lanes given `y = f(z)` and the kept slope `s` (read by SiLU only), as
+    /// [`Activation::times_slope`].
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub(crate) fn times_slope(f: Activation, d: __m512, y: __m512, s: __m512) -> __m512 {
+        let one = _mm512_set1_ps(1.0);
         match f {
             Activation::Identity => d,
-            Activation::Relu => _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(z, zero), d),
-            Activation::Silu => {
-                let at_zero = _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(z, zero);
-                let s = _mm512_mask_blend_ps(
-                    at_zero,
-                    _mm512_mul_ps(y, reciprocal(z)),
-                    _mm512_set1_ps(0.5),
-                );
-                let ds = _mm512_fmadd_ps(z, _mm512_sub_ps(one, s), one);
-                _mm512_mul_ps(d, _mm512_mul_ps(s, ds))
+            Activation::Relu => {
+                _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(y, _mm512_setzero_ps()), d)
             }
+            Activation::Silu => _mm512_mul_ps(d, s),
             Activation::Tanh => _mm512_mul_ps(d, _mm512_fnmadd_ps(y, y, one)),
             Activation::Sigmoid => _mm512_mul_ps(d, _mm512_mul_ps(y, _mm512_sub_ps(one, y))),
         }
@@ -245,22 +252,6 @@ pub(crate) mod avx512 {
                 let zv = _mm512_maskz_loadu_ps(mask, z.as_ptr().add(start));
                 let out = activate(Activation::Silu, zv);
                 _mm512_mask_storeu_ps(y.as_mut_ptr().add(start), mask, out);
-            }
-        }
-    }
-
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn silu_backward(z: &[f32], y: &[f32], d: &mut [f32]) {
-        let n = z.len().min(y.len()).min(d.len());
-        for start in (0..n).step_by(16) {
-            let mask = tail_mask(n, start);
-            // SAFETY: the mask limits every access to indices below n.
-            unsafe {
-                let zv = _mm512_maskz_loadu_ps(mask, z.as_ptr().add(start));
-                let yv = _mm512_maskz_loadu_ps(mask, y.as_ptr().add(start));
-                let dv = _mm512_maskz_loadu_ps(mask, d.as_ptr().add(start));
-                let out = times_slope(Activation::Silu, dv, zv, yv);
-                _mm512_mask_storeu_ps(d.as_mut_ptr().add(start), mask, out);
             }
         }
     }
@@ -612,14 +603,10 @@ mod tests {
         for (y, &z) in y.iter().zip(&z) {
             assert!((*y as f64 - z as f64 / (1.0 + (-z as f64).exp())).abs() < 1e-5);
         }
+        let mut relu = vec![0.0; z.len()];
+        relu_forward(&z, &mut relu);
         let mut d = vec![1.0; z.len()];
-        silu_backward(&z, &y, &mut d);
-        for (d, &z) in d.iter().zip(&z) {
-            let s = 1.0 / (1.0 + (-z as f64).exp());
-            assert!((*d as f64 - s * (1.0 + z as f64 * (1.0 - s))).abs() < 1e-5, "silu' at {z}");
-        }
-        let mut d = vec![1.0; z.len()];
-        relu_backward(&z, &mut d);
+        relu_backward(&relu, &mut d);
         assert!(d.iter().zip(&z).all(|(d, z)| *d == if *z > 0.0 { 1.0 } else { 0.0 }));
     }
 }

@@ -97,9 +97,11 @@ pub enum Pointwise<T> {
     None,
     /// `C ← f(C)`.
     Apply(Activation),
-    /// `C` keeps the sum `z` and `Y ← f(z)`.
-    Into(Activation, *mut T),
-    /// `C ← C · f'(z)` from a layer's cached `Z` and `Y = f(Z)`.
+    /// `C ← f(z)` and `S ← f'(z)` for the sum `z`: a layer's forward pass when its backward
+    /// pass needs the slope ([`Activation::needs_slope`]).
+    WithSlope(Activation, *mut T),
+    /// `C ← C · f'(z)` from a layer's kept `Y = f(Z)` and slope `S` (the same matrix as `Y`
+    /// when the activation keeps none).
     Slope(Activation, *const T, *const T),
 }
 
@@ -115,8 +117,8 @@ impl<T: Real> Epilogue<T> {
                 beta: self.beta,
                 bias: if self.bias.is_null() { self.bias } else { self.bias.add(row) },
                 pointwise: match self.pointwise {
-                    Pointwise::Into(f, y) => Pointwise::Into(f, y.add(offset)),
-                    Pointwise::Slope(f, z, y) => Pointwise::Slope(f, z.add(offset), y.add(offset)),
+                    Pointwise::WithSlope(f, s) => Pointwise::WithSlope(f, s.add(offset)),
+                    Pointwise::Slope(f, y, s) => Pointwise::Slope(f, y.add(offset), s.add(offset)),
                     other => other,
                 },
             }
@@ -145,11 +147,12 @@ unsafe fn update<T: Real>(c: *mut T, at: usize, v: T, alpha: T, out: Epilogue<T>
         *c = match out.pointwise {
             Pointwise::None => x,
             Pointwise::Apply(f) => f.value(x),
-            Pointwise::Into(f, y) => {
-                *y.add(at) = f.value(x);
-                x
+            Pointwise::WithSlope(f, s) => {
+                let (y, slope) = f.value_and_slope(x);
+                *s.add(at) = slope;
+                y
             }
-            Pointwise::Slope(f, z, y) => f.times_slope(x, *z.add(at), *y.add(at)),
+            Pointwise::Slope(f, y, s) => f.times_slope(x, *y.add(at), *s.add(at)),
         };
     }
 }
@@ -200,7 +203,7 @@ mod avx512 {
     use std::arch::x86_64::*;
 
     use super::{Epilogue, MicroKernel, Pointwise};
-    use crate::nn::fast_f32::avx512::{activate, times_slope};
+    use crate::nn::fast_f32::avx512::{activate, activate_with_slope, times_slope};
 
     /// Packs `w` rows that are contiguous along the depth (row `x` at `from + x·sx`) into
     /// step-major panel order (`panel[p·w + x]`): 16 × 16 blocks are transposed in registers
@@ -400,13 +403,19 @@ mod avx512 {
                     let x = match out.pointwise {
                         Pointwise::None => x,
                         Pointwise::Apply(f) => activate(f, x),
-                        Pointwise::Into(f, y) => {
-                            _mm512_mask_storeu_ps(y.add(at), m, activate(f, x));
-                            x
+                        Pointwise::WithSlope(f, s) => {
+                            let (y, slope) = activate_with_slope(f, x);
+                            _mm512_mask_storeu_ps(s.add(at), m, slope);
+                            y
                         }
-                        Pointwise::Slope(f, z, y) => {
-                            let z = _mm512_maskz_loadu_ps(m, z.add(at));
-                            times_slope(f, x, z, _mm512_maskz_loadu_ps(m, y.add(at)))
+                        Pointwise::Slope(f, y, s) => {
+                            let y = _mm512_maskz_loadu_ps(m, y.add(at));
+                            let s = if f.needs_slope() {
+                                _mm512_maskz_loadu_ps(m, s.add(at))
+                            } else {
+                                y
+                            };
+                            times_slope(f, x, y, s)
                         }
                     };
                     _mm512_mask_storeu_ps(c.add(at), m, x);
@@ -906,19 +915,20 @@ mod tests {
             for f in all {
                 let mut y_want = vec![T::zero(); m * n];
                 f.forward(&z, &mut y_want);
-                let (mut z_got, mut y_got) = (vec![T::zero(); m * n], vec![T::zero(); m * n]);
-                let mut c = MatMut::col_major(&mut z_got, m, n);
+                let s_want: Vec<T> = z.iter().map(|&z| f.value_and_slope(z).1).collect();
+                let (mut y_got, mut s_got) = (vec![T::zero(); m * n], vec![T::zero(); m * n]);
+                let mut c = MatMut::col_major(&mut y_got, m, n);
                 product(
                     T::one(),
                     am,
                     bm,
                     T::zero(),
                     Some(&bias),
-                    Fused::Into(f, &mut y_got),
+                    Fused::WithSlope(f, &mut s_got),
                     &mut c,
                 );
-                close(&z_got, &z, "z");
-                close(&y_got, &y_want, &format!("{f:?} into"));
+                close(&y_got, &y_want, &format!("{f:?} with slope: y"));
+                close(&s_got, &s_want, &format!("{f:?} with slope: s"));
                 let mut applied = vec![T::zero(); m * n];
                 let mut c = MatMut::col_major(&mut applied, m, n);
                 product(T::one(), am, bm, T::zero(), Some(&bias), Fused::Apply(f), &mut c);
@@ -928,11 +938,12 @@ mod tests {
                     .map(|i| if i % (m + 1) == 0 { T::one() } else { T::zero() })
                     .collect();
                 let mut want = d.clone();
-                f.backward(&z, &y_want, &mut want);
+                f.backward(&y_want, &s_want, &mut want);
                 let mut got = vec![T::zero(); m * n];
                 let (em, dm) = (Mat::col_major(&eye, m, m), Mat::col_major(&d, m, n));
                 let mut c = MatMut::col_major(&mut got, m, n);
-                product(T::one(), em, dm, T::zero(), None, Fused::Slope(f, &z, &y_want), &mut c);
+                let fused = Fused::Slope(f, &y_want, &s_want);
+                product(T::one(), em, dm, T::zero(), None, fused, &mut c);
                 close(&got, &want, &format!("{f:?} slope"));
             }
         }
@@ -954,14 +965,15 @@ mod tests {
             let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-1.0..1.0)).collect();
             let bias: Vec<f32> = (0..m).map(|_| rng.random_range(-1.0..1.0)).collect();
             let run = |threads| {
-                let (mut z, mut y) = (vec![0.0f32; m * n], vec![0.0f32; m * n]);
+                let (mut y, mut s) = (vec![0.0f32; m * n], vec![0.0f32; m * n]);
                 with_gemm_threads(threads, || {
                     let (am, bm) = (Mat::col_major(&a, m, k), Mat::col_major(&b, k, n));
-                    let fused = crate::nn::real::Fused::Into(crate::nn::Activation::Silu, &mut y);
-                    let mut c = MatMut::col_major(&mut z, m, n);
+                    let silu = crate::nn::Activation::Silu;
+                    let fused = crate::nn::real::Fused::WithSlope(silu, &mut s);
+                    let mut c = MatMut::col_major(&mut y, m, n);
                     crate::nn::real::product(1.0, am, bm, 0.0, Some(&bias), fused, &mut c);
                 });
-                (z, y)
+                (y, s)
             };
             assert_eq!(run(2), run(1), "{m}x{k}x{n}");
         }

@@ -66,18 +66,25 @@ impl Linear {
         self.product_with_bias(p, x, n, Fused::None, y);
     }
 
-    /// `z = W x + b` and `y = f(z)` for `n` samples, in one pass (the activation is applied
-    /// in the product's store).
+    /// `y = f(W x + b)` for `n` samples, and what the backward pass needs besides `y`: the
+    /// slope `f'(W x + b)` into `slope` if the activation [needs it](Activation::needs_slope)
+    /// (otherwise `slope` is not touched and may be empty). One pass: the activation and its
+    /// slope are computed in the product's store.
     pub fn forward_activated<T: Real>(
         &self,
         p: &[T],
         x: &[T],
         n: usize,
         f: Activation,
-        z: &mut [T],
+        slope: &mut [T],
         y: &mut [T],
     ) {
-        self.product_with_bias(p, x, n, Fused::Into(f, &mut y[..self.out_dim * n]), z);
+        let fused = if f.needs_slope() {
+            Fused::WithSlope(f, &mut slope[..self.out_dim * n])
+        } else {
+            Fused::Apply(f)
+        };
+        self.product_with_bias(p, x, n, fused, y);
     }
 
     /// `y = f(W x + b)` for `n` samples, without keeping `W x + b` (inference).
@@ -117,7 +124,8 @@ impl Linear {
     }
 
     /// As [`Linear::backward`], with `dx` continued through the activation that produced
-    /// `x`: `dx = (Wᵀ dy) ⊙ f'(z)`, given that layer's `z` and `x = f(z)` (one pass over `dx`).
+    /// `x`: `dx = (Wᵀ dy) ⊙ f'(z)`, given `x = f(z)` and the slope that layer kept (see
+    /// [`Linear::forward_activated`]); one pass over `dx`.
     #[allow(clippy::too_many_arguments)]
     pub fn backward_through<T: Real>(
         &self,
@@ -127,14 +135,14 @@ impl Linear {
         n: usize,
         g: &mut [T],
         f: Activation,
-        z: &[T],
+        slope: &[T],
         dx: &mut [T],
     ) {
         self.param_gradient(x, dy, n, g);
-        self.backward_input_through(p, dy, n, f, z, x, dx);
+        self.backward_input_through(p, dy, n, f, x, slope, dx);
     }
 
-    /// `dx = (Wᵀ dy) ⊙ f'(z)` only, given the previous layer's `z` and `x = f(z)`.
+    /// `dx = (Wᵀ dy) ⊙ f'(z)` only, given the previous layer's `x = f(z)` and kept slope.
     #[allow(clippy::too_many_arguments)]
     pub fn backward_input_through<T: Real>(
         &self,
@@ -142,13 +150,13 @@ impl Linear {
         dy: &[T],
         n: usize,
         f: Activation,
-        z: &[T],
         x: &[T],
+        slope: &[T],
         dx: &mut [T],
     ) {
         let dy = Mat::col_major(dy, self.out_dim, n);
         let mut dx = MatMut::col_major(&mut dx[..self.in_dim * n], self.in_dim, n);
-        let fused = Fused::Slope(f, z, x);
+        let fused = Fused::Slope(f, x, slope);
         product(T::one(), self.weight(p).t(), dy, T::zero(), None, fused, &mut dx);
     }
 

@@ -27,8 +27,9 @@ pub struct Mlp {
 pub struct MlpCache<T> {
     n: usize,
     x: Vec<T>,
-    /// Pre-activations per layer.
-    z: Vec<Vec<T>>,
+    /// Slopes `f'(z)` per layer, kept only where the activation needs them
+    /// ([`Activation::needs_slope`]; empty elsewhere).
+    slope: Vec<Vec<T>>,
     /// Post-activations per layer (the last is the output).
     a: Vec<Vec<T>>,
     /// Gradients w.r.t. the pre-activations per layer, after `backward`.
@@ -142,17 +143,18 @@ impl Mlp {
     ) -> &'c [T] {
         let layers = self.layers.len();
         cache.n = n;
-        cache.z.resize_with(layers, Vec::new);
+        cache.slope.resize_with(layers, Vec::new);
         cache.a.resize_with(layers, Vec::new);
         cache.delta.resize_with(layers, Vec::new);
         fit(&mut cache.x, self.in_dim() * n);
         cache.x.copy_from_slice(&x[..self.in_dim() * n]);
         for (l, layer) in self.layers.iter().enumerate() {
-            fit(&mut cache.z[l], layer.out_dim * n);
+            let f = self.activation(l);
+            fit(&mut cache.slope[l], if f.needs_slope() { layer.out_dim * n } else { 0 });
             fit(&mut cache.a[l], layer.out_dim * n);
             let (done, rest) = cache.a.split_at_mut(l);
             let input = if l == 0 { &cache.x[..] } else { &done[l - 1][..] };
-            layer.forward_activated(p, input, n, self.activation(l), &mut cache.z[l], &mut rest[0]);
+            layer.forward_activated(p, input, n, f, &mut cache.slope[l], &mut rest[0]);
         }
         cache.output()
     }
@@ -171,7 +173,7 @@ impl Mlp {
         let last = self.layers.len() - 1;
         fit(&mut cache.delta[last], self.out_dim() * n);
         cache.delta[last].copy_from_slice(&dy[..self.out_dim() * n]);
-        self.activation(last).backward(&cache.z[last], &cache.a[last], &mut cache.delta[last]);
+        self.activation(last).backward(&cache.a[last], &cache.slope[last], &mut cache.delta[last]);
         let mut dx = dx;
         for l in (0..=last).rev() {
             let layer = &self.layers[l];
@@ -182,8 +184,8 @@ impl Mlp {
                 let (below, above) = cache.delta.split_at_mut(l);
                 let d_below = &mut below[l - 1];
                 fit(d_below, layer.in_dim * n);
-                let (f, z) = (self.activation(l - 1), &cache.z[l - 1]);
-                layer.backward_through(p, input, &above[0], n, g, f, z, d_below);
+                let (f, slope) = (self.activation(l - 1), &cache.slope[l - 1]);
+                layer.backward_through(p, input, &above[0], n, g, f, slope, d_below);
             }
         }
     }
@@ -201,13 +203,13 @@ impl Mlp {
         let last = self.layers.len() - 1;
         fit(&mut cache.delta[last], self.out_dim() * n);
         cache.delta[last].copy_from_slice(&dy[..self.out_dim() * n]);
-        self.activation(last).backward(&cache.z[last], &cache.a[last], &mut cache.delta[last]);
+        self.activation(last).backward(&cache.a[last], &cache.slope[last], &mut cache.delta[last]);
         for l in (1..=last).rev() {
             let (below, above) = cache.delta.split_at_mut(l);
             let d_below = &mut below[l - 1];
             fit(d_below, self.layers[l].in_dim * n);
-            let (f, z, a) = (self.activation(l - 1), &cache.z[l - 1], &cache.a[l - 1]);
-            self.layers[l].backward_input_through(p, &above[0], n, f, z, a, d_below);
+            let (f, a, slope) = (self.activation(l - 1), &cache.a[l - 1], &cache.slope[l - 1]);
+            self.layers[l].backward_input_through(p, &above[0], n, f, a, slope, d_below);
         }
         self.layers[0].backward_input(p, &cache.delta[0], n, dx);
     }

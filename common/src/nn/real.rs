@@ -237,9 +237,11 @@ pub(crate) enum Fused<'a, T> {
     None,
     /// `c ← f(c)`.
     Apply(Activation),
-    /// `c` keeps `z`, and `y ← f(z)` (`y` laid out like `c`).
-    Into(Activation, &'a mut [T]),
-    /// `c ← c · f'(z)` given `z` and `y = f(z)` (laid out like `c`).
+    /// `c ← f(z)` and `s ← f'(z)` for the sum `z` (`s` laid out like `c`).
+    WithSlope(Activation, &'a mut [T]),
+    /// `c ← c · f'(z)` given `y = f(z)` and, if the activation
+    /// [needs it](Activation::needs_slope), the kept slope `s` (laid out like `c`; otherwise
+    /// not read and may be empty).
     Slope(Activation, &'a [T], &'a [T]),
 }
 
@@ -282,23 +284,24 @@ pub(crate) fn product<T: Real>(
     let pointwise = match fused {
         Fused::None => Pointwise::None,
         Fused::Apply(f) => Pointwise::Apply(f),
-        Fused::Into(f, y) => {
-            assert!(y.len() >= len, "gemm: activations need {len} values, got {}", y.len());
-            Pointwise::Into(f, y.as_mut_ptr())
+        Fused::WithSlope(f, s) => {
+            assert!(s.len() >= len, "gemm: slopes need {len} values, got {}", s.len());
+            Pointwise::WithSlope(f, s.as_mut_ptr())
         }
-        Fused::Slope(f, z, y) => {
+        Fused::Slope(f, y, s) => {
+            let s = if f.needs_slope() { s } else { y };
             assert!(
-                z.len() >= len && y.len() >= len,
-                "gemm: the derivative needs {len} pre-activations and outputs, got {} and {}",
-                z.len(),
-                y.len()
+                y.len() >= len && s.len() >= len,
+                "gemm: the derivative needs {len} outputs and slopes, got {} and {}",
+                y.len(),
+                s.len()
             );
-            Pointwise::Slope(f, z.as_ptr(), y.as_ptr())
+            Pointwise::Slope(f, y.as_ptr(), s.as_ptr())
         }
     };
     let out = Epilogue { beta, bias: bias.map_or(std::ptr::null(), |b| b.as_ptr()), pointwise };
     // SAFETY: the constructors checked that every (i, j) inside the shapes is in bounds; `c` is
-    // borrowed mutably, so it cannot alias `a` or `b` (nor the fused `y`); the bias and the
+    // borrowed mutably, so it cannot alias `a` or `b` (nor the fused `s`); the bias and the
     // fused matrices have enough values (checked above) and share `c`'s column stride.
     unsafe {
         T::gemm_raw(
