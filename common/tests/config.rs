@@ -76,6 +76,36 @@ fn every_preset_resolves_validates_and_parses_by_name() {
 }
 
 #[test]
+fn every_other_config_file_applies_over_every_preset() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/configs");
+    let presets: Vec<String> = Preset::ALL.iter().map(|p| format!("{p}.toml")).collect();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|entry| entry.unwrap().path())
+        .filter(|path| !presets.iter().any(|p| path.ends_with(p)))
+        .collect();
+    files.sort();
+    assert!(files.iter().any(|f| f.ends_with("model-based.toml")), "{files:?}");
+    for file in &files {
+        let text = std::fs::read_to_string(file).unwrap();
+        let partial: toml::Value = toml::from_str(&text).unwrap();
+        for preset in Preset::ALL {
+            let overrides = Overrides { file: Some(file.clone()), ..Overrides::default() };
+            let config = resolve(preset, &overrides)
+                .unwrap_or_else(|e| panic!("{} over {preset}: {e}", file.display()));
+            config.validate().unwrap();
+            // Every key the file sets is the resolved value.
+            let resolved = toml::Value::try_from(&config).unwrap();
+            for (section, keys) in partial.as_table().unwrap() {
+                for (key, value) in keys.as_table().unwrap() {
+                    assert_eq!(&resolved[section][key], value, "{}: {section}.{key}", file.display());
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn presets_share_one_shape_so_any_of_them_is_the_schema() {
     let shapes: Vec<String> =
         Preset::ALL.iter().map(|p| shape(&toml::Value::Table(p.toml().parse().unwrap()))).collect();
