@@ -9,6 +9,7 @@ use std::hint::black_box;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use rewsac_common::algo::model::each_member;
 use rewsac_common::algo::sac::{Sac, SacBatch, SacNets};
 use rewsac_common::nn::*;
 
@@ -268,9 +269,8 @@ fn networks(c: &mut Criterion) {
         })
     });
 
-    // The model trainer with `model.threads = 2`: whole members on rayon's two threads.
+    // The model trainer with `model.threads = 2`: its schedule, `each_member`.
     g.bench_function("ensemble 7x(4x200 silu) b256 member by member 2 threads", |b| {
-        use rayon::prelude::*;
         b.iter(|| {
             let lanes: Vec<_> = pe
                 .chunks_mut(per)
@@ -279,9 +279,7 @@ fn networks(c: &mut Criterion) {
                 .zip(dm.iter_mut().zip(dl.iter_mut()))
                 .enumerate()
                 .collect();
-            lanes
-                .into_par_iter()
-                .for_each(|(m, ((pg, lane), grads))| member_step(m, pg, lane, grads));
+            each_member(true, lanes, |(m, ((pg, lane), grads))| member_step(m, pg, lane, grads));
         })
     });
 

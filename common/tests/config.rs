@@ -98,7 +98,12 @@ fn every_other_config_file_applies_over_every_preset() {
             let resolved = toml::Value::try_from(&config).unwrap();
             for (section, keys) in partial.as_table().unwrap() {
                 for (key, value) in keys.as_table().unwrap() {
-                    assert_eq!(&resolved[section][key], value, "{}: {section}.{key}", file.display());
+                    assert_eq!(
+                        &resolved[section][key],
+                        value,
+                        "{}: {section}.{key}",
+                        file.display()
+                    );
                 }
             }
         }

@@ -175,14 +175,17 @@ fn early_stopping_stops_and_elites_are_the_best_holdout_members() {
 
 #[test]
 fn two_threads_fit_exactly_what_one_does() {
-    let fit = |threads: usize| {
-        let cfg = ModelConfig { threads, max_epochs: 5, ..config() };
-        let mut rng = StdRng::seed_from_u64(9);
-        let mut model = DynamicsModel::new(OBS, ACT, &cfg, &mut rng);
-        let report = model.fit(&data(600, 1.0, &mut rng), &cfg, &mut rng);
-        (model.params, report.holdout_mse, report.elites)
-    };
-    assert_eq!(fit(1), fit(2));
+    // An even count splits whole members; an odd one also runs one member with split products.
+    for members in [4, 7] {
+        let fit = |threads: usize| {
+            let cfg = ModelConfig { threads, members, max_epochs: 5, ..config() };
+            let mut rng = StdRng::seed_from_u64(9);
+            let mut model = DynamicsModel::new(OBS, ACT, &cfg, &mut rng);
+            let report = model.fit(&data(600, 1.0, &mut rng), &cfg, &mut rng);
+            (model.params, report.holdout_mse, report.elites)
+        };
+        assert_eq!(fit(1), fit(2), "{members} members");
+    }
 }
 
 #[test]

@@ -21,12 +21,12 @@ use serde::{Deserialize, Serialize};
 pub use standardizer::Standardizer;
 
 use crate::config::ModelConfig;
-use rayon::prelude::*;
 
 use crate::nn::{
     Activation, Adam, AdamConfig, Ensemble, GaussianCache, GaussianMlp, Init, PredictScratch,
-    WeightDecay, gaussian_nll,
+    WeightDecay, gaussian_nll, with_gemm_threads,
 };
+use crate::par;
 use crate::replay::ReplayBuffer;
 
 /// Inputs `[s, a]` and targets `Δs` of every real transition, row-major per sample.
@@ -113,7 +113,7 @@ pub struct DynamicsModel {
     pub elites: Vec<usize>,
     obs_dim: usize,
     act_dim: usize,
-    /// Train and evaluate the members on rayon's pool (same arithmetic, same results).
+    /// Train and evaluate the members on two cores ([`each_member`]; same results).
     parallel: bool,
     lanes: Vec<MemberLane>,
 }
@@ -134,17 +134,27 @@ struct MemberLane {
     logvar: Vec<f32>,
 }
 
-/// Runs `f` on every item, on rayon's pool if `parallel`; results in item order.
-fn each<I: Send, R: Send>(
+/// Runs `f` on every member's item, results in item order: in turn, or if `parallel` on two
+/// cores — half the members on the [`par`] helper thread and half on this one, then an odd one
+/// out with its products and Adam step split over both (`with_gemm_threads(2)`), so 7 members
+/// take about 3.5 member steps of time rather than 4. Every schedule computes the same numbers:
+/// members are independent, and a split product equals the unsplit one bit for bit. (Rayon's
+/// workers keep spinning after a parallel loop and would take the core the split step needs.)
+pub fn each_member<I: Send, R: Send>(
     parallel: bool,
-    items: Vec<I>,
-    f: impl Fn(I) -> R + Sync + Send,
+    mut items: Vec<I>,
+    f: impl Fn(I) -> R + Sync,
 ) -> Vec<R> {
-    if parallel {
-        items.into_par_iter().map(f).collect()
-    } else {
-        items.into_iter().map(f).collect()
+    if !parallel {
+        return items.into_iter().map(f).collect();
     }
+    let odd = if items.len() % 2 == 1 { items.pop() } else { None };
+    let right = items.split_off(items.len() / 2);
+    let map = |half: Vec<I>| half.into_iter().map(&f).collect::<Vec<R>>();
+    let (mut out, rest) = par::join(|| map(items), || map(right));
+    out.extend(rest);
+    out.extend(odd.map(|last| with_gemm_threads(2, || f(last))));
+    out
 }
 
 impl DynamicsModel {
@@ -321,7 +331,7 @@ impl DynamicsModel {
             let rows = config.batch_size.min(n - start);
             let jobs: Vec<_> =
                 self.params.chunks_mut(per).zip(&mut self.lanes).zip(boots).collect();
-            each(self.parallel, jobs, |((p, lane), boot)| {
+            each_member(self.parallel, jobs, |((p, lane), boot)| {
                 lane.x.clear();
                 lane.y.clear();
                 for &r in &boot[start..start + rows] {
@@ -349,7 +359,7 @@ impl DynamicsModel {
         }
         let member = self.ensemble.member();
         let jobs: Vec<_> = self.params.chunks(member.num_params()).zip(&mut self.lanes).collect();
-        let scores = each(self.parallel, jobs, |(p, lane)| {
+        let scores = each_member(self.parallel, jobs, |(p, lane)| {
             lane.mean.resize(d * n, 0.0);
             lane.logvar.resize(d * n, 0.0);
             member.predict(
