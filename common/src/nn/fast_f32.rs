@@ -603,6 +603,12 @@ mod tests {
         for (y, &z) in y.iter().zip(&z) {
             assert!((*y as f64 - z as f64 / (1.0 + (-z as f64).exp())).abs() < 1e-5);
         }
+        // The slope SiLU's forward pass keeps (σ + y(1 − σ)) against the derivative in f64.
+        for &z in &z {
+            let s = 1.0 / (1.0 + (-z as f64).exp());
+            let slope = crate::nn::Activation::Silu.value_and_slope(z).1 as f64;
+            assert!((slope - s * (1.0 + z as f64 * (1.0 - s))).abs() < 1e-6, "silu' at {z}");
+        }
         let mut relu = vec![0.0; z.len()];
         relu_forward(&z, &mut relu);
         let mut d = vec![1.0; z.len()];
