@@ -111,19 +111,25 @@ fn gemm_shapes(c: &mut Criterion) {
 }
 
 /// The GEMMs of one MLP training step (forward, dW, dx except at the input), nothing else.
+/// With `kept`, the backward pass writes its gradients into buffers of their own, as a training
+/// step must (it keeps every layer's output for dW, and the meta-gradient reads the gradients
+/// afterwards); without, each dx overwrites the forward output it replaces, a working set half
+/// the size.
 struct GemmSequence {
     dims: Vec<usize>,
     n: usize,
     acts: Vec<Vec<f32>>,
     weights: Vec<Vec<f32>>,
     grads: Vec<Vec<f32>>,
+    deltas: Option<Vec<Vec<f32>>>,
 }
 
 impl GemmSequence {
-    fn new(dims: &[usize], n: usize) -> Self {
-        let acts = dims.iter().map(|d| vec![0.5; d * n]).collect();
+    fn new(dims: &[usize], n: usize, kept: bool) -> Self {
+        let buffers = || dims.iter().map(|d| vec![0.5; d * n]).collect::<Vec<_>>();
         let weights: Vec<Vec<f32>> = dims.windows(2).map(|d| vec![0.01; d[0] * d[1]]).collect();
-        Self { dims: dims.to_vec(), n, acts, grads: weights.clone(), weights }
+        let deltas = kept.then(buffers);
+        Self { dims: dims.to_vec(), n, acts: buffers(), grads: weights.clone(), weights, deltas }
     }
 
     fn run(&mut self) {
@@ -140,13 +146,27 @@ impl GemmSequence {
             );
         }
         for l in (0..layers).rev() {
-            let (lo, hi) = self.acts.split_at_mut(l + 1);
-            let x = Mat::col_major(&lo[l], d[l], n);
-            let dy = Mat::col_major(&hi[0], d[l + 1], n);
-            gemm(1.0, dy, x.t(), 0.0, &mut MatMut::col_major(&mut self.grads[l], d[l + 1], d[l]));
-            if l > 0 {
-                let w = Mat::col_major(&self.weights[l], d[l + 1], d[l]);
-                gemm(1.0, w.t(), dy, 0.0, &mut MatMut::col_major(&mut lo[l], d[l], n));
+            let w = Mat::col_major(&self.weights[l], d[l + 1], d[l]);
+            let g = &mut MatMut::col_major(&mut self.grads[l], d[l + 1], d[l]);
+            match &mut self.deltas {
+                // dy and dx in the kept gradient buffers; x is the forward output.
+                Some(deltas) => {
+                    let (lo, hi) = deltas.split_at_mut(l + 1);
+                    let dy = Mat::col_major(&hi[0], d[l + 1], n);
+                    gemm(1.0, dy, Mat::col_major(&self.acts[l], d[l], n).t(), 0.0, g);
+                    if l > 0 {
+                        gemm(1.0, w.t(), dy, 0.0, &mut MatMut::col_major(&mut lo[l], d[l], n));
+                    }
+                }
+                // dx overwrites the forward output x once dW has read it.
+                None => {
+                    let (lo, hi) = self.acts.split_at_mut(l + 1);
+                    let dy = Mat::col_major(&hi[0], d[l + 1], n);
+                    gemm(1.0, dy, Mat::col_major(&lo[l], d[l], n).t(), 0.0, g);
+                    if l > 0 {
+                        gemm(1.0, w.t(), dy, 0.0, &mut MatMut::col_major(&mut lo[l], d[l], n));
+                    }
+                }
             }
         }
     }
@@ -186,9 +206,15 @@ fn networks(c: &mut Criterion) {
             adam.step(&mut p, &grad);
         })
     });
-    // The same step's GEMMs alone: the rest of the step is the non-GEMM share.
-    let mut mlp_gemms = GemmSequence::new(&[14, 256, 256, 1], 256);
+    // The same step's GEMMs alone: the rest of the step is the non-GEMM share. Twice: with
+    // the dx products overwriting the forward outputs (half the working set of a real step),
+    // and on buffers kept as the step keeps them.
+    let mut mlp_gemms = GemmSequence::new(&[14, 256, 256, 1], 256, false);
     g.bench_function("mlp 2x256 relu in14 b256 gemms only", |b| b.iter(|| mlp_gemms.run()));
+    let mut mlp_gemms_kept = GemmSequence::new(&[14, 256, 256, 1], 256, true);
+    g.bench_function("mlp 2x256 relu in14 b256 gemms only, kept buffers", |b| {
+        b.iter(|| mlp_gemms_kept.run())
+    });
 
     // Ensemble: 7 members of 4×200 SiLU Gaussian MLPs (23 → 2×18), batch 256 per member.
     let ens = Ensemble::new(GaussianMlp::new(23, &[200, 200, 200, 200], 18, Activation::Silu), 7);
@@ -203,9 +229,14 @@ fn networks(c: &mut Criterion) {
     g.throughput(Throughput::Elements(7 * train_flops(ens.member().mlp(), 256)));
     // One buffer set per member, as in the step (the same working set, not 7 passes over one).
     let mut member_gemms: Vec<GemmSequence> =
-        (0..7).map(|_| GemmSequence::new(&[23, 200, 200, 200, 200, 36], 256)).collect();
+        (0..7).map(|_| GemmSequence::new(&[23, 200, 200, 200, 200, 36], 256, false)).collect();
     g.bench_function("ensemble 7x(4x200 silu) b256 gemms only", |b| {
         b.iter(|| member_gemms.iter_mut().for_each(GemmSequence::run))
+    });
+    let mut member_gemms_kept: Vec<GemmSequence> =
+        (0..7).map(|_| GemmSequence::new(&[23, 200, 200, 200, 200, 36], 256, true)).collect();
+    g.bench_function("ensemble 7x(4x200 silu) b256 gemms only, kept buffers", |b| {
+        b.iter(|| member_gemms_kept.iter_mut().for_each(GemmSequence::run))
     });
     g.bench_function("ensemble 7x(4x200 silu) b256 fwd+bwd+adam", |b| {
         b.iter(|| {
