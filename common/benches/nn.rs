@@ -300,6 +300,29 @@ fn networks(c: &mut Criterion) {
         })
     });
 
+    // The same with each member's Adam step inside its backward pass (the model trainer's
+    // step): the weight matrices' updates in the stores of their gradient products.
+    let member_step_fused = |m: usize,
+                             (p, g): (&mut [f32], &mut [f32]),
+                             (cache, adam): (&mut GaussianCache<f32>, &mut Adam<f32>),
+                             (dm, dl): (&mut Vec<f32>, &mut Vec<f32>)| {
+        member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, cache);
+        let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
+        gaussian_nll(&cache.mean, &cache.logvar, t, dm, dl);
+        member.backward_step(p, cache, (dm, dl), 0.0, g, adam);
+    };
+    g.bench_function("ensemble 7x(4x200 silu) b256 member by member, adam fused", |b| {
+        b.iter(|| {
+            let lanes = pe
+                .chunks_mut(per)
+                .zip(ge.chunks_mut(per))
+                .zip(member_caches.iter_mut().zip(member_adams.iter_mut()))
+                .zip(dm.iter_mut().zip(dl.iter_mut()))
+                .enumerate();
+            lanes.for_each(|(m, ((pg, lane), grads))| member_step_fused(m, pg, lane, grads));
+        })
+    });
+
     // The model trainer with `model.threads = 2`: its schedule, `each_member`.
     g.bench_function("ensemble 7x(4x200 silu) b256 member by member 2 threads", |b| {
         b.iter(|| {

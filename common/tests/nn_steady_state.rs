@@ -68,6 +68,22 @@ fn training_steps_allocate_nothing_after_warm_up() {
     });
     assert_eq!(n, 0, "ensemble step allocated {n} times");
 
+    // One member's step with Adam inside its backward pass (the model trainer's).
+    let member = ens.member();
+    let mut pm = pe[..member.num_params()].to_vec();
+    let mut gm = vec![0.0; pm.len()];
+    let decay = |_| Some(WeightDecay::L2(1e-4));
+    let mut adam_m =
+        Adam::new(AdamConfig::default(), pm.len()).with_layer_decay(member.layout(), 0, decay);
+    let (mut cache_m, tm) = (GaussianCache::default(), &te[..60]);
+    let n = allocations_during(&mut || {
+        member.forward(&pm, &xe[..80], 10, &mut cache_m);
+        gaussian_nll(&cache_m.mean, &cache_m.logvar, tm, &mut dm[0], &mut dl[0]);
+        let d = (&dm[0][..], &dl[0][..]);
+        member.backward_step(&mut pm, &mut cache_m, d, 0.01, &mut gm, &mut adam_m);
+    });
+    assert_eq!(n, 0, "fused member step allocated {n} times");
+
     // GRU through time, and the policy head.
     let mut layout = ParamLayout::new();
     let gru = Gru::new(&mut layout, "gru", 0, 10, 16);

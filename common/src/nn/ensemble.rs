@@ -15,6 +15,7 @@ use super::activation::Activation;
 use super::gaussian::GaussianHead;
 use super::init::Init;
 use super::mlp::{Mlp, MlpCache, PredictScratch};
+use super::optim::Adam;
 use super::params::ParamLayout;
 
 /// An MLP with a Gaussian output head: `x ↦ (μ, logvar)`, each `D` wide.
@@ -122,6 +123,32 @@ impl GaussianMlp {
         cache.d_raw.resize(2 * self.out_dim() * n, T::zero());
         self.head.backward(p, cache.mlp.output(), n, d_mean, d_logvar, g, &mut cache.d_raw);
         self.mlp.backward(p, &mut cache.mlp, &cache.d_raw, g, None);
+    }
+
+    /// One training step from the last forward pass: the backward pass of `∂L/∂μ`,
+    /// `∂L/∂logvar` plus the bounds' penalty `coef · (Σ max_logvar − Σ min_logvar)` into `g`,
+    /// and Adam's step of every parameter, the MLP's inside its backward pass
+    /// ([`Mlp::backward_step`]). Returns the penalty. Bit for bit [`GaussianMlp::backward`],
+    /// [`GaussianHead::bound_penalty`] and [`Adam::step`] in turn, without the optimiser's
+    /// pass over the gradient.
+    pub fn backward_step<T: Real>(
+        &self,
+        p: &mut [T],
+        cache: &mut GaussianCache<T>,
+        (d_mean, d_logvar): (&[T], &[T]),
+        coef: T,
+        g: &mut [T],
+        adam: &mut Adam<T>,
+    ) -> T {
+        let n = cache.mlp.batch();
+        cache.d_raw.resize(2 * self.out_dim() * n, T::zero());
+        self.head.backward(p, cache.mlp.output(), n, d_mean, d_logvar, g, &mut cache.d_raw);
+        let penalty = self.head.bound_penalty(p, coef, g);
+        let mut pass = adam.begin_step();
+        self.mlp.backward_step(p, &mut cache.mlp, &cache.d_raw, g, &mut pass);
+        // The head's bounds follow the MLP's tensors in the layout.
+        pass.update(self.mlp.num_params()..self.num_params(), p, g);
+        penalty
     }
 }
 

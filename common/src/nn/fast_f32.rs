@@ -512,23 +512,53 @@ kernel!(
     }
 );
 
-/// Constants of one Adam step (see [`super::Adam`]).
-#[derive(Clone, Copy)]
-pub struct AdamStep {
+/// Constants of one Adam step (see [`super::Adam`]), in the scalar type of the parameters.
+#[derive(Debug, Clone, Copy)]
+pub struct AdamStep<T = f32> {
     /// β₁, β₂.
-    pub beta: (f32, f32),
+    pub beta: (T, T),
     /// `1 − β₁`, `1 − β₂`, rounded from f64 (as PyTorch: `1 − f32(0.999)` is 1.3e-5 off).
-    pub one_minus_beta: (f32, f32),
+    pub one_minus_beta: (T, T),
     /// `lr / (1 − β₁ᵗ)`.
-    pub step_size: f32,
+    pub step_size: T,
     /// `√(1 − β₂ᵗ)`.
-    pub bias2_sqrt: f32,
+    pub bias2_sqrt: T,
     /// ε.
-    pub eps: f32,
+    pub eps: T,
     /// L2 coefficient added to the gradient.
-    pub l2: f32,
+    pub l2: T,
     /// Decoupled decay factor `lr · λ`.
-    pub decoupled: f32,
+    pub decoupled: T,
+}
+
+impl<T: super::Real> AdamStep<T> {
+    /// The same constants in another scalar type (an identity between f32 and f32).
+    pub fn cast<U: super::Real>(self) -> AdamStep<U> {
+        let c = |x: T| U::of(x.f64());
+        AdamStep {
+            beta: (c(self.beta.0), c(self.beta.1)),
+            one_minus_beta: (c(self.one_minus_beta.0), c(self.one_minus_beta.1)),
+            step_size: c(self.step_size),
+            bias2_sqrt: c(self.bias2_sqrt),
+            eps: c(self.eps),
+            l2: c(self.l2),
+            decoupled: c(self.decoupled),
+        }
+    }
+
+    /// One parameter's update along its gradient `g` (PyTorch's order of operations, moments
+    /// below 1e-30 flushed to zero). Every Adam path — the slice kernel below, the portable
+    /// GEMM store and (as vector intrinsics, operation for operation) the AVX-512 one — is
+    /// this arithmetic, so a fused step gives the parameters a separate one would.
+    #[inline(always)]
+    pub fn apply(&self, p: &mut T, g: T, m: &mut T, v: &mut T) {
+        let ((b1, b2), (c1, c2)) = (self.beta, self.one_minus_beta);
+        let gi = g + self.l2 * *p;
+        *m = flush_tiny(b1 * *m + c1 * gi);
+        *v = flush_tiny(b2 * *v + c2 * gi * gi);
+        let denom = v.sqrt() / self.bias2_sqrt + self.eps;
+        *p = *p * (T::one() - self.decoupled) - self.step_size * *m / denom;
+    }
 }
 
 /// Zero for |x| < 1e-30: a parameter whose gradient stays zero (a dead ReLU unit) would decay
@@ -536,21 +566,15 @@ pub struct AdamStep {
 /// microcode assist (~100× slower; measured: Adam went from 7 % to 15 % of a training step).
 /// The flushed values would change a step by less than 1e-22 relative.
 #[inline(always)]
-fn flush_tiny(x: f32) -> f32 {
-    if x.abs() < 1e-30 { 0.0 } else { x }
+fn flush_tiny<T: super::Real>(x: T) -> T {
+    if x.abs() < T::of(1e-30) { T::zero() } else { x }
 }
 
 kernel!(
-    /// One Adam update of a range (PyTorch's order of operations, moments below 1e-30 flushed
-    /// to zero).
+    /// One Adam update of a range ([`AdamStep::apply`] on every element).
     adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], s: AdamStep) {
-        let ((b1, b2), (c1, c2)) = (s.beta, s.one_minus_beta);
         for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-            let gi = g + s.l2 * *p;
-            *m = flush_tiny(b1 * *m + c1 * gi);
-            *v = flush_tiny(b2 * *v + c2 * gi * gi);
-            let denom = v.sqrt() / s.bias2_sqrt + s.eps;
-            *p = *p * (1.0 - s.decoupled) - s.step_size * *m / denom;
+            s.apply(p, g, m, v);
         }
     }
 );

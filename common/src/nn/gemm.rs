@@ -17,6 +17,7 @@ use std::cell::RefCell;
 
 use super::Real;
 use super::activation::Activation;
+use super::fast_f32::AdamStep;
 
 /// Depth of a packed slab (`k` per pass).
 const KC: usize = 256;
@@ -103,6 +104,19 @@ pub enum Pointwise<T> {
     /// `C ← C · f'(z)` from a layer's kept `Y = f(Z)` and slope `S` (the same matrix as `Y`
     /// when the activation keeps none).
     Slope(Activation, *const T, *const T),
+    /// `C` as summed, and Adam's step of the parameters `C` is the gradient of: a weight
+    /// matrix's update costs no pass of its own over the gradient.
+    Adam(AdamTile<T>),
+}
+
+/// The parameters `P` and Adam moments `M`, `V` of a gradient tile (laid out like `C`), and
+/// the step's constants.
+#[derive(Clone, Copy)]
+pub struct AdamTile<T> {
+    pub(crate) p: *mut T,
+    pub(crate) m: *mut T,
+    pub(crate) v: *mut T,
+    pub(crate) step: *const AdamStep<T>,
 }
 
 impl<T: Real> Epilogue<T> {
@@ -119,6 +133,12 @@ impl<T: Real> Epilogue<T> {
                 pointwise: match self.pointwise {
                     Pointwise::WithSlope(f, s) => Pointwise::WithSlope(f, s.add(offset)),
                     Pointwise::Slope(f, y, s) => Pointwise::Slope(f, y.add(offset), s.add(offset)),
+                    Pointwise::Adam(t) => Pointwise::Adam(AdamTile {
+                        p: t.p.add(offset),
+                        m: t.m.add(offset),
+                        v: t.v.add(offset),
+                        step: t.step,
+                    }),
                     other => other,
                 },
             }
@@ -153,6 +173,10 @@ unsafe fn update<T: Real>(c: *mut T, at: usize, v: T, alpha: T, out: Epilogue<T>
                 y
             }
             Pointwise::Slope(f, y, s) => f.times_slope(x, *y.add(at), *s.add(at)),
+            Pointwise::Adam(t) => {
+                (*t.step).apply(&mut *t.p.add(at), x, &mut *t.m.add(at), &mut *t.v.add(at));
+                x
+            }
         };
     }
 }
@@ -202,7 +226,7 @@ impl<T: Real> MicroKernel<T> for Portable {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::{Epilogue, MicroKernel, Pointwise};
+    use super::{AdamStep, Epilogue, MicroKernel, Pointwise};
     use crate::nn::fast_f32::avx512::{activate, activate_with_slope, times_slope};
 
     /// Packs `w` rows that are contiguous along the depth (row `x` at `from + x·sx`) into
@@ -417,10 +441,53 @@ mod avx512 {
                             };
                             times_slope(f, x, y, s)
                         }
+                        Pointwise::Adam(t) => {
+                            let (p, mo, v) = (t.p.add(at), t.m.add(at), t.v.add(at));
+                            adam_store(&*t.step, x, m, p, mo, v);
+                            x
+                        }
                     };
                     _mm512_mask_storeu_ps(c.add(at), m, x);
                 }
             }
+        }
+    }
+
+    /// [`AdamStep::apply`] on 16 parameters (those under `mask`) along the gradient `g`, the
+    /// same operations in the same order, so the result is bit for bit the scalar one.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn adam_store(
+        s: &AdamStep<f32>,
+        g: __m512,
+        mask: __mmask16,
+        p: *mut f32,
+        m: *mut f32,
+        v: *mut f32,
+    ) {
+        let k = _mm512_set1_ps;
+        // Zero where |x| < 1e-30, as `flush_tiny` (NaN kept: the comparison is unordered).
+        let flush = |x: __m512| {
+            _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_NLT_UQ>(_mm512_abs_ps(x), k(1e-30)), x)
+        };
+        // SAFETY: the caller's tile holds the masked elements of p, m and v.
+        unsafe {
+            let (pv, mv, vv) = (
+                _mm512_maskz_loadu_ps(mask, p),
+                _mm512_maskz_loadu_ps(mask, m),
+                _mm512_maskz_loadu_ps(mask, v),
+            );
+            let ((b1, b2), (c1, c2)) = (s.beta, s.one_minus_beta);
+            let gi = _mm512_add_ps(g, _mm512_mul_ps(k(s.l2), pv));
+            let mv = flush(_mm512_add_ps(_mm512_mul_ps(k(b1), mv), _mm512_mul_ps(k(c1), gi)));
+            let g2 = _mm512_mul_ps(_mm512_mul_ps(k(c2), gi), gi);
+            let vv = flush(_mm512_add_ps(_mm512_mul_ps(k(b2), vv), g2));
+            let denom = _mm512_add_ps(_mm512_div_ps(_mm512_sqrt_ps(vv), k(s.bias2_sqrt)), k(s.eps));
+            let shrunk = _mm512_mul_ps(pv, k(1.0 - s.decoupled));
+            let pv = _mm512_sub_ps(shrunk, _mm512_div_ps(_mm512_mul_ps(k(s.step_size), mv), denom));
+            _mm512_mask_storeu_ps(p, mask, pv);
+            _mm512_mask_storeu_ps(m, mask, mv);
+            _mm512_mask_storeu_ps(v, mask, vv);
         }
     }
 }

@@ -8,6 +8,7 @@
 use super::Real;
 use super::activation::Activation;
 use super::fast_f32;
+use super::optim::AdamPass;
 use super::params::{ParamKind, ParamLayout};
 use super::real::{Fused, Mat, MatMut, as_f32, as_f32_mut, gemm, product};
 
@@ -160,18 +161,56 @@ impl Linear {
         product(T::one(), self.weight(p).t(), dy, T::zero(), None, fused, &mut dx);
     }
 
+    /// As [`Linear::backward_through`] (or, with `through` `None`, [`Linear::backward`]
+    /// without `dx`), and Adam's step of this layer's parameters in the same pass: `dx` first
+    /// (it reads `W`), then `dW` with `W`'s update in the product's store, then `b`'s. The
+    /// parameters, gradient and moments come out as from the backward pass and an
+    /// [`AdamPass::update`] of the layer, bit for bit.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_step<T: Real>(
+        &self,
+        p: &mut [T],
+        x: &[T],
+        dy: &[T],
+        n: usize,
+        g: &mut [T],
+        through: Option<(Activation, &[T], &mut [T])>,
+        adam: &mut AdamPass<'_, T>,
+    ) {
+        if let Some((f, slope, dx)) = through {
+            self.backward_input_through(p, dy, n, f, x, slope, dx);
+        }
+        let w = self.w..self.w + self.out_dim * self.in_dim;
+        let fused = Fused::Adam(&mut p[w.clone()], adam.fused(w));
+        self.weight_gradient(x, dy, n, fused, g);
+        self.bias_gradient(dy, n, g);
+        adam.update(self.b..self.b + self.out_dim, p, g);
+    }
+
     /// `dW = dy xᵀ` and `db = Σ dy` into `g`.
     fn param_gradient<T: Real>(&self, x: &[T], dy: &[T], n: usize, g: &mut [T]) {
+        self.weight_gradient(x, dy, n, Fused::None, g);
+        self.bias_gradient(dy, n, g);
+    }
+
+    /// `dW = dy xᵀ` into `g`, then the fused step.
+    fn weight_gradient<T: Real>(
+        &self,
+        x: &[T],
+        dy: &[T],
+        n: usize,
+        fused: Fused<'_, T>,
+        g: &mut [T],
+    ) {
         let dy_m = Mat::col_major(dy, self.out_dim, n);
         let x_m = Mat::col_major(x, self.in_dim, n);
         let gw = &mut g[self.w..self.w + self.out_dim * self.in_dim];
-        gemm(
-            T::one(),
-            dy_m,
-            x_m.t(),
-            T::zero(),
-            &mut MatMut::col_major(gw, self.out_dim, self.in_dim),
-        );
+        let gw = &mut MatMut::col_major(gw, self.out_dim, self.in_dim);
+        product(T::one(), dy_m, x_m.t(), T::zero(), None, fused, gw);
+    }
+
+    /// `db = Σ dy` into `g`.
+    fn bias_gradient<T: Real>(&self, dy: &[T], n: usize, g: &mut [T]) {
         let gb = &mut g[self.b..self.b + self.out_dim];
         gb.fill(T::zero());
         add_column_sums(&dy[..self.out_dim * n], gb);

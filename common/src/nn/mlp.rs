@@ -11,6 +11,7 @@ use super::Real;
 use super::activation::Activation;
 use super::init::Init;
 use super::linear::Linear;
+use super::optim::AdamPass;
 use super::params::ParamLayout;
 
 /// An MLP's structure; its parameters live in a flat vector laid out by [`Mlp::layout`].
@@ -169,23 +170,58 @@ impl Mlp {
         g: &mut [T],
         dx: Option<&mut [T]>,
     ) {
+        let mut dx = dx;
+        self.backprop(cache, dy, |layer, input, d_out, n, through| match through {
+            None => layer.backward(p, input, d_out, n, g, dx.take()),
+            Some((f, slope, d_in)) => layer.backward_through(p, input, d_out, n, g, f, slope, d_in),
+        });
+    }
+
+    /// As [`Mlp::backward`] (without `∂L/∂x`), and Adam's step of every parameter of the MLP
+    /// inside the same pass, each weight matrix's in the store of the product that computes
+    /// its gradient ([`Linear::backward_step`]). `adam` optimises exactly `p`. Bit for bit the
+    /// backward pass followed by [`AdamPass::update`] of the whole vector, without a pass of
+    /// its own over the gradient.
+    pub fn backward_step<T: Real>(
+        &self,
+        p: &mut [T],
+        cache: &mut MlpCache<T>,
+        dy: &[T],
+        g: &mut [T],
+        adam: &mut AdamPass<'_, T>,
+    ) {
+        self.backprop(cache, dy, |layer, input, d_out, n, through| {
+            layer.backward_step(p, input, d_out, n, g, through, adam)
+        });
+    }
+
+    /// The backward pass's walk from the output layer down: `dy` into the output layer's
+    /// delta through its activation, then `layer_step(layer, x, δ, n, through)` for each layer,
+    /// `through` holding the activation, kept slope and delta of the layer below (`None` at
+    /// the input layer).
+    #[allow(clippy::type_complexity)]
+    fn backprop<T: Real>(
+        &self,
+        cache: &mut MlpCache<T>,
+        dy: &[T],
+        mut layer_step: impl FnMut(&Linear, &[T], &[T], usize, Option<(Activation, &[T], &mut [T])>),
+    ) {
         let n = cache.n;
         let last = self.layers.len() - 1;
         fit(&mut cache.delta[last], self.out_dim() * n);
         cache.delta[last].copy_from_slice(&dy[..self.out_dim() * n]);
         self.activation(last).backward(&cache.a[last], &cache.slope[last], &mut cache.delta[last]);
-        let mut dx = dx;
         for l in (0..=last).rev() {
             let layer = &self.layers[l];
             let input = if l == 0 { &cache.x[..] } else { &cache.a[l - 1][..] };
             if l == 0 {
-                layer.backward(p, input, &cache.delta[0], n, g, dx.take());
+                layer_step(layer, input, &cache.delta[0], n, None);
             } else {
                 let (below, above) = cache.delta.split_at_mut(l);
                 let d_below = &mut below[l - 1];
                 fit(d_below, layer.in_dim * n);
-                let (f, slope) = (self.activation(l - 1), &cache.slope[l - 1]);
-                layer.backward_through(p, input, &above[0], n, g, f, slope, d_below);
+                let through = (self.activation(l - 1), &cache.slope[l - 1][..], &mut d_below[..]);
+                layer_step(layer, input, &above[0], n, Some(through));
             }
         }
     }

@@ -43,7 +43,7 @@ pub use init::Init;
 pub use linear::Linear;
 pub use loss::{gaussian_nll, mse};
 pub use mlp::{Mlp, MlpCache, PredictScratch};
-pub use optim::{Adam, AdamConfig, WeightDecay, polyak, sgd_step};
+pub use optim::{Adam, AdamConfig, AdamPass, WeightDecay, polyak, sgd_step};
 pub use params::{Param, ParamKind, ParamLayout};
 pub use policy::{LOG_STD_MAX, LOG_STD_MIN, TanhGaussian};
 pub use real::{Mat, MatMut, Real, gemm, gemm_bias};

@@ -4,7 +4,7 @@
 use std::ops::Range;
 
 use super::Real;
-use super::fast_f32;
+use super::fast_f32::{self, AdamStep};
 use super::params::{ParamKind, ParamLayout};
 use super::real::{as_f32, as_f32_mut};
 
@@ -89,71 +89,132 @@ impl<T: Real> Adam<T> {
     /// # Panics
     /// If `p` or `g` does not have the length the optimiser was made for.
     pub fn step(&mut self, p: &mut [T], g: &[T]) {
+        let n = self.m.len();
+        self.begin_step().update(0..n, p, g);
+    }
+
+    /// Starts one step (the step count and bias corrections advance now) whose ranges the
+    /// caller then updates, each once: [`AdamPass::update`] from a finished gradient, or
+    /// [`AdamPass::fused`] inside the product that computes a weight matrix's gradient. A
+    /// step over every range gives exactly what [`Adam::step`] gives.
+    pub fn begin_step(&mut self) -> AdamPass<'_, T> {
+        self.t += 1;
+        let c = self.config;
+        let bias1 = T::one() - T::of(c.beta1.powi(self.t as i32));
+        let plain = AdamStep {
+            beta: (T::of(c.beta1), T::of(c.beta2)),
+            one_minus_beta: (T::of(1.0 - c.beta1), T::of(1.0 - c.beta2)),
+            step_size: T::of(c.lr) / bias1,
+            bias2_sqrt: T::of((1.0 - c.beta2.powi(self.t as i32)).sqrt()),
+            eps: T::of(c.eps),
+            l2: T::zero(),
+            decoupled: T::zero(),
+        };
+        AdamPass { m: &mut self.m, v: &mut self.v, decay: &self.decay, plain, lr: c.lr }
+    }
+}
+
+/// One Adam step in progress (see [`Adam::begin_step`]): the moments, and the step's constants.
+pub struct AdamPass<'a, T> {
+    m: &'a mut [T],
+    v: &'a mut [T],
+    decay: &'a [(Range<usize>, WeightDecay)],
+    plain: AdamStep<T>,
+    lr: f64,
+}
+
+/// What [`AdamPass::fused`] lends a product's store: a weight matrix's moments and its step.
+pub(crate) struct FusedAdam<'a, T> {
+    pub(crate) m: &'a mut [T],
+    pub(crate) v: &'a mut [T],
+    pub(crate) step: AdamStep<T>,
+}
+
+impl<T: Real> AdamPass<'_, T> {
+    /// The constants for parameters under decay `d`.
+    fn constants(&self, d: Option<WeightDecay>) -> AdamStep<T> {
+        match d {
+            None => self.plain,
+            Some(WeightDecay::L2(l)) => AdamStep { l2: T::of(l), ..self.plain },
+            Some(WeightDecay::Decoupled(l)) => {
+                AdamStep { decoupled: T::of(self.lr * l), ..self.plain }
+            }
+        }
+    }
+
+    /// Steps `p[range]` along `g[range]` (`p` and `g` are the whole optimised vector).
+    ///
+    /// # Panics
+    /// If `p` or `g` does not have the optimiser's length, or `range` reaches past it.
+    pub fn update(&mut self, range: Range<usize>, p: &mut [T], g: &[T]) {
+        let n = self.m.len();
         assert!(
-            p.len() == self.m.len() && g.len() == self.m.len(),
-            "Adam over {} values got p {} / g {}",
-            self.m.len(),
+            p.len() == n && g.len() == n && range.end <= n,
+            "Adam over {n} values got p {} / g {} / range {range:?}",
             p.len(),
             g.len()
         );
-        self.t += 1;
-        let c = self.config;
-        let (b1, b2) = (T::of(c.beta1), T::of(c.beta2));
-        let (c1, c2) = (T::of(1.0 - c.beta1), T::of(1.0 - c.beta2));
-        let bias1 = T::one() - T::of(c.beta1.powi(self.t as i32));
-        let bias2_sqrt = T::of((1.0 - c.beta2.powi(self.t as i32)).sqrt());
-        let step_size = T::of(c.lr) / bias1;
-        let eps = T::of(c.eps);
-        let n = p.len();
-        let mut update = |range: Range<usize>, l2: T, decoupled: T| {
-            if let (Some(p), Some(g), Some(m), Some(v)) = (
-                as_f32_mut(&mut p[range.clone()]),
-                as_f32(&g[range.clone()]),
-                as_f32_mut(&mut self.m[range.clone()]),
-                as_f32_mut(&mut self.v[range.clone()]),
-            ) {
-                let s = fast_f32::AdamStep {
-                    beta: (c.beta1 as f32, c.beta2 as f32),
-                    one_minus_beta: ((1.0 - c.beta1) as f32, (1.0 - c.beta2) as f32),
-                    step_size: step_size.f64() as f32,
-                    bias2_sqrt: bias2_sqrt.f64() as f32,
-                    eps: c.eps as f32,
-                    l2: l2.f64() as f32,
-                    decoupled: decoupled.f64() as f32,
-                };
-                return adam_update_split(p, g, m, v, s);
-            }
-            for i in range {
-                let gi = g[i] + l2 * p[i];
-                self.m[i] = b1 * self.m[i] + c1 * gi;
-                self.v[i] = b2 * self.v[i] + c2 * gi * gi;
-                let denom = self.v[i].sqrt() / bias2_sqrt + eps;
-                p[i] = p[i] * (T::one() - decoupled) - step_size * self.m[i] / denom;
-            }
-        };
         // The decayed ranges are disjoint and sorted; the gaps between them take plain Adam.
-        let mut at = 0;
-        for (range, d) in &self.decay {
-            update(at..range.start, T::zero(), T::zero());
-            match *d {
-                WeightDecay::L2(l) => update(range.clone(), T::of(l), T::zero()),
-                WeightDecay::Decoupled(l) => update(range.clone(), T::zero(), T::of(c.lr * l)),
-            }
-            at = range.end;
+        let mut at = range.start;
+        for (r, d) in self.decay {
+            let (lo, hi) = (r.start.clamp(at, range.end), r.end.clamp(at, range.end));
+            self.update_uniform(at..lo, p, g, None);
+            self.update_uniform(lo..hi, p, g, Some(*d));
+            at = hi;
         }
-        update(at..n, T::zero(), T::zero());
+        self.update_uniform(at..range.end, p, g, None);
+    }
+
+    /// `range` under one decay.
+    fn update_uniform(
+        &mut self,
+        range: Range<usize>,
+        p: &mut [T],
+        g: &[T],
+        d: Option<WeightDecay>,
+    ) {
+        if range.is_empty() {
+            return;
+        }
+        let s = self.constants(d);
+        let (p, g) = (&mut p[range.clone()], &g[range.clone()]);
+        let (m, v) = (&mut self.m[range.clone()], &mut self.v[range]);
+        if let (Some(p), Some(g), Some(m), Some(v)) =
+            (as_f32_mut(p), as_f32(g), as_f32_mut(m), as_f32_mut(v))
+        {
+            return adam_update_split(p, g, m, v, s.cast());
+        }
+        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            s.apply(p, g, m, v);
+        }
+    }
+
+    /// The moments and constants of `range` (a weight matrix: it lies inside one decayed range
+    /// or outside all), for a product that computes its gradient to update it in its store.
+    ///
+    /// # Panics
+    /// If `range` reaches past the optimised vector or straddles a decayed range's edge.
+    pub(crate) fn fused(&mut self, range: Range<usize>) -> FusedAdam<'_, T> {
+        assert!(range.end <= self.m.len(), "Adam over {} values: range {range:?}", self.m.len());
+        let overlap = |r: &Range<usize>| r.start < range.end && range.start < r.end;
+        let d = match self.decay.iter().find(|(r, _)| overlap(r)) {
+            Some((r, d)) => {
+                assert!(
+                    r.start <= range.start && range.end <= r.end,
+                    "Adam: range {range:?} straddles the decayed range {r:?}"
+                );
+                Some(*d)
+            }
+            None => None,
+        };
+        let step = self.constants(d);
+        FusedAdam { m: &mut self.m[range.clone()], v: &mut self.v[range], step }
     }
 }
 
 /// [`fast_f32::adam_update`], its halves on two threads when [`super::with_gemm_threads`]
 /// allows two and the range is long (element-wise, so the result is the same).
-fn adam_update_split(
-    p: &mut [f32],
-    g: &[f32],
-    m: &mut [f32],
-    v: &mut [f32],
-    s: fast_f32::AdamStep,
-) {
+fn adam_update_split(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], s: AdamStep) {
     const PARALLEL_MIN: usize = 1 << 16;
     if p.len() < PARALLEL_MIN || super::gemm::gemm_threads() < 2 {
         return fast_f32::adam_update(p, g, m, v, s);

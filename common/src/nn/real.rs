@@ -11,7 +11,9 @@
 use std::fmt::Debug;
 
 use super::activation::Activation;
-use super::gemm::{Epilogue, Operand, Pointwise};
+use super::fast_f32::AdamStep;
+use super::gemm::{AdamTile, Epilogue, Operand, Pointwise};
+use super::optim::FusedAdam;
 
 /// A floating-point scalar of the networks.
 pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'static {
@@ -243,6 +245,8 @@ pub(crate) enum Fused<'a, T> {
     /// [needs it](Activation::needs_slope), the kept slope `s` (laid out like `c`; otherwise
     /// not read and may be empty).
     Slope(Activation, &'a [T], &'a [T]),
+    /// `c` as summed, and Adam's step of the parameters `p` (laid out like `c`) along it.
+    Adam(&'a mut [T], FusedAdam<'a, T>),
 }
 
 /// `c = alpha · a · b + beta · c (+ bias per row)`, then the fused step, in one pass over `c`.
@@ -281,6 +285,7 @@ pub(crate) fn product<T: Real>(
         return;
     }
     let len = c.rows * c.cols;
+    let adam_step;
     let pointwise = match fused {
         Fused::None => Pointwise::None,
         Fused::Apply(f) => Pointwise::Apply(f),
@@ -298,11 +303,28 @@ pub(crate) fn product<T: Real>(
             );
             Pointwise::Slope(f, y.as_ptr(), s.as_ptr())
         }
+        Fused::Adam(p, FusedAdam { m, v, step }) => {
+            assert!(
+                p.len() >= len && m.len() >= len && v.len() >= len,
+                "gemm: Adam's step needs {len} parameters and moments, got {} / {} / {}",
+                p.len(),
+                m.len(),
+                v.len()
+            );
+            adam_step = step;
+            let step = &adam_step as *const AdamStep<T>;
+            Pointwise::Adam(AdamTile {
+                p: p.as_mut_ptr(),
+                m: m.as_mut_ptr(),
+                v: v.as_mut_ptr(),
+                step,
+            })
+        }
     };
     let out = Epilogue { beta, bias: bias.map_or(std::ptr::null(), |b| b.as_ptr()), pointwise };
     // SAFETY: the constructors checked that every (i, j) inside the shapes is in bounds; `c` is
-    // borrowed mutably, so it cannot alias `a` or `b` (nor the fused `s`); the bias and the
-    // fused matrices have enough values (checked above) and share `c`'s column stride.
+    // borrowed mutably, so it cannot alias `a` or `b` (nor can the fused `s`, or Adam's `p`, `m`
+    // and `v`); the bias and the fused matrices have enough values (checked above) and share `c`'s column stride.
     unsafe {
         T::gemm_raw(
             a.rows,

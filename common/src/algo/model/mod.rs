@@ -343,9 +343,15 @@ impl DynamicsModel {
                 lane.d_logvar.resize(d * rows, 0.0);
                 let c = &lane.cache;
                 gaussian_nll(&c.mean, &c.logvar, &lane.y, &mut lane.d_mean, &mut lane.d_logvar);
-                member.backward(p, &mut lane.cache, &lane.d_mean, &lane.d_logvar, &mut lane.grad);
-                member.head().bound_penalty(p, penalty, &mut lane.grad);
-                lane.adam.step(p, &lane.grad);
+                let d = (&lane.d_mean[..], &lane.d_logvar[..]);
+                member.backward_step(
+                    p,
+                    &mut lane.cache,
+                    d,
+                    penalty,
+                    &mut lane.grad,
+                    &mut lane.adam,
+                );
             });
         }
     }

@@ -1,0 +1,67 @@
+//! Adam fused into the backward pass ([`GaussianMlp::backward_step`]) gives, bit for bit, the
+//! parameters, gradient and moments of the backward pass followed by a separate Adam step.
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rewsac_common::nn::*;
+
+/// Three training steps of `net` both ways from one start; every value must agree exactly.
+fn fused_equals_separate<T: Real>(net: &GaussianMlp, n: usize, decay: Option<WeightDecay>) {
+    let mut rng = StdRng::seed_from_u64(7);
+    let mut p = vec![T::zero(); net.num_params()];
+    net.init(&mut p, Init::XavierUniform, &mut rng);
+    let mut uniform =
+        |len: usize| (0..len).map(|_| T::of(rng.random_range(-1.0..1.0))).collect::<Vec<T>>();
+    let (x, target) = (uniform(net.in_dim() * n), uniform(net.out_dim() * n));
+    let config = AdamConfig { lr: 1e-2, ..AdamConfig::default() };
+    let adam = Adam::new(config, p.len()).with_layer_decay(net.layout(), 0, |_| decay);
+    let coef = T::of(0.01);
+    let d = net.out_dim() * n;
+    // (parameters, gradient, Adam, cache, ∂L/∂μ, ∂L/∂logvar) of one way of stepping.
+    let fresh = || (p.clone(), vec![T::zero(); p.len()], adam.clone(), GaussianCache::default());
+    let (mut sep, mut fused) = (fresh(), fresh());
+    let (mut dm, mut dl) = (vec![T::zero(); d], vec![T::zero(); d]);
+    for step in 0..3 {
+        let (p, g, adam, cache) = &mut sep;
+        net.forward(p, &x, n, cache);
+        gaussian_nll(&cache.mean, &cache.logvar, &target, &mut dm, &mut dl);
+        net.backward(p, cache, &dm, &dl, g);
+        let separate_penalty = net.head().bound_penalty(p, coef, g);
+        adam.step(p, g);
+
+        let (p, g, adam, cache) = &mut fused;
+        net.forward(p, &x, n, cache);
+        gaussian_nll(&cache.mean, &cache.logvar, &target, &mut dm, &mut dl);
+        let penalty = net.backward_step(p, cache, (&dm, &dl), coef, g, adam);
+
+        assert_eq!(penalty, separate_penalty, "step {step}: bound penalty");
+        let bits = |v: &[T]| v.iter().map(|x| x.f64().to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fused.1), bits(&sep.1), "step {step}: gradient");
+        assert_eq!(bits(&fused.0), bits(&sep.0), "step {step}: parameters");
+        assert_eq!(fused.2, sep.2, "step {step}: Adam's moments and step count");
+    }
+    assert_ne!(sep.0, p, "the steps moved the parameters");
+}
+
+#[test]
+fn fused_adam_is_the_separate_step_in_f64() {
+    // Widths that leave partial tiles in every direction of the portable kernel.
+    let net = GaussianMlp::new(7, &[13, 9], 5, Activation::Silu);
+    fused_equals_separate::<f64>(&net, 11, None);
+    fused_equals_separate::<f64>(&net, 11, Some(WeightDecay::L2(1e-2)));
+    fused_equals_separate::<f64>(&net, 11, Some(WeightDecay::Decoupled(1e-2)));
+}
+
+#[test]
+fn fused_adam_is_the_separate_step_in_f32() {
+    // The dynamics model's shape (full 32 × 12 tiles, 16-row tails, 36 outputs) and a ragged
+    // one; MBPO's L2 decay per layer.
+    let model = GaussianMlp::new(23, &[200, 200, 200, 200], 18, Activation::Silu);
+    let ragged = GaussianMlp::new(7, &[45, 19], 5, Activation::Silu);
+    for decay in [None, Some(WeightDecay::L2(5e-5)), Some(WeightDecay::Decoupled(1e-2))] {
+        fused_equals_separate::<f32>(&model, 256, decay);
+        fused_equals_separate::<f32>(&ragged, 37, decay);
+    }
+    // Products split by columns over two threads: each half's store updates its own columns.
+    with_gemm_threads(2, || fused_equals_separate::<f32>(&model, 256, Some(WeightDecay::L2(5e-5))));
+}
