@@ -172,6 +172,15 @@ impl GemmSequence {
     }
 }
 
+/// One member's optimiser and buffers in the model trainer's schedule.
+struct MemberLane {
+    grad: Vec<f32>,
+    cache: GaussianCache<f32>,
+    adam: Adam<f32>,
+    d_mean: Vec<f32>,
+    d_logvar: Vec<f32>,
+}
+
 /// FLOPs of one forward + backward pass of an MLP (forward, dW and dx GEMMs; no dx at layer 0).
 fn train_flops(mlp: &Mlp, n: usize) -> u64 {
     let fwd = 2 * mlp.forward_macs(n);
@@ -271,70 +280,43 @@ fn networks(c: &mut Criterion) {
     });
 
     // The model trainer's order: each member's forward, loss, backward pass and Adam step in
-    // turn.
+    // turn, on buffers of its own.
     let member = ens.member().clone();
     let per = member.num_params();
-    let mut member_caches: Vec<GaussianCache<f32>> = vec![GaussianCache::default(); 7];
-    let mut member_adams: Vec<Adam<f32>> =
-        (0..7).map(|_| Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, per)).collect();
-    // One member's step: forward, loss, backward pass, Adam.
-    let member_step = |m: usize,
-                       (p, g): (&mut [f32], &mut [f32]),
-                       (cache, adam): (&mut GaussianCache<f32>, &mut Adam<f32>),
-                       (dm, dl): (&mut Vec<f32>, &mut Vec<f32>)| {
-        member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, cache);
+    let mut lanes: Vec<MemberLane> = (0..7)
+        .map(|_| MemberLane {
+            grad: vec![0.0; per],
+            cache: GaussianCache::default(),
+            adam: Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }, per),
+            d_mean: vec![0.0; 18 * 256],
+            d_logvar: vec![0.0; 18 * 256],
+        })
+        .collect();
+    // One member's step: forward, loss, then the backward pass and Adam, separate or fused.
+    let member_step = |m: usize, p: &mut [f32], lane: &mut MemberLane, fused: bool| {
+        member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, &mut lane.cache);
         let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
-        gaussian_nll(&cache.mean, &cache.logvar, t, dm, dl);
-        member.backward(p, cache, dm, dl, g);
-        adam.step(p, g);
+        let (dm, dl) = (&mut lane.d_mean, &mut lane.d_logvar);
+        gaussian_nll(&lane.cache.mean, &lane.cache.logvar, t, dm, dl);
+        if fused {
+            let d = (&dm[..], &dl[..]);
+            member.backward_step(p, &mut lane.cache, d, 0.0, &mut lane.grad, &mut lane.adam);
+        } else {
+            member.backward(p, &mut lane.cache, dm, dl, &mut lane.grad);
+            lane.adam.step(p, &lane.grad);
+        }
     };
     g.bench_function("ensemble 7x(4x200 silu) b256 member by member", |b| {
-        b.iter(|| {
-            let lanes = pe
-                .chunks_mut(per)
-                .zip(ge.chunks_mut(per))
-                .zip(member_caches.iter_mut().zip(member_adams.iter_mut()))
-                .zip(dm.iter_mut().zip(dl.iter_mut()))
-                .enumerate();
-            lanes.for_each(|(m, ((pg, lane), grads))| member_step(m, pg, lane, grads));
-        })
+        b.iter(|| each_member(false, &mut pe, &mut lanes, |m, p, l| member_step(m, p, l, false)))
     });
-
     // The same with each member's Adam step inside its backward pass (the model trainer's
     // step): the weight matrices' updates in the stores of their gradient products.
-    let member_step_fused = |m: usize,
-                             (p, g): (&mut [f32], &mut [f32]),
-                             (cache, adam): (&mut GaussianCache<f32>, &mut Adam<f32>),
-                             (dm, dl): (&mut Vec<f32>, &mut Vec<f32>)| {
-        member.forward(p, &xe[23 * 256 * m..23 * 256 * (m + 1)], 256, cache);
-        let t = &te[18 * 256 * m..18 * 256 * (m + 1)];
-        gaussian_nll(&cache.mean, &cache.logvar, t, dm, dl);
-        member.backward_step(p, cache, (dm, dl), 0.0, g, adam);
-    };
     g.bench_function("ensemble 7x(4x200 silu) b256 member by member, adam fused", |b| {
-        b.iter(|| {
-            let lanes = pe
-                .chunks_mut(per)
-                .zip(ge.chunks_mut(per))
-                .zip(member_caches.iter_mut().zip(member_adams.iter_mut()))
-                .zip(dm.iter_mut().zip(dl.iter_mut()))
-                .enumerate();
-            lanes.for_each(|(m, ((pg, lane), grads))| member_step_fused(m, pg, lane, grads));
-        })
+        b.iter(|| each_member(false, &mut pe, &mut lanes, |m, p, l| member_step(m, p, l, true)))
     });
-
-    // The model trainer with `model.threads = 2`: its schedule, `each_member`.
+    // The model trainer with `model.threads = 2`: its schedule, `each_member`, fused steps.
     g.bench_function("ensemble 7x(4x200 silu) b256 member by member 2 threads", |b| {
-        b.iter(|| {
-            let lanes: Vec<_> = pe
-                .chunks_mut(per)
-                .zip(ge.chunks_mut(per))
-                .zip(member_caches.iter_mut().zip(member_adams.iter_mut()))
-                .zip(dm.iter_mut().zip(dl.iter_mut()))
-                .enumerate()
-                .collect();
-            each_member(true, lanes, |(m, ((pg, lane), grads))| member_step(m, pg, lane, grads));
-        })
+        b.iter(|| each_member(true, &mut pe, &mut lanes, |m, p, l| member_step(m, p, l, true)))
     });
 
     // Ensemble forward of 100 000 inputs split across the 7 members.

@@ -132,29 +132,42 @@ struct MemberLane {
     raw: Vec<f32>,
     mean: Vec<f32>,
     logvar: Vec<f32>,
+    /// Holdout MSE and NLL of the last evaluation.
+    holdout: (f64, f64),
 }
 
-/// Runs `f` on every member's item, results in item order: in turn, or if `parallel` on two
-/// cores — half the members on the [`par`] helper thread and half on this one, then an odd one
-/// out with its products and Adam step split over both (`with_gemm_threads(2)`), so 7 members
-/// take about 3.5 member steps of time rather than 4. Every schedule computes the same numbers:
-/// members are independent, and a split product equals the unsplit one bit for bit. (Rayon's
-/// workers keep spinning after a parallel loop and would take the core the split step needs.)
-pub fn each_member<I: Send, R: Send>(
+/// Runs `f(b, θ_b, lane_b)` for every member `b`, where `θ_b` is member `b`'s slice of
+/// `params` (one slice per lane, back to back): in turn, or if `parallel` on two cores — half
+/// the members on the [`par`] helper thread and half on this one, then an odd one out with its
+/// products and Adam step split over both (`with_gemm_threads(2)`), so 7 members take about
+/// 3.5 member steps of time rather than 4. Every schedule computes the same numbers: members
+/// are independent, and a split product equals the unsplit one bit for bit. Nothing is
+/// allocated. (Rayon's workers keep spinning after a parallel loop and would take the core
+/// the split step needs.)
+pub fn each_member<L: Send>(
     parallel: bool,
-    mut items: Vec<I>,
-    f: impl Fn(I) -> R + Sync,
-) -> Vec<R> {
+    params: &mut [f32],
+    lanes: &mut [L],
+    f: impl Fn(usize, &mut [f32], &mut L) + Sync,
+) {
+    let per = params.len() / lanes.len().max(1);
+    let run = |first: usize, params: &mut [f32], lanes: &mut [L]| {
+        for (k, (p, lane)) in params.chunks_mut(per).zip(lanes).enumerate() {
+            f(first + k, p, lane);
+        }
+    };
     if !parallel {
-        return items.into_iter().map(f).collect();
+        return run(0, params, lanes);
     }
-    let odd = if items.len() % 2 == 1 { items.pop() } else { None };
-    let right = items.split_off(items.len() / 2);
-    let map = |half: Vec<I>| half.into_iter().map(&f).collect::<Vec<R>>();
-    let (mut out, rest) = par::join(|| map(items), || map(right));
-    out.extend(rest);
-    out.extend(odd.map(|last| with_gemm_threads(2, || f(last))));
-    out
+    let (half, pairs) = (lanes.len() / 2, lanes.len() / 2 * 2);
+    let (params, p_odd) = params.split_at_mut(pairs * per);
+    let (lanes, l_odd) = lanes.split_at_mut(pairs);
+    let (p_left, p_right) = params.split_at_mut(half * per);
+    let (l_left, l_right) = lanes.split_at_mut(half);
+    par::join(|| run(0, p_left, l_left), || run(half, p_right, l_right));
+    if let Some(last) = l_odd.first_mut() {
+        with_gemm_threads(2, || f(pairs, p_odd, last));
+    }
 }
 
 impl DynamicsModel {
@@ -185,6 +198,7 @@ impl DynamicsModel {
                 raw: Vec::new(),
                 mean: Vec::new(),
                 logvar: Vec::new(),
+                holdout: (f64::NAN, f64::NAN),
             })
             .collect();
         Self {
@@ -325,13 +339,11 @@ impl DynamicsModel {
         let (in_dim, d) = (self.in_dim(), self.obs_dim);
         let n = boots.first().map_or(0, Vec::len);
         let member = self.ensemble.member();
-        let per = member.num_params();
         let penalty = config.bound_penalty as f32;
         for start in (0..n).step_by(config.batch_size) {
             let rows = config.batch_size.min(n - start);
-            let jobs: Vec<_> =
-                self.params.chunks_mut(per).zip(&mut self.lanes).zip(boots).collect();
-            each_member(self.parallel, jobs, |((p, lane), boot)| {
+            each_member(self.parallel, &mut self.params, &mut self.lanes, |b, p, lane| {
+                let boot = &boots[b];
                 lane.x.clear();
                 lane.y.clear();
                 for &r in &boot[start..start + rows] {
@@ -364,8 +376,7 @@ impl DynamicsModel {
             return (vec![f64::NAN; members], vec![f64::NAN; members]);
         }
         let member = self.ensemble.member();
-        let jobs: Vec<_> = self.params.chunks(member.num_params()).zip(&mut self.lanes).collect();
-        let scores = each_member(self.parallel, jobs, |(p, lane)| {
+        each_member(self.parallel, &mut self.params, &mut self.lanes, |_, p, lane| {
             lane.mean.resize(d * n, 0.0);
             lane.logvar.resize(d * n, 0.0);
             member.predict(
@@ -383,9 +394,9 @@ impl DynamicsModel {
                 se += e * e;
                 nl += e * e * f64::from(-lv).exp() + f64::from(lv);
             }
-            (se / (d * n) as f64, nl / (d * n) as f64)
+            lane.holdout = (se / (d * n) as f64, nl / (d * n) as f64);
         });
-        scores.into_iter().unzip()
+        self.lanes.iter().map(|lane| lane.holdout).unzip()
     }
 
     /// Mean and log-variance of `Δs` from member `b` for `n` raw inputs `[s, a]` (`x`), into
