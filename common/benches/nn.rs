@@ -314,6 +314,25 @@ fn networks(c: &mut Criterion) {
     g.bench_function("ensemble 7x(4x200 silu) b256 member by member, adam fused", |b| {
         b.iter(|| each_member(false, &mut pe, &mut lanes, |m, p, l| member_step(m, p, l, true)))
     });
+    // Four minibatches, member-major: each member takes its four steps in a row, so its
+    // parameters and moments stay in cache between them (an epoch's order could be either:
+    // members are independent). Per step, against four rounds of the member-by-member order.
+    g.bench_function("ensemble 7x(4x200 silu) b256 4 steps, minibatch-major", |b| {
+        b.iter(|| {
+            for _ in 0..4 {
+                each_member(false, &mut pe, &mut lanes, |m, p, l| member_step(m, p, l, true))
+            }
+        })
+    });
+    g.bench_function("ensemble 7x(4x200 silu) b256 4 steps, member-major", |b| {
+        b.iter(|| {
+            each_member(false, &mut pe, &mut lanes, |m, p, l| {
+                for _ in 0..4 {
+                    member_step(m, p, l, true)
+                }
+            })
+        })
+    });
     // The model trainer with `model.threads = 2`: its schedule, `each_member`, fused steps.
     g.bench_function("ensemble 7x(4x200 silu) b256 member by member 2 threads", |b| {
         b.iter(|| each_member(true, &mut pe, &mut lanes, |m, p, l| member_step(m, p, l, true)))
