@@ -247,6 +247,10 @@ fn networks(c: &mut Criterion) {
     g.bench_function("ensemble 7x(4x200 silu) b256 gemms only, kept buffers", |b| {
         b.iter(|| member_gemms_kept.iter_mut().for_each(GemmSequence::run))
     });
+    // Adam alone over the 7 members' parameters (its share of the step).
+    g.bench_function("ensemble 7x(4x200 silu) adam alone", |b| {
+        b.iter(|| adam_e.step(&mut pe, &ge))
+    });
     g.bench_function("ensemble 7x(4x200 silu) b256 fwd+bwd+adam", |b| {
         b.iter(|| {
             ens.forward_grouped(&pe, &xe, &counts, &mut caches);

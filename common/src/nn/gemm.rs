@@ -227,7 +227,7 @@ mod avx512 {
     use std::arch::x86_64::*;
 
     use super::{AdamStep, Epilogue, MicroKernel, Pointwise};
-    use crate::nn::fast_f32::avx512::{activate, activate_with_slope, times_slope};
+    use crate::nn::fast_f32::avx512::{activate, activate_with_slope, adam_lanes, times_slope};
 
     /// Packs `w` rows that are contiguous along the depth (row `x` at `from + x·sx`) into
     /// step-major panel order (`panel[p·w + x]`): 16 × 16 blocks are transposed in registers
@@ -453,8 +453,8 @@ mod avx512 {
         }
     }
 
-    /// [`AdamStep::apply`] on 16 parameters (those under `mask`) along the gradient `g`, the
-    /// same operations in the same order, so the result is bit for bit the scalar one.
+    /// Adam's step of the 16 parameters under `mask` along the gradient `g`
+    /// ([`adam_lanes`], loaded and stored).
     #[target_feature(enable = "avx512f")]
     #[inline]
     unsafe fn adam_store(
@@ -465,26 +465,15 @@ mod avx512 {
         m: *mut f32,
         v: *mut f32,
     ) {
-        let k = _mm512_set1_ps;
-        // Zero where |x| < 1e-30, as `flush_tiny` (NaN kept: the comparison is unordered).
-        let flush = |x: __m512| {
-            _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_NLT_UQ>(_mm512_abs_ps(x), k(1e-30)), x)
-        };
         // SAFETY: the caller's tile holds the masked elements of p, m and v.
         unsafe {
-            let (pv, mv, vv) = (
+            let (pv, mv, vv) = adam_lanes(
+                s,
+                g,
                 _mm512_maskz_loadu_ps(mask, p),
                 _mm512_maskz_loadu_ps(mask, m),
                 _mm512_maskz_loadu_ps(mask, v),
             );
-            let ((b1, b2), (c1, c2)) = (s.beta, s.one_minus_beta);
-            let gi = _mm512_add_ps(g, _mm512_mul_ps(k(s.l2), pv));
-            let mv = flush(_mm512_add_ps(_mm512_mul_ps(k(b1), mv), _mm512_mul_ps(k(c1), gi)));
-            let g2 = _mm512_mul_ps(_mm512_mul_ps(k(c2), gi), gi);
-            let vv = flush(_mm512_add_ps(_mm512_mul_ps(k(b2), vv), g2));
-            let denom = _mm512_add_ps(_mm512_div_ps(_mm512_sqrt_ps(vv), k(s.bias2_sqrt)), k(s.eps));
-            let shrunk = _mm512_mul_ps(pv, k(1.0 - s.decoupled));
-            let pv = _mm512_sub_ps(shrunk, _mm512_div_ps(_mm512_mul_ps(k(s.step_size), mv), denom));
             _mm512_mask_storeu_ps(p, mask, pv);
             _mm512_mask_storeu_ps(m, mask, mv);
             _mm512_mask_storeu_ps(v, mask, vv);

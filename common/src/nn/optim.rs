@@ -38,7 +38,8 @@ pub enum WeightDecay {
 
 /// Adam (Kingma & Ba 2015) with bias correction, over a flat parameter vector:
 /// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
-/// `θ ← θ − (lr / (1−β₁ᵗ)) · m / (√v / √(1−β₂ᵗ) + ε)` (PyTorch's order of operations).
+/// `θ ← θ − (lr / (1−β₁ᵗ)) · m / (√v · (1/√(1−β₂ᵗ)) + ε)` (PyTorch's formula; see
+/// [`super::fast_f32::AdamStep::apply`] for the arithmetic).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Adam<T> {
     /// Hyper-parameters.
@@ -105,7 +106,7 @@ impl<T: Real> Adam<T> {
             beta: (T::of(c.beta1), T::of(c.beta2)),
             one_minus_beta: (T::of(1.0 - c.beta1), T::of(1.0 - c.beta2)),
             step_size: T::of(c.lr) / bias1,
-            bias2_sqrt: T::of((1.0 - c.beta2.powi(self.t as i32)).sqrt()),
+            inv_bias2_sqrt: T::of(1.0 / (1.0 - c.beta2.powi(self.t as i32)).sqrt()),
             eps: T::of(c.eps),
             l2: T::zero(),
             decoupled: T::zero(),
