@@ -150,7 +150,7 @@ impl<T: Real> AdamPass<'_, T> {
     pub fn update(&mut self, range: Range<usize>, p: &mut [T], g: &[T]) {
         let n = self.m.len();
         assert!(
-            p.len() == n && g.len() == n && range.end <= n,
+            p.len() == n && g.len() == n && range.start <= range.end && range.end <= n,
             "Adam over {n} values got p {} / g {} / range {range:?}",
             p.len(),
             g.len()

@@ -324,7 +324,8 @@ pub(crate) fn product<T: Real>(
     let out = Epilogue { beta, bias: bias.map_or(std::ptr::null(), |b| b.as_ptr()), pointwise };
     // SAFETY: the constructors checked that every (i, j) inside the shapes is in bounds; `c` is
     // borrowed mutably, so it cannot alias `a` or `b` (nor can the fused `s`, or Adam's `p`, `m`
-    // and `v`); the bias and the fused matrices have enough values (checked above) and share `c`'s column stride.
+    // and `v`); the bias and the fused matrices have enough values (checked above) and share
+    // `c`'s column stride.
     unsafe {
         T::gemm_raw(
             a.rows,
