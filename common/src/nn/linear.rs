@@ -25,6 +25,11 @@ pub(crate) fn add_column_sums<T: Real>(m: &[T], g: &mut [T]) {
     }
 }
 
+/// What a backward pass continues into below a layer: the activation that produced the layer's
+/// input, the slope that activation kept, and the input's delta to write (`None` at an MLP's
+/// input layer).
+pub type Through<'a, T> = Option<(Activation, &'a [T], &'a mut [T])>;
+
 /// A linear layer: where its weight and bias sit in a flat parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Linear {
@@ -174,7 +179,7 @@ impl Linear {
         dy: &[T],
         n: usize,
         g: &mut [T],
-        through: Option<(Activation, &[T], &mut [T])>,
+        through: Through<'_, T>,
         adam: &mut AdamPass<'_, T>,
     ) {
         if let Some((f, slope, dx)) = through {

@@ -10,7 +10,7 @@ use rand::Rng;
 use super::Real;
 use super::activation::Activation;
 use super::init::Init;
-use super::linear::Linear;
+use super::linear::{Linear, Through};
 use super::optim::AdamPass;
 use super::params::ParamLayout;
 
@@ -199,12 +199,11 @@ impl Mlp {
     /// delta through its activation, then `layer_step(layer, x, δ, n, through)` for each layer,
     /// `through` holding the activation, kept slope and delta of the layer below (`None` at
     /// the input layer).
-    #[allow(clippy::type_complexity)]
     fn backprop<T: Real>(
         &self,
         cache: &mut MlpCache<T>,
         dy: &[T],
-        mut layer_step: impl FnMut(&Linear, &[T], &[T], usize, Option<(Activation, &[T], &mut [T])>),
+        mut layer_step: impl FnMut(&Linear, &[T], &[T], usize, Through<'_, T>),
     ) {
         let n = cache.n;
         let last = self.layers.len() - 1;

@@ -40,7 +40,7 @@ pub use gaussian::{GaussianHead, softplus};
 pub use gemm::with_gemm_threads;
 pub use gru::{Gru, GruCache};
 pub use init::Init;
-pub use linear::Linear;
+pub use linear::{Linear, Through};
 pub use loss::{gaussian_nll, mse};
 pub use mlp::{Mlp, MlpCache, PredictScratch};
 pub use optim::{Adam, AdamConfig, AdamPass, WeightDecay, polyak, sgd_step};
