@@ -65,3 +65,24 @@ fn fused_adam_is_the_separate_step_in_f32() {
     // Products split by columns over two threads: each half's store updates its own columns.
     with_gemm_threads(2, || fused_equals_separate::<f32>(&model, 256, Some(WeightDecay::L2(5e-5))));
 }
+
+#[test]
+fn an_optimiser_of_another_length_is_refused_before_any_parameter_moves() {
+    let net = GaussianMlp::new(3, &[8], 2, Activation::Silu);
+    let mut p = vec![0.0f64; net.num_params()];
+    net.init(&mut p, Init::XavierUniform, &mut StdRng::seed_from_u64(1));
+    let (x, before) = (vec![0.5; 3 * 4], p.clone());
+    let mut cache = GaussianCache::default();
+    net.forward(&p, &x, 4, &mut cache);
+    let (dm, dl) = (vec![0.1; 2 * 4], vec![0.1; 2 * 4]);
+    let mut g = vec![0.0; p.len()];
+    let mut adam = Adam::new(AdamConfig::default(), p.len() + 1);
+    let refused = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        net.backward_step(&mut p, &mut cache, (&dm, &dl), 0.0, &mut g, &mut adam)
+    }));
+    let message = refused.expect_err("a mismatched optimiser must be refused");
+    let text = message.downcast_ref::<String>().map_or("", String::as_str);
+    assert!(text.contains("Adam over"), "unexpected message: {text}");
+    assert_eq!(p, before, "no parameter may move");
+    assert_eq!(adam.steps(), 0, "the optimiser may not advance");
+}

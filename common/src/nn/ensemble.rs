@@ -131,6 +131,9 @@ impl GaussianMlp {
     /// ([`Mlp::backward_step`]). Returns the penalty. Bit for bit [`GaussianMlp::backward`],
     /// [`GaussianHead::bound_penalty`] and [`Adam::step`] in turn, without the optimiser's
     /// pass over the gradient.
+    ///
+    /// # Panics
+    /// If `p`, `g` or `adam` is not of this network's length (before anything changes).
     pub fn backward_step<T: Real>(
         &self,
         p: &mut [T],
@@ -140,6 +143,14 @@ impl GaussianMlp {
         g: &mut [T],
         adam: &mut Adam<T>,
     ) -> T {
+        let len = self.num_params();
+        assert!(
+            p.len() == len && g.len() == len && adam.len() == len,
+            "backward_step: the network has {len} parameters; p {}, g {}, Adam over {}",
+            p.len(),
+            g.len(),
+            adam.len()
+        );
         let n = cache.mlp.batch();
         cache.d_raw.resize(2 * self.out_dim() * n, T::zero());
         self.head.backward(p, cache.mlp.output(), n, d_mean, d_logvar, g, &mut cache.d_raw);

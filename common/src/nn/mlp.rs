@@ -182,6 +182,9 @@ impl Mlp {
     /// its gradient ([`Linear::backward_step`]). `adam` optimises exactly `p`. Bit for bit the
     /// backward pass followed by [`AdamPass::update`] of the whole vector, without a pass of
     /// its own over the gradient.
+    ///
+    /// # Panics
+    /// If `adam` does not optimise a vector of `p`'s length (before any parameter moves).
     pub fn backward_step<T: Real>(
         &self,
         p: &mut [T],
@@ -190,6 +193,14 @@ impl Mlp {
         g: &mut [T],
         adam: &mut AdamPass<'_, T>,
     ) {
+        assert!(
+            adam.len() == p.len() && g.len() == p.len() && p.len() >= self.num_params(),
+            "backward_step: Adam over {} values, p {}, g {}, the MLP needs {}",
+            adam.len(),
+            p.len(),
+            g.len(),
+            self.num_params()
+        );
         self.backprop(cache, dy, |layer, input, d_out, n, through| {
             layer.backward_step(p, input, d_out, n, g, through, adam)
         });

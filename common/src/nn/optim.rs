@@ -80,6 +80,16 @@ impl<T: Real> Adam<T> {
         self
     }
 
+    /// Length of the optimised vector.
+    pub fn len(&self) -> usize {
+        self.m.len()
+    }
+
+    /// Whether the optimised vector is empty.
+    pub fn is_empty(&self) -> bool {
+        self.m.is_empty()
+    }
+
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
         self.t
@@ -132,6 +142,16 @@ pub(crate) struct FusedAdam<'a, T> {
 }
 
 impl<T: Real> AdamPass<'_, T> {
+    /// Length of the optimised vector.
+    pub fn len(&self) -> usize {
+        self.m.len()
+    }
+
+    /// Whether the optimised vector is empty.
+    pub fn is_empty(&self) -> bool {
+        self.m.is_empty()
+    }
+
     /// The constants for parameters under decay `d`.
     fn constants(&self, d: Option<WeightDecay>) -> AdamStep<T> {
         match d {
