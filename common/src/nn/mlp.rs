@@ -179,9 +179,10 @@ impl Mlp {
 
     /// As [`Mlp::backward`] (without `∂L/∂x`), and Adam's step of every parameter of the MLP
     /// inside the same pass, each weight matrix's in the store of the product that computes
-    /// its gradient ([`Linear::backward_step`]). `adam` optimises exactly `p`. Bit for bit the
-    /// backward pass followed by [`AdamPass::update`] of the whole vector, without a pass of
-    /// its own over the gradient.
+    /// its gradient ([`Linear::backward_step`]). `adam` optimises all of `p`, which may hold
+    /// more than the MLP (a Gaussian MLP's head follows it); values past the MLP's are left to
+    /// the caller. Bit for bit the backward pass followed by [`AdamPass::update`] of the MLP's
+    /// parameters, without a pass of its own over the gradient.
     ///
     /// # Panics
     /// If `adam` does not optimise a vector of `p`'s length (before any parameter moves).
