@@ -105,9 +105,10 @@ impl<T: Real> Adam<T> {
     }
 
     /// Starts one step (the step count and bias corrections advance now) whose ranges the
-    /// caller then updates, each once: [`AdamPass::update`] from a finished gradient, or
-    /// [`AdamPass::fused`] inside the product that computes a weight matrix's gradient. A
-    /// step over every range gives exactly what [`Adam::step`] gives.
+    /// caller then updates, each once: [`AdamPass::update`] from a finished gradient, or fused
+    /// into the product that computes a weight matrix's gradient
+    /// ([`super::Mlp::backward_step`]). A step over every range gives exactly what
+    /// [`Adam::step`] gives.
     pub fn begin_step(&mut self) -> AdamPass<'_, T> {
         self.t += 1;
         let c = self.config;
