@@ -62,9 +62,14 @@ impl Linear {
         Self { in_dim, out_dim, w, b }
     }
 
+    /// Where `W` sits in the flat parameter vector.
+    fn weight_range(&self) -> std::ops::Range<usize> {
+        self.w..self.w + self.out_dim * self.in_dim
+    }
+
     /// The weight matrix as a view into `p`.
     pub fn weight<'a, T: Real>(&self, p: &'a [T]) -> Mat<'a, T> {
-        Mat::col_major(&p[self.w..self.w + self.out_dim * self.in_dim], self.out_dim, self.in_dim)
+        Mat::col_major(&p[self.weight_range()], self.out_dim, self.in_dim)
     }
 
     /// `y = W x + b` for `n` samples.
@@ -185,7 +190,7 @@ impl Linear {
         if let Some((f, slope, dx)) = through {
             self.backward_input_through(p, dy, n, f, x, slope, dx);
         }
-        let w = self.w..self.w + self.out_dim * self.in_dim;
+        let w = self.weight_range();
         let fused = Fused::Adam(&mut p[w.clone()], adam.fused(w));
         self.weight_gradient(x, dy, n, fused, g);
         self.bias_gradient(dy, n, g);
@@ -209,7 +214,7 @@ impl Linear {
     ) {
         let dy_m = Mat::col_major(dy, self.out_dim, n);
         let x_m = Mat::col_major(x, self.in_dim, n);
-        let gw = &mut g[self.w..self.w + self.out_dim * self.in_dim];
+        let gw = &mut g[self.weight_range()];
         let gw = &mut MatMut::col_major(gw, self.out_dim, self.in_dim);
         product(T::one(), dy_m, x_m.t(), T::zero(), None, fused, gw);
     }
