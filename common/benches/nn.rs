@@ -247,6 +247,15 @@ fn networks(c: &mut Criterion) {
     g.bench_function("ensemble 7x(4x200 silu) b256 gemms only, kept buffers", |b| {
         b.iter(|| member_gemms_kept.iter_mut().for_each(GemmSequence::run))
     });
+    // The GEMMs of four steps in the model trainer's epoch order (each member its four in a
+    // row): the baseline of the member-major step below, like for like.
+    g.bench_function("ensemble 7x(4x200 silu) b256 4 steps, member-major, gemms only", |b| {
+        b.iter(|| {
+            for member in member_gemms_kept.iter_mut() {
+                (0..4).for_each(|_| member.run())
+            }
+        })
+    });
     // Adam alone over the 7 members' parameters (its share of the step).
     g.bench_function("ensemble 7x(4x200 silu) adam alone", |b| {
         b.iter(|| adam_e.step(&mut pe, &ge))

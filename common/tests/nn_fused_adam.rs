@@ -1,5 +1,6 @@
 //! Adam fused into the backward pass ([`GaussianMlp::backward_step`]) gives, bit for bit, the
-//! parameters, gradient and moments of the backward pass followed by a separate Adam step.
+//! parameters, moments, deltas and non-weight gradients of the backward pass followed by a
+//! separate Adam step, and leaves the weight matrices' gradients unwritten.
 
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -18,8 +19,19 @@ fn fused_equals_separate<T: Real>(net: &GaussianMlp, n: usize, decay: Option<Wei
     let coef = T::of(0.01);
     let d = net.out_dim() * n;
     // (parameters, gradient, Adam, cache, ∂L/∂μ, ∂L/∂logvar) of one way of stepping.
-    let fresh = || (p.clone(), vec![T::zero(); p.len()], adam.clone(), GaussianCache::default());
-    let (mut sep, mut fused) = (fresh(), fresh());
+    // The fused step's gradient starts as a sentinel: its weight ranges must stay so.
+    let sentinel = T::of(-7.25);
+    let fresh = |g0| (p.clone(), vec![g0; p.len()], adam.clone(), GaussianCache::default());
+    let weights: Vec<_> = net
+        .layout()
+        .params()
+        .iter()
+        .filter(|q| q.name.ends_with(".weight"))
+        .map(|q| q.range())
+        .collect();
+    assert!(!weights.is_empty(), "the layout names its weight matrices");
+    let in_weight = |i: usize| weights.iter().any(|w| w.contains(&i));
+    let (mut sep, mut fused) = (fresh(T::zero()), fresh(sentinel));
     let (mut dm, mut dl) = (vec![T::zero(); d], vec![T::zero(); d]);
     for step in 0..3 {
         let (p, g, adam, cache) = &mut sep;
@@ -36,7 +48,14 @@ fn fused_equals_separate<T: Real>(net: &GaussianMlp, n: usize, decay: Option<Wei
 
         assert_eq!(penalty, separate_penalty, "step {step}: bound penalty");
         let bits = |v: &[T]| v.iter().map(|x| x.f64().to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&fused.1), bits(&sep.1), "step {step}: gradient");
+        for (i, (&got, &want)) in fused.1.iter().zip(&sep.1).enumerate() {
+            let want = if in_weight(i) { sentinel } else { want };
+            assert_eq!(got.f64().to_bits(), want.f64().to_bits(), "step {step}: g[{i}]");
+        }
+        for l in 0..net.mlp().layers().len() {
+            let (got, want) = (fused.3.mlp.delta(l), sep.3.mlp.delta(l));
+            assert_eq!(bits(got), bits(want), "step {step}: layer {l}'s delta");
+        }
         assert_eq!(bits(&fused.0), bits(&sep.0), "step {step}: parameters");
         assert_eq!(fused.2, sep.2, "step {step}: Adam's moments and step count");
     }
@@ -50,6 +69,8 @@ fn fused_adam_is_the_separate_step_in_f64() {
     fused_equals_separate::<f64>(&net, 11, None);
     fused_equals_separate::<f64>(&net, 11, Some(WeightDecay::L2(1e-2)));
     fused_equals_separate::<f64>(&net, 11, Some(WeightDecay::Decoupled(1e-2)));
+    let wide = GaussianMlp::new(3, &[6, Linear::IN_PLACE_MAX_OUT + 3, 4], 2, Activation::Silu);
+    fused_equals_separate::<f64>(&wide, 5, None);
 }
 
 #[test]
@@ -62,6 +83,12 @@ fn fused_adam_is_the_separate_step_in_f32() {
         fused_equals_separate::<f32>(&model, 256, decay);
         fused_equals_separate::<f32>(&ragged, 37, decay);
     }
+    // A layer wider than one pass of its dx product keeps its delta out of place; a tanh
+    // network keeps no slopes at all.
+    let wide = GaussianMlp::new(5, &[40, Linear::IN_PLACE_MAX_OUT + 20, 30], 3, Activation::Silu);
+    fused_equals_separate::<f32>(&wide, 19, None);
+    let tanh = GaussianMlp::new(5, &[40, 30], 3, Activation::Tanh);
+    fused_equals_separate::<f32>(&tanh, 19, None);
     // Products split by columns over two threads: each half's store updates its own columns.
     with_gemm_threads(2, || fused_equals_separate::<f32>(&model, 256, Some(WeightDecay::L2(5e-5))));
 }

@@ -130,7 +130,8 @@ impl GaussianMlp {
     /// and Adam's step of every parameter, the MLP's inside its backward pass
     /// ([`Mlp::backward_step`]). Returns the penalty. Bit for bit [`GaussianMlp::backward`],
     /// [`GaussianHead::bound_penalty`] and [`Adam::step`] in turn, without the optimiser's
-    /// pass over the gradient.
+    /// pass over the gradient; `g` receives every gradient but the weight matrices' (see
+    /// [`Mlp::backward_step`], which also spends the cache's slopes).
     ///
     /// # Panics
     /// If `p`, `g` or `adam` is not of this network's length (before anything changes).

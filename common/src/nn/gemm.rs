@@ -21,6 +21,9 @@ use super::fast_f32::AdamStep;
 
 /// Depth of a packed slab (`k` per pass).
 const KC: usize = 256;
+/// The deepest product whose store sees each element of `C` once: up to this `k` there is a
+/// single slab, so a pointwise step may read its operand from `C` itself (an in-place slope).
+pub(crate) const SINGLE_PASS_DEPTH: usize = KC;
 /// Rows of `A` packed per block.
 const MC: usize = 192;
 /// Columns of `B` packed per slab.
@@ -104,8 +107,9 @@ pub enum Pointwise<T> {
     /// `C ← C · f'(z)` from a layer's kept `Y = f(Z)` and slope `S` (the same matrix as `Y`
     /// when the activation keeps none).
     Slope(Activation, *const T, *const T),
-    /// `C` as summed, and Adam's step of the parameters `C` is the gradient of: a weight
-    /// matrix's update costs no pass of its own over the gradient.
+    /// Adam's step of the parameters the sum is the gradient of. The sum is not stored (the
+    /// step consumes it; `C` is left with what earlier slabs wrote): a weight matrix's update
+    /// costs no pass of its own over the gradient, and the gradient no memory traffic.
     Adam(AdamTile<T>),
 }
 
@@ -147,7 +151,8 @@ impl<T: Real> Epilogue<T> {
 }
 
 /// `c ← α·v + β·c + bias[i]`, then the pointwise step, for row `i` of a tile; `at` is the
-/// element's offset from the tile's origin.
+/// element's offset from the tile's origin. Raw reads and writes only: a slope may be read
+/// from `c`'s own element ([`Fused::SlopeInPlace`](super::real::Fused)).
 ///
 /// # Safety
 /// `c` is the tile's origin and `c + at` is inside it; a non-null `out.bias` holds at least
@@ -156,28 +161,29 @@ impl<T: Real> Epilogue<T> {
 unsafe fn update<T: Real>(c: *mut T, at: usize, v: T, alpha: T, out: Epilogue<T>, i: usize) {
     // SAFETY (whole body): the caller's contract.
     unsafe {
-        let c = &mut *c.add(at);
+        let c = c.add(at);
         let mut x = alpha * v;
         if out.beta != T::zero() {
-            x += out.beta * *c;
+            x += out.beta * c.read();
         }
         if !out.bias.is_null() {
             x += *out.bias.add(i);
         }
-        *c = match out.pointwise {
+        let value = match out.pointwise {
+            Pointwise::Adam(t) => {
+                (*t.step).apply(&mut *t.p.add(at), x, &mut *t.m.add(at), &mut *t.v.add(at));
+                return;
+            }
             Pointwise::None => x,
             Pointwise::Apply(f) => f.value(x),
             Pointwise::WithSlope(f, s) => {
                 let (y, slope) = f.value_and_slope(x);
-                *s.add(at) = slope;
+                s.add(at).write(slope);
                 y
             }
-            Pointwise::Slope(f, y, s) => f.times_slope(x, *y.add(at), *s.add(at)),
-            Pointwise::Adam(t) => {
-                (*t.step).apply(&mut *t.p.add(at), x, &mut *t.m.add(at), &mut *t.v.add(at));
-                x
-            }
+            Pointwise::Slope(f, y, s) => f.times_slope(x, y.add(at).read(), s.add(at).read()),
         };
+        c.write(value);
     }
 }
 
@@ -444,7 +450,7 @@ mod avx512 {
                         Pointwise::Adam(t) => {
                             let (p, mo, v) = (t.p.add(at), t.m.add(at), t.v.add(at));
                             adam_store(&*t.step, x, m, p, mo, v);
-                            x
+                            continue;
                         }
                     };
                     _mm512_mask_storeu_ps(c.add(at), m, x);

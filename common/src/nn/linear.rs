@@ -25,10 +25,18 @@ pub(crate) fn add_column_sums<T: Real>(m: &[T], g: &mut [T]) {
     }
 }
 
-/// What a backward pass continues into below a layer: the activation that produced the layer's
-/// input, the slope that activation kept, and the input's delta to write (`None` at an MLP's
-/// input layer).
-pub type Through<'a, T> = Option<(Activation, &'a [T], &'a mut [T])>;
+/// What a backward pass continues into below a layer: the layer below, whose activation
+/// `f` produced this layer's input `x = f(z)`.
+pub enum Through<'a, T> {
+    /// Nothing: this is the network's input layer (no `dx`).
+    Input,
+    /// `dx = (Wᵀ dy) ⊙ f'(z)` into its own buffer, given the slope `f` kept.
+    Into(Activation, &'a [T], &'a mut [T]),
+    /// The same written over the kept slope (each element read just before it is
+    /// overwritten). A training step then touches one buffer per layer fewer; only for layers
+    /// at most [`Linear::IN_PLACE_MAX_OUT`] wide and activations that keep a slope.
+    OverSlope(Activation, &'a mut [T]),
+}
 
 /// A linear layer: where its weight and bias sit in a flat parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -44,6 +52,11 @@ pub struct Linear {
 }
 
 impl Linear {
+    /// The widest layer whose `dx` may be written over the slope below it
+    /// ([`Through::OverSlope`]): `dx = Wᵀ dy` sums over the layer's outputs, and a deeper sum
+    /// takes more than one pass over `dx`.
+    pub const IN_PLACE_MAX_OUT: usize = super::gemm::SINGLE_PASS_DEPTH;
+
     /// Adds a layer's tensors (`{name}.weight`, `{name}.bias`) to `layout`.
     pub fn new(
         layout: &mut ParamLayout,
@@ -171,11 +184,16 @@ impl Linear {
         product(T::one(), self.weight(p).t(), dy, T::zero(), None, fused, &mut dx);
     }
 
-    /// As [`Linear::backward_through`] (or, with `through` `None`, [`Linear::backward`]
+    /// As [`Linear::backward_through`] (or, at the [input](Through::Input), [`Linear::backward`]
     /// without `dx`), and Adam's step of this layer's parameters in the same pass: `dx` first
     /// (it reads `W`), then `dW` with `W`'s update in the product's store, then `b`'s. The
-    /// parameters, gradient and moments come out as from the backward pass and an
-    /// [`AdamPass::update`] of the layer, bit for bit.
+    /// parameters, moments and `dx` come out as from the backward pass and an
+    /// [`AdamPass::update`] of the layer, bit for bit, and so does `b`'s gradient in `g`; `W`'s
+    /// gradient is consumed in the store and not written (`g`'s `W` range is left as it was).
+    ///
+    /// # Panics
+    /// If `through` is [`Through::OverSlope`] and the layer is wider than
+    /// [`Linear::IN_PLACE_MAX_OUT`] or the activation keeps no slope.
     #[allow(clippy::too_many_arguments)]
     pub fn backward_step<T: Real>(
         &self,
@@ -187,8 +205,15 @@ impl Linear {
         through: Through<'_, T>,
         adam: &mut AdamPass<'_, T>,
     ) {
-        if let Some((f, slope, dx)) = through {
-            self.backward_input_through(p, dy, n, f, x, slope, dx);
+        match through {
+            Through::Input => {}
+            Through::Into(f, slope, dx) => self.backward_input_through(p, dy, n, f, x, slope, dx),
+            Through::OverSlope(f, slope) => {
+                let dy = Mat::col_major(dy, self.out_dim, n);
+                let mut dx = MatMut::col_major(&mut slope[..self.in_dim * n], self.in_dim, n);
+                let fused = Fused::SlopeInPlace(f, x);
+                product(T::one(), self.weight(p).t(), dy, T::zero(), None, fused, &mut dx);
+            }
         }
         let w = self.weight_range();
         let fused = Fused::Adam(&mut p[w.clone()], adam.fused(w));

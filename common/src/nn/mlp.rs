@@ -171,9 +171,12 @@ impl Mlp {
         dx: Option<&mut [T]>,
     ) {
         let mut dx = dx;
-        self.backprop(cache, dy, |layer, input, d_out, n, through| match through {
-            None => layer.backward(p, input, d_out, n, g, dx.take()),
-            Some((f, slope, d_in)) => layer.backward_through(p, input, d_out, n, g, f, slope, d_in),
+        self.backprop(cache, dy, false, |layer, input, d_out, n, through| match through {
+            Through::Into(f, slope, d_in) => {
+                layer.backward_through(p, input, d_out, n, g, f, slope, d_in)
+            }
+            Through::Input => layer.backward(p, input, d_out, n, g, dx.take()),
+            Through::OverSlope(..) => unreachable!("backprop without over_slope gave one"),
         });
     }
 
@@ -182,7 +185,10 @@ impl Mlp {
     /// its gradient ([`Linear::backward_step`]). `adam` optimises all of `p`, which may hold
     /// more than the MLP (a Gaussian MLP's head follows it); values past the MLP's are left to
     /// the caller. Bit for bit the backward pass followed by [`AdamPass::update`] of the MLP's
-    /// parameters, without a pass of its own over the gradient.
+    /// parameters, without a pass of its own over the gradient, with two savings of memory
+    /// traffic: the weight matrices' gradients are not written to `g` (the biases' are), and
+    /// a hidden layer's delta is written over its kept slope, so the cache's deltas are right
+    /// afterwards but its slopes are spent (the parameters moved: a new forward pass is due).
     ///
     /// # Panics
     /// If `adam` does not optimise a vector of `p`'s length (before any parameter moves).
@@ -202,19 +208,22 @@ impl Mlp {
             g.len(),
             self.num_params()
         );
-        self.backprop(cache, dy, |layer, input, d_out, n, through| {
+        self.backprop(cache, dy, true, |layer, input, d_out, n, through| {
             layer.backward_step(p, input, d_out, n, g, through, adam)
         });
     }
 
     /// The backward pass's walk from the output layer down: `dy` into the output layer's
     /// delta through its activation, then `layer_step(layer, x, δ, n, through)` for each layer,
-    /// `through` holding the activation, kept slope and delta of the layer below (`None` at
-    /// the input layer).
+    /// `through` holding the activation, kept slope and delta of the layer below. With
+    /// `over_slope`, a delta is written over the slope it consumes where it can be
+    /// ([`Through::OverSlope`]) and the two buffers trade places: the cache's deltas are right
+    /// afterwards and its slopes are spent.
     fn backprop<T: Real>(
         &self,
         cache: &mut MlpCache<T>,
         dy: &[T],
+        over_slope: bool,
         mut layer_step: impl FnMut(&Linear, &[T], &[T], usize, Through<'_, T>),
     ) {
         let n = cache.n;
@@ -226,13 +235,24 @@ impl Mlp {
             let layer = &self.layers[l];
             let input = if l == 0 { &cache.x[..] } else { &cache.a[l - 1][..] };
             if l == 0 {
-                layer_step(layer, input, &cache.delta[0], n, None);
+                layer_step(layer, input, &cache.delta[0], n, Through::Input);
+                continue;
+            }
+            let f = self.activation(l - 1);
+            if over_slope && f.needs_slope() && layer.out_dim <= Linear::IN_PLACE_MAX_OUT {
+                let slope = &mut cache.slope[l - 1][..];
+                layer_step(layer, input, &cache.delta[l], n, Through::OverSlope(f, slope));
+                // The slope's buffer now holds the delta: trade places, so `delta` is right.
+                // The delta's buffer, the next forward pass's slope, is sized now: the step
+                // after the first allocates nothing.
+                fit(&mut cache.delta[l - 1], layer.in_dim * n);
+                std::mem::swap(&mut cache.slope[l - 1], &mut cache.delta[l - 1]);
             } else {
                 let (below, above) = cache.delta.split_at_mut(l);
                 let d_below = &mut below[l - 1];
                 fit(d_below, layer.in_dim * n);
-                let through = (self.activation(l - 1), &cache.slope[l - 1][..], &mut d_below[..]);
-                layer_step(layer, input, &above[0], n, Some(through));
+                let through = Through::Into(f, &cache.slope[l - 1][..], &mut d_below[..]);
+                layer_step(layer, input, &above[0], n, through);
             }
         }
     }

@@ -245,7 +245,14 @@ pub(crate) enum Fused<'a, T> {
     /// [needs it](Activation::needs_slope), the kept slope `s` (laid out like `c`; otherwise
     /// not read and may be empty).
     Slope(Activation, &'a [T], &'a [T]),
-    /// `c` as summed, and Adam's step of the parameters `p` (laid out like `c`) along it.
+    /// As `Slope`, with the kept slope read from `c` itself, each element just before it is
+    /// overwritten: a layer's delta written over its slope, so a training step keeps one
+    /// buffer per layer fewer in cache. Only for products at most
+    /// [`SINGLE_PASS_DEPTH`](super::gemm::SINGLE_PASS_DEPTH) deep (deeper ones store partial
+    /// sums in `c` before the last pass reads it); the activation must keep a slope.
+    SlopeInPlace(Activation, &'a [T]),
+    /// Adam's step of the parameters `p` (laid out like `c`) along the sum, which is not
+    /// stored (`c` is left unspecified): the step consumes the gradient.
     Adam(&'a mut [T], FusedAdam<'a, T>),
 }
 
@@ -303,6 +310,17 @@ pub(crate) fn product<T: Real>(
             );
             Pointwise::Slope(f, y.as_ptr(), s.as_ptr())
         }
+        Fused::SlopeInPlace(f, y) => {
+            assert!(
+                f.needs_slope() && a.cols <= super::gemm::SINGLE_PASS_DEPTH,
+                "gemm: an in-place slope needs an activation that keeps one ({f:?}) and a \
+                 product at most {} deep (got {})",
+                super::gemm::SINGLE_PASS_DEPTH,
+                a.cols
+            );
+            assert!(y.len() >= len, "gemm: the derivative needs {len} outputs, got {}", y.len());
+            Pointwise::Slope(f, y.as_ptr(), c.data.as_ptr())
+        }
         Fused::Adam(p, FusedAdam { m, v, step }) => {
             assert!(
                 p.len() >= len && m.len() >= len && v.len() >= len,
@@ -325,7 +343,8 @@ pub(crate) fn product<T: Real>(
     // SAFETY: the constructors checked that every (i, j) inside the shapes is in bounds; `c` is
     // borrowed mutably, so it cannot alias `a` or `b` (nor can the fused `s`, or Adam's `p`, `m`
     // and `v`); the bias and the fused matrices have enough values (checked above) and share
-    // `c`'s column stride.
+    // `c`'s column stride. An in-place slope is `c` itself: one pass (checked above), so each
+    // element is read by its own store before that store writes it, and by no other.
     unsafe {
         T::gemm_raw(
             a.rows,
