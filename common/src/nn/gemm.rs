@@ -344,7 +344,14 @@ mod avx512 {
             cols: usize,
         ) {
             // SAFETY: only selected after `is_x86_feature_detected!("avx512f")`.
-            unsafe { kernel::<2>(kc, alpha, a, b, out, c, csc, rows, cols) }
+            unsafe {
+                match store_lines(&out, c) {
+                    (_, 0) => {
+                        kernel::<2, false>(kc, alpha, a, b, out, c, csc, rows, cols, [c; 3], 0)
+                    }
+                    (l, n) => kernel::<2, true>(kc, alpha, a, b, out, c, csc, rows, cols, l, n),
+                }
+            }
         }
         unsafe fn run_tail(
             kc: usize,
@@ -358,17 +365,45 @@ mod avx512 {
             cols: usize,
         ) {
             // SAFETY: as `run`.
-            unsafe { kernel::<1>(kc, alpha, a, b, out, c, csc, rows, cols) }
+            unsafe {
+                match store_lines(&out, c) {
+                    (_, 0) => {
+                        kernel::<1, false>(kc, alpha, a, b, out, c, csc, rows, cols, [c; 3], 0)
+                    }
+                    (l, n) => kernel::<1, true>(kc, alpha, a, b, out, c, csc, rows, cols, l, n),
+                }
+            }
         }
     }
 
     /// How many depth steps ahead the kernel prefetches its `A` panel.
     const PREFETCH_STEPS: usize = 8;
 
-    /// `H` zmm registers (16 rows each) per column of the 12-column tile.
+    /// The matrices the fused training step's stores write and read (forward with slope,
+    /// in-place derivative, Adam), and how many: the kernel fetches them for writing, a
+    /// column's lines per depth step, so the stores find their lines in L1 instead of stalling
+    /// after the FMA loop on reads for ownership (the step's working set is larger than L2).
+    /// Other products are left to the hardware: prefetching their tiles made in-cache products
+    /// and the MLP step 2–4 % slower, and so did the mere check in the loop, hence a kernel
+    /// without it.
+    fn store_lines(out: &Epilogue<f32>, c: *mut f32) -> ([*const f32; 3], usize) {
+        let c = c as *const f32;
+        match out.pointwise {
+            Pointwise::Adam(t) => ([t.p as *const f32, t.m, t.v], 3),
+            Pointwise::WithSlope(_, s) => ([c, s, c], 2),
+            // In place: the fused step's (an out-of-place derivative is a plain backward pass,
+            // often in cache).
+            Pointwise::Slope(_, y, s) if s == c => ([c, y, c], 2),
+            Pointwise::Slope(..) | Pointwise::None | Pointwise::Apply(_) => ([c; 3], 0),
+        }
+    }
+
+    /// `H` zmm registers (16 rows each) per column of the 12-column tile; with `PREFETCH`,
+    /// the first `targets` of `lines` are fetched for the store ([`store_lines`]).
     #[target_feature(enable = "avx512f")]
     #[inline]
-    unsafe fn kernel<const H: usize>(
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn kernel<const H: usize, const PREFETCH: bool>(
         kc: usize,
         alpha: f32,
         a: *const f32,
@@ -378,13 +413,24 @@ mod avx512 {
         csc: usize,
         rows: usize,
         cols: usize,
+        lines: [*const f32; 3],
+        targets: usize,
     ) {
         // SAFETY (whole body): panel reads stay within kc·16H and kc·12 values; tile writes
         // stay within rows × cols of the caller's tile (row-masked stores, columns below cols).
         unsafe {
             let mut acc = [[_mm512_setzero_ps(); H]; 12];
             let (mut ap, mut bp) = (a, b);
-            for _ in 0..kc {
+            for step in 0..kc {
+                if PREFETCH && step < cols {
+                    for &base in &lines[..targets] {
+                        for off in [0, 8 * H, 16 * H - 1] {
+                            _mm_prefetch::<_MM_HINT_ET0>(
+                                base.wrapping_add(step * csc + off) as *const i8
+                            );
+                        }
+                    }
+                }
                 let mut av = [_mm512_setzero_ps(); H];
                 for (h, v) in av.iter_mut().enumerate() {
                     *v = _mm512_loadu_ps(ap.add(16 * h));
