@@ -344,14 +344,7 @@ mod avx512 {
             cols: usize,
         ) {
             // SAFETY: only selected after `is_x86_feature_detected!("avx512f")`.
-            unsafe {
-                match store_lines(&out, c) {
-                    (_, 0) => {
-                        kernel::<2, false>(kc, alpha, a, b, out, c, csc, rows, cols, [c; 3], 0)
-                    }
-                    (l, n) => kernel::<2, true>(kc, alpha, a, b, out, c, csc, rows, cols, l, n),
-                }
-            }
+            unsafe { with_store_lines::<2>(kc, alpha, a, b, out, c, csc, rows, cols) }
         }
         unsafe fn run_tail(
             kc: usize,
@@ -365,14 +358,7 @@ mod avx512 {
             cols: usize,
         ) {
             // SAFETY: as `run`.
-            unsafe {
-                match store_lines(&out, c) {
-                    (_, 0) => {
-                        kernel::<1, false>(kc, alpha, a, b, out, c, csc, rows, cols, [c; 3], 0)
-                    }
-                    (l, n) => kernel::<1, true>(kc, alpha, a, b, out, c, csc, rows, cols, l, n),
-                }
-            }
+            unsafe { with_store_lines::<1>(kc, alpha, a, b, out, c, csc, rows, cols) }
         }
     }
 
@@ -395,6 +381,31 @@ mod avx512 {
             // often in cache).
             Pointwise::Slope(_, y, s) if s == c => ([c, y, c], 2),
             Pointwise::Slope(..) | Pointwise::None | Pointwise::Apply(_) => ([c; 3], 0),
+        }
+    }
+
+    /// [`kernel`] with `H` zmm registers per column, prefetching for the store if
+    /// [`store_lines`] names lines.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn with_store_lines<const H: usize>(
+        kc: usize,
+        alpha: f32,
+        a: *const f32,
+        b: *const f32,
+        out: Epilogue<f32>,
+        c: *mut f32,
+        csc: usize,
+        rows: usize,
+        cols: usize,
+    ) {
+        // SAFETY: the caller's contract (`MicroKernel::run`).
+        unsafe {
+            match store_lines(&out, c) {
+                (_, 0) => kernel::<H, false>(kc, alpha, a, b, out, c, csc, rows, cols, [c; 3], 0),
+                (l, n) => kernel::<H, true>(kc, alpha, a, b, out, c, csc, rows, cols, l, n),
+            }
         }
     }
 
