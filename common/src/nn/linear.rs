@@ -10,7 +10,7 @@ use super::activation::Activation;
 use super::fast_f32;
 use super::optim::AdamPass;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Fused, Mat, MatMut, as_f32, as_f32_mut, gemm, product};
+use super::real::{Fused, Mat, MatMut, as_f32, as_f32_mut, product};
 
 /// `g += Σ_columns m` for a column-major `m` with `g.len()` rows: the gradient of a bias
 /// broadcast over the columns.
@@ -178,9 +178,20 @@ impl Linear {
         slope: &[T],
         dx: &mut [T],
     ) {
+        self.input_gradient(p, dy, n, Fused::Slope(f, x, slope), dx);
+    }
+
+    /// `dx = Wᵀ dy` into `dx`, then the fused step (every form of the input gradient).
+    fn input_gradient<T: Real>(
+        &self,
+        p: &[T],
+        dy: &[T],
+        n: usize,
+        fused: Fused<'_, T>,
+        dx: &mut [T],
+    ) {
         let dy = Mat::col_major(dy, self.out_dim, n);
         let mut dx = MatMut::col_major(&mut dx[..self.in_dim * n], self.in_dim, n);
-        let fused = Fused::Slope(f, x, slope);
         product(T::one(), self.weight(p).t(), dy, T::zero(), None, fused, &mut dx);
     }
 
@@ -209,10 +220,7 @@ impl Linear {
             Through::Input => {}
             Through::Into(f, slope, dx) => self.backward_input_through(p, dy, n, f, x, slope, dx),
             Through::OverSlope(f, slope) => {
-                let dy = Mat::col_major(dy, self.out_dim, n);
-                let mut dx = MatMut::col_major(&mut slope[..self.in_dim * n], self.in_dim, n);
-                let fused = Fused::SlopeInPlace(f, x);
-                product(T::one(), self.weight(p).t(), dy, T::zero(), None, fused, &mut dx);
+                self.input_gradient(p, dy, n, Fused::SlopeInPlace(f, x), slope)
             }
         }
         let w = self.weight_range();
@@ -253,9 +261,7 @@ impl Linear {
 
     /// Writes `dx = Wᵀ dy` only: the input gradient without the parameter gradient.
     pub fn backward_input<T: Real>(&self, p: &[T], dy: &[T], n: usize, dx: &mut [T]) {
-        let dy_m = Mat::col_major(dy, self.out_dim, n);
-        let mut dx = MatMut::col_major(&mut dx[..self.in_dim * n], self.in_dim, n);
-        gemm(T::one(), self.weight(p).t(), dy_m, T::zero(), &mut dx);
+        self.input_gradient(p, dy, n, Fused::None, dx);
     }
 
     /// Per-sample `⟨∂L_r/∂θ, v⟩` of this layer, added into `out[r]`: with `δ = dy`,
