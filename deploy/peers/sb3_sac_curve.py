@@ -30,6 +30,8 @@ p.add_argument("--learning-starts", type=int, default=5000)
 p.add_argument("--eval-every", type=int, default=1000)
 p.add_argument("--eval-episodes", type=int, default=5)
 p.add_argument("--threads", type=int, default=1)
+p.add_argument("--train-log", help="also write SB3's update statistics here, one JSON line per "
+               "1000 env steps (the fields of rewsac's metrics/train.jsonl that SB3 measures)")
 args = p.parse_args()
 torch.set_num_threads(args.threads)
 
@@ -82,6 +84,41 @@ class Evaluate(BaseCallback):
         return True
 
 
+class TrainLog:
+    """Means over 1000 env steps of what one SB3 update measures, as rewsac's train.jsonl."""
+
+    def __init__(self, model, path):
+        self.model, self.out, self.rows = model, open(path, "w"), []
+        self.log_probs = []
+        actor = model.actor
+        inner = actor.action_log_prob
+
+        def action_log_prob(obs):
+            actions, log_prob = inner(obs)
+            self.log_probs.append(log_prob.detach().mean().item())
+            return actions, log_prob
+
+        actor.action_log_prob = action_log_prob
+        inner_train = model.train
+
+        def train(gradient_steps, batch_size=64):
+            self.log_probs.clear()
+            inner_train(gradient_steps, batch_size)
+            v = model.logger.name_to_value
+            # The first action_log_prob of an update is the actor's, on s (the second is on s').
+            self.rows.append((v["train/critic_loss"], v["train/actor_loss"], v["train/ent_coef"],
+                              -self.log_probs[0]))
+            if model.num_timesteps % 1000 == 0:
+                keys = ("critic_loss", "actor_loss", "alpha", "entropy")
+                row = {"env_step": model.num_timesteps}
+                row.update({k: float(np.mean([r[i] for r in self.rows])) for i, k in enumerate(keys)})
+                self.out.write(json.dumps(row) + "\n")
+                self.out.flush()
+                self.rows.clear()
+
+        model.train = train
+
+
 print(json.dumps({"load": os.getloadavg(), "args": vars(args)}), flush=True)
 model = SAC(
     "MlpPolicy",
@@ -91,4 +128,6 @@ model = SAC(
     learning_starts=args.learning_starts,
     verbose=0,
 )
+if args.train_log:
+    TrainLog(model, args.train_log)
 model.learn(total_timesteps=args.steps, callback=Evaluate())

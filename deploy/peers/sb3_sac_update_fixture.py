@@ -29,6 +29,8 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
+from rewsac_layout import critic_flat, layer_dims, load_critic, load_policy, policy_flat
+
 OBS, ACT, HIDDEN, N, UPDATES = 11, 3, [16, 16], 32, 3
 SALTS = {"critic1": 1, "critic2": 2, "policy": 3, "obs": 10, "actions": 11, "rewards": 12,
          "next_obs": 13, "terminated": 14, "eps": 20, "eps_next": 23}
@@ -44,34 +46,14 @@ def noise(n, salt, start):
     return (u(n, salt, start) + u(n, salt + 1, start) + u(n, salt + 2, start)) * 1.2
 
 
-def layer_dims(inp, out):
-    dims = [inp] + HIDDEN + [out]
-    return list(zip(dims[:-1], dims[1:]))
-
-
 def initial_flat(inp, out, salt):
     """rewsac's flat layout of an MLP: per layer W (out x in, column-major) then b."""
     parts, k = [], 0
-    for fan_in, fan_out in layer_dims(inp, out):
+    for fan_in, fan_out in layer_dims(inp, HIDDEN, out):
         n = fan_in * fan_out + fan_out
         parts.append(u(n, salt, k) / math.sqrt(fan_in))
         k += n
     return np.concatenate(parts)
-
-
-def linears(flat, inp, out):
-    at, res = 0, []
-    for fan_in, fan_out in layer_dims(inp, out):
-        w = flat[at:at + fan_in * fan_out].reshape(fan_in, fan_out).T
-        at += fan_in * fan_out
-        b = flat[at:at + fan_out]
-        at += fan_out
-        res.append((w, b))
-    return res
-
-
-def flatten(pairs):
-    return np.concatenate([np.concatenate([w.T.reshape(-1), b]) for w, b in pairs])
 
 
 class Dummy(gym.Env):
@@ -96,48 +78,14 @@ model.ent_coef_optimizer = th.optim.Adam([model.log_ent_coef], lr=model.lr_sched
 actor, critic, critic_target = model.actor, model.critic, model.critic_target
 
 
-def critic_linears(c):
-    return [[m for m in q if isinstance(m, th.nn.Linear)] for q in c.q_networks]
-
-
-def policy_linears():
-    return [m for m in actor.latent_pi if isinstance(m, th.nn.Linear)], actor.mu, actor.log_std
+critic_init = np.concatenate([initial_flat(OBS + ACT, 1, SALTS[f"critic{i + 1}"]) for i in range(2)])
+for net in (critic, critic_target):
+    load_critic(net, critic_init, OBS + ACT, HIDDEN)
+load_policy(actor, initial_flat(OBS, 2 * ACT, SALTS["policy"]), OBS, ACT, HIDDEN)
 
 
 def t(x):
     return th.tensor(np.asarray(x, np.float64))
-
-
-with th.no_grad():
-    for net in (critic, critic_target):
-        for i, mods in enumerate(critic_linears(net)):
-            flat = initial_flat(OBS + ACT, 1, SALTS[f"critic{i + 1}"])
-            for m, (w, b) in zip(mods, linears(flat, OBS + ACT, 1)):
-                m.weight.copy_(t(w))
-                m.bias.copy_(t(b))
-    latent, mu, log_std = policy_linears()
-    pairs = linears(initial_flat(OBS, 2 * ACT, SALTS["policy"]), OBS, 2 * ACT)
-    for m, (w, b) in zip(latent, pairs[:-1]):
-        m.weight.copy_(t(w))
-        m.bias.copy_(t(b))
-    w, b = pairs[-1]
-    mu.weight.copy_(t(w[:ACT]))
-    mu.bias.copy_(t(b[:ACT]))
-    log_std.weight.copy_(t(w[ACT:]))
-    log_std.bias.copy_(t(b[ACT:]))
-
-
-def critic_flat(net):
-    return np.concatenate([flatten([(m.weight.detach().numpy(), m.bias.detach().numpy()) for m in mods])
-                           for mods in critic_linears(net)])
-
-
-def policy_flat():
-    latent, mu, log_std = policy_linears()
-    pairs = [(m.weight.detach().numpy(), m.bias.detach().numpy()) for m in latent]
-    w = th.cat([mu.weight, log_std.weight]).detach().numpy()
-    b = th.cat([mu.bias, log_std.bias]).detach().numpy()
-    return flatten(pairs + [(w, b)])
 
 
 current = {}
@@ -175,7 +123,7 @@ fixture = {
     "obs_dim": OBS, "act_dim": ACT, "hidden": HIDDEN, "n": N, "salts": SALTS,
     "steps": steps,
     "q": critic_flat(critic).tolist(), "q_target": critic_flat(critic_target).tolist(),
-    "policy": policy_flat().tolist(), "log_alpha": float(model.log_ent_coef.detach()),
+    "policy": policy_flat(actor).tolist(), "log_alpha": float(model.log_ent_coef.detach()),
 }
 with open(out, "w") as f:
     json.dump(fixture, f)

@@ -15,6 +15,8 @@ mod evaluate;
 mod metrics;
 mod model_based;
 mod run_dir;
+mod sac_step;
+pub mod trace;
 mod trainer;
 
 pub use checkpoint::{CHECKPOINT_VERSION, Checkpoint, CheckpointError};

@@ -4,7 +4,6 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::Checkpoint;
@@ -12,7 +11,8 @@ use super::evaluate::{CriticCheck, EvalResult, evaluate};
 use super::metrics::MetricsWriter;
 use super::model_based::ModelBased;
 use super::run_dir::{RunDir, Summary};
-use crate::algo::sac::{Sac, SacBatch, SacStats};
+use super::sac_step::{Minibatch, explore, real_update};
+use crate::algo::sac::{Sac, SacStats};
 use crate::config::{Algo, Config};
 use crate::env::{Task, make_task};
 use crate::nn::snapshot;
@@ -179,7 +179,7 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
         }
         run.interact(&mut buffers)?;
         if run.env_steps >= config.sac.random_steps {
-            run.learn(&mut buffers.batch)?;
+            run.learn(&mut buffers.batch, &mut buffers.minibatch)?;
         }
         let at = |every: u64| run.env_steps.is_multiple_of(every) || run.env_steps == total;
         let (log_now, eval_now, checkpoint_now) =
@@ -212,6 +212,7 @@ struct StepBuffers {
     unit: Vec<f32>,
     action: Vec<f64>,
     batch: Batch,
+    minibatch: Minibatch<f32>,
 }
 
 impl StepBuffers {
@@ -222,6 +223,7 @@ impl StepBuffers {
             unit: vec![0.0; act_dim],
             action: vec![0.0; act_dim],
             batch: Batch::default(),
+            minibatch: Minibatch::default(),
         }
     }
 }
@@ -232,12 +234,8 @@ impl Run {
     fn interact(&mut self, b: &mut StepBuffers) -> anyhow::Result<()> {
         let spec = self.task.spec();
         self.task.observation_f32(&mut b.obs);
-        let mut rng = stream(self.config.run.seed, Role::Actor, self.env_steps);
-        if self.env_steps < self.config.sac.random_steps {
-            b.unit.iter_mut().for_each(|u| *u = rng.random_range(-1.0..=1.0));
-        } else {
-            self.sac.act(&b.obs, 1, Some(&mut rng), 1.0, &mut b.unit);
-        }
+        let (seed, random_steps) = (self.config.run.seed, self.config.sac.random_steps);
+        explore(&mut self.sac, &b.obs, seed, self.env_steps, random_steps, &mut b.unit);
         spec.action_from_unit(&b.unit, &mut b.action);
         let step = self.task.step(&b.action)?;
         self.task.observation_f32(&mut b.next_obs);
@@ -261,7 +259,7 @@ impl Run {
     /// The updates of one env step: SAC's `sac.updates_per_step` real ones, or PE-SAC's
     /// refit, imagination, `K` imaginary and `imagine.real_updates_per_step` real ones
     /// (Algorithm 1 without the weight block).
-    fn learn(&mut self, batch: &mut Batch) -> anyhow::Result<()> {
+    fn learn(&mut self, batch: &mut Batch, minibatch: &mut Minibatch<f32>) -> anyhow::Result<()> {
         let config = &self.config;
         let real_updates = match self.model_based.as_mut() {
             None => config.sac.updates_per_step,
@@ -282,9 +280,8 @@ impl Run {
             }
         };
         for _ in 0..real_updates {
-            let mut rng = stream(config.run.seed, Role::Learner, self.sac.state.updates);
-            self.replay.sample(config.sac.batch_size, &mut rng, batch)?;
-            let stats = self.sac.update(&SacBatch::from(&*batch), None, &mut rng);
+            let (seed, n) = (config.run.seed, config.sac.batch_size);
+            let stats = real_update(&mut self.sac, &self.replay, seed, n, batch, minibatch)?;
             self.interval.add_update(&stats);
         }
         Ok(())

@@ -246,6 +246,12 @@ impl<T: Real> Sac<T> {
         }
     }
 
+    /// The noise of the last draw: `(ε', ε)` of the last [`Sac::update`]; after [`Sac::act`]
+    /// with a generator, `ε` is that action's noise instead. For traces (`train::trace`).
+    pub fn last_noise(&self) -> (&[T], &[T]) {
+        (&self.eps_next, &self.eps)
+    }
+
     /// `min(Q₁, Q₂)(s, a)` of `n` observations and actions (`A × n`, in `[−1, 1]`) into `out`.
     pub fn q_min(&mut self, obs: &[T], actions: &[T], n: usize, out: &mut [T]) {
         self.nets.q_min(&self.state.q, obs, actions, n, &mut self.ws, out);
