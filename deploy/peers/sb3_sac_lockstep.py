@@ -19,10 +19,14 @@ difference over the largest parameter), and the first env step whose stored tran
 With one algorithm on both sides and float64 arithmetic the differences stay at rounding level
 and grow slowly; a jump marks a difference of method.
 
-usage: $HOME/.cache/rewsac-peers/bin/python deploy/peers/sb3_sac_lockstep.py DIR
+With --float32, SB3 runs in its usual float32 on the same draws instead: its distance from the f64
+trace is then the yardstick for rewsac's own f32 run (`sac_trace --f32`, compared with
+deploy/peers/trace_gap.py), since both part from the f64 run by float32 rounding alone.
+
+usage: $HOME/.cache/rewsac-peers/bin/python deploy/peers/sb3_sac_lockstep.py DIR [--float32]
 """
+import argparse
 import json
-import sys
 
 import gymnasium as gym
 import numpy as np
@@ -34,7 +38,12 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from rewsac_layout import critic_flat, load_critic, load_policy, mlp_len, policy_flat
 
-trace = sys.argv[1]
+cli = argparse.ArgumentParser()
+cli.add_argument("trace")
+cli.add_argument("--float32", action="store_true", help="run SB3 in float32 (its default)")
+args = cli.parse_args()
+trace = args.trace
+DTYPE = th.float32 if args.float32 else th.float64
 meta = json.load(open(f"{trace}/meta.json"))
 assert meta["precision"] == 64, "trace an f64 run (omit --f32)"
 assert meta["updates_per_step"] == 1, "SB3's loop takes one update per env step here"
@@ -71,6 +80,9 @@ class TraceResets(gym.Wrapper):
 
     def reset(self, **kwargs):
         self.env.reset(seed=0)
+        if self.episode == len(resets):
+            raise SystemExit(f"SB3 started episode {self.episode}, the trace has only {len(resets)} resets: "
+                             "the runs have parted (see the gaps above)")
         state = resets[self.episode]
         self.episode += 1
         self.env.unwrapped.set_state(state[:NQ], state[NQ:])
@@ -82,17 +94,18 @@ class TraceResets(gym.Wrapper):
         return f32(obs), reward, terminated, truncated, info
 
 
-policies_module.preprocess_obs = lambda obs, space, normalize_images=True: obs
+if not args.float32:
+    policies_module.preprocess_obs = lambda obs, space, normalize_images=True: obs
 model = SAC("MlpPolicy", TraceResets(gym.make(meta["task"])), learning_rate=3e-4, batch_size=N,
             buffer_size=STEPS, gamma=0.99, tau=0.005, ent_coef="auto", learning_starts=R - 1,
             policy_kwargs=dict(net_arch=HIDDEN), device="cpu", seed=0)
 model.set_logger(configure(None, []))
-model.policy.to(th.float64)
+model.policy.to(DTYPE)
 actor, critic, critic_target, policy = model.actor, model.critic, model.critic_target, model.policy
 load_critic(critic, init[:QLEN], O + A, HIDDEN)
 load_critic(critic_target, init[:QLEN], O + A, HIDDEN)
 load_policy(actor, init[QLEN:QLEN + PLEN], O, A, HIDDEN)
-model.log_ent_coef = th.tensor([init[-1]], dtype=th.float64, requires_grad=True)
+model.log_ent_coef = th.tensor([init[-1]], dtype=DTYPE, requires_grad=True)
 model.ent_coef_optimizer = th.optim.Adam([model.log_ent_coef], lr=model.lr_schedule(1))
 
 # Random actions and exploration noise of env step t = model.num_timesteps.
@@ -105,7 +118,7 @@ policy.unscale_action = f32
 
 def explore_forward(obs, deterministic=False):
     mean, log_std, _ = actor.get_action_dist_params(obs)
-    eps = th.as_tensor(explore[model.num_timesteps], dtype=th.float64).reshape(1, A)
+    eps = th.as_tensor(explore[model.num_timesteps], dtype=DTYPE).reshape(1, A)
     return th.tanh(mean + eps * log_std.exp())
 
 
@@ -120,9 +133,10 @@ def sample(batch_size, env=None):
     row = updates[model._n_updates]
     indices = row[:N].astype(np.int64)
     noise = row[N:].reshape(2, N, A)
-    current["noise"] = [th.as_tensor(noise[1]), th.as_tensor(noise[0])]  # eps on s, then eps' on s'
+    # eps on s, then eps' on s'
+    current["noise"] = [th.as_tensor(noise[1], dtype=DTYPE), th.as_tensor(noise[0], dtype=DTYPE)]
     b = replay._get_samples(indices)
-    return ReplayBufferSamples(*(None if x is None else x.to(th.float64) for x in b))
+    return ReplayBufferSamples(*(None if x is None else x.to(DTYPE) for x in b))
 
 
 replay.sample = sample
