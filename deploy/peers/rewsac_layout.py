@@ -54,8 +54,8 @@ def policy_flat(actor):
 
 
 def _copy(module, w, b):
-    module.weight.copy_(th.as_tensor(np.ascontiguousarray(w), dtype=module.weight.dtype))
-    module.bias.copy_(th.as_tensor(np.ascontiguousarray(b), dtype=module.bias.dtype))
+    module.weight.copy_(th.as_tensor(np.array(w), dtype=module.weight.dtype))
+    module.bias.copy_(th.as_tensor(np.array(b), dtype=module.bias.dtype))
 
 
 def load_critic(critic, twin_flat, inp, hidden):

@@ -12,15 +12,14 @@ usage: $HOME/.cache/rewsac-peers/bin/python deploy/peers/sb3_sac_curve.py \
 """
 import argparse
 import json
-import math
 import os
-import time
 
 import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_eval import Evaluate
 
 p = argparse.ArgumentParser()
 p.add_argument("--env", default="InvertedPendulum-v5")
@@ -34,54 +33,6 @@ p.add_argument("--train-log", help="also write SB3's update statistics here, one
                "1000 env steps (the fields of rewsac's metrics/train.jsonl that SB3 measures)")
 args = p.parse_args()
 torch.set_num_threads(args.threads)
-
-
-class Evaluate(BaseCallback):
-    def __init__(self):
-        super().__init__()
-        self.env = gym.make(args.env)
-        self.start = time.perf_counter()
-
-    def _on_step(self):
-        if self.num_timesteps % args.eval_every:
-            return True
-        returns, q_values, to_go = [], [], []
-        gamma = self.model.gamma
-        tail = math.ceil(math.log(0.01) / math.log(gamma)) if gamma < 1 else None
-        for e in range(args.eval_episodes):
-            obs, _ = self.env.reset(seed=10_000 * args.seed + e)
-            done, term, visited, actions, rewards = False, False, [], [], []
-            while not done:
-                action, _ = self.model.predict(obs, deterministic=True)
-                visited.append(obs)
-                actions.append(self.model.policy.scale_action(action))
-                obs, r, term, trunc, _ = self.env.step(action)
-                rewards.append(r)
-                done = term or trunc
-            returns.append(sum(rewards))
-            counted = len(rewards) if term or tail is None else max(0, len(rewards) - tail)
-            g, g_all = 0.0, [0.0] * len(rewards)
-            for t in reversed(range(len(rewards))):
-                g = rewards[t] + gamma * g
-                g_all[t] = g
-            if counted:
-                with torch.no_grad():
-                    o = torch.as_tensor(np.array(visited[:counted]), dtype=torch.float32)
-                    a = torch.as_tensor(np.array(actions[:counted]), dtype=torch.float32)
-                    q1, q2 = self.model.critic(o, a)
-                q_values.extend(torch.min(q1, q2).squeeze(1).tolist())
-                to_go.extend(g_all[:counted])
-        row = {
-            "env_step": self.num_timesteps,
-            "return_mean": float(np.mean(returns)),
-            "return_std": float(np.std(returns)),
-            "wall_s": time.perf_counter() - self.start,
-        }
-        if q_values:
-            row.update(q_mean=float(np.mean(q_values)), return_to_go_mean=float(np.mean(to_go)),
-                       states=len(q_values))
-        print(json.dumps(row), flush=True)
-        return True
 
 
 class TrainLog:
@@ -130,4 +81,5 @@ model = SAC(
 )
 if args.train_log:
     TrainLog(model, args.train_log)
-model.learn(total_timesteps=args.steps, callback=Evaluate())
+model.learn(total_timesteps=args.steps,
+            callback=Evaluate(args.env, args.eval_every, args.eval_episodes, args.seed))

@@ -37,10 +37,15 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from rewsac_layout import critic_flat, load_critic, load_policy, mlp_len, policy_flat
+from sb3_eval import Evaluate
 
 cli = argparse.ArgumentParser()
 cli.add_argument("trace")
 cli.add_argument("--float32", action="store_true", help="run SB3 in float32 (its default)")
+cli.add_argument("--eval-every", type=int, default=0,
+                 help="also evaluate, as sb3_sac_curve.py does, every this many env steps")
+cli.add_argument("--eval-episodes", type=int, default=5)
+cli.add_argument("--eval-seed", type=int, default=1, help="evaluation episode e resets with 10 000 * this + e")
 args = cli.parse_args()
 trace = args.trace
 DTYPE = th.float32 if args.float32 else th.float64
@@ -53,7 +58,8 @@ th.set_num_threads(1)
 
 
 def values(name, width):
-    return np.fromfile(f"{trace}/{name}.f64", dtype="<f8").reshape(-1, width)
+    data = np.memmap(f"{trace}/{name}.f64", dtype="<f8", mode="r")
+    return data.reshape(-1, width)
 
 
 QLEN = 2 * mlp_len(O + A, HIDDEN, 1)
@@ -118,6 +124,8 @@ policy.unscale_action = f32
 
 def explore_forward(obs, deterministic=False):
     mean, log_std, _ = actor.get_action_dist_params(obs)
+    if deterministic:
+        return th.tanh(mean)
     eps = th.as_tensor(explore[model.num_timesteps], dtype=DTYPE).reshape(1, A)
     return th.tanh(mean + eps * log_std.exp())
 
@@ -182,7 +190,8 @@ def train_and_compare(gradient_steps, batch_size=64):
 
 
 model.train = train_and_compare
-model.learn(total_timesteps=STEPS)
+callback = Evaluate(meta["task"], args.eval_every, args.eval_episodes, args.eval_seed) if args.eval_every else None
+model.learn(total_timesteps=STEPS, callback=callback)
 
 # SB3's buffer against rewsac's stored transitions, step by step.
 ours = np.concatenate([

@@ -13,7 +13,9 @@
 //! - `meta.json`: task, dimensions (`obs_dim`, `act_dim`, `nq`, `nv`), `steps`,
 //!   `random_steps`, `batch_size`, `hidden`, `record_every`, `precision`;
 //! - `init.f64`: `θ_Q` (both critics), `θ_π` and `log α` at the start;
-//! - `resets.f64`: per episode, `qpos` and `qvel` after its reset;
+//! - `resets.f64`: `qpos` and `qvel` after the reset of episode `e`, for every `e` up to
+//!   `steps` (a reset's draw does not depend on the run, so a replay that parts from this run
+//!   still finds its resets here);
 //! - `explore.f64`: per env step, the random action (during the random steps) or π's noise `ε`;
 //! - `steps.f64`: per env step the stored transition: `s`, `a`, `r`, `s'`, terminated,
 //!   truncated (`s`, `a`, `r`, `s'` are the f32 values the replay buffer holds);
@@ -105,8 +107,12 @@ pub fn trace_sac<T: Real>(
     let (mut stored, mut updates) = (open("steps")?, open("updates")?);
     let (mut stats, mut params) = (open("stats")?, open("params")?);
     put_params(&mut init, &sac.state, false)?;
-    resets.put_f64(task.qpos())?;
-    resets.put_f64(task.qvel())?;
+    let mut resetter = make_task(&config.run.task)?;
+    for episode in 0..=steps {
+        resetter.reset(&mut stream(seed, Role::Reset, episode));
+        resets.put_f64(resetter.qpos())?;
+        resets.put_f64(resetter.qvel())?;
+    }
 
     let (mut obs, mut next_obs, mut unit32) = (vec![0f32; od], vec![0f32; od], vec![0f32; ad]);
     let (mut obs_t, mut unit) = (vec![T::zero(); od], vec![T::zero(); ad]);
@@ -141,8 +147,6 @@ pub fn trace_sac<T: Real>(
         if step.terminated || step.truncated {
             episodes += 1;
             task.reset(&mut stream(seed, Role::Reset, episodes));
-            resets.put_f64(task.qpos())?;
-            resets.put_f64(task.qvel())?;
         }
         if env_step + 1 < random_steps {
             continue;
