@@ -24,6 +24,13 @@ trace is then the yardstick for rewsac's own f32 run (`sac_trace --f32`, compare
 deploy/peers/trace_gap.py), since both part from the f64 run by float32 rounding alone.
 
 usage: $HOME/.cache/rewsac-peers/bin/python deploy/peers/sb3_sac_lockstep.py DIR [--float32]
+
+The fixture of common/tests/sac_sb3_lockstep.rs (which runs this comparison in CI without torch):
+    cargo run --release -p rewsac-common --example sac_trace -- --steps 300 --seed 1 \
+        --set sac.random_steps=100 --set "sac.hidden=[16,16]" --set sac.batch_size=32 \
+        --set sac.threads=1 --set replay.capacity=1000 --record-every 1000 --out /tmp/trace-fx
+    (cd deploy/peers && $HOME/.cache/rewsac-peers/bin/python sb3_sac_lockstep.py /tmp/trace-fx \
+        --fixture ../../common/tests/reference/sb3_sac_lockstep.json)
 """
 import argparse
 import json
@@ -46,6 +53,8 @@ cli.add_argument("--eval-every", type=int, default=0,
                  help="also evaluate, as sb3_sac_curve.py does, every this many env steps")
 cli.add_argument("--eval-episodes", type=int, default=5)
 cli.add_argument("--eval-seed", type=int, default=1, help="evaluation episode e resets with 10 000 * this + e")
+cli.add_argument("--fixture", help="write SB3's final parameters and per-update losses here (JSON), for "
+                 "common/tests/sac_sb3_lockstep.rs")
 args = cli.parse_args()
 trace = args.trace
 DTYPE = th.float32 if args.float32 else th.float64
@@ -126,7 +135,7 @@ def explore_forward(obs, deterministic=False):
     mean, log_std, _ = actor.get_action_dist_params(obs)
     if deterministic:
         return th.tanh(mean)
-    eps = th.as_tensor(explore[model.num_timesteps], dtype=DTYPE).reshape(1, A)
+    eps = th.as_tensor(np.array(explore[model.num_timesteps]), dtype=DTYPE).reshape(1, A)
     return th.tanh(mean + eps * log_std.exp())
 
 
@@ -142,7 +151,7 @@ def sample(batch_size, env=None):
     indices = row[:N].astype(np.int64)
     noise = row[N:].reshape(2, N, A)
     # eps on s, then eps' on s'
-    current["noise"] = [th.as_tensor(noise[1], dtype=DTYPE), th.as_tensor(noise[0], dtype=DTYPE)]
+    current["noise"] = [th.as_tensor(np.array(noise[1]), dtype=DTYPE), th.as_tensor(np.array(noise[0]), dtype=DTYPE)]
     b = replay._get_samples(indices)
     return ReplayBufferSamples(*(None if x is None else x.to(DTYPE) for x in b))
 
@@ -169,11 +178,15 @@ train = model.train
 report = {"rows": 0, "worst_stat": 0.0}
 
 
+losses = []
+
+
 def train_and_compare(gradient_steps, batch_size=64):
     k = model._n_updates
     train(gradient_steps, batch_size)
     logged = model.logger.name_to_value
     sb3 = np.array([logged["train/critic_loss"], logged["train/actor_loss"], logged["train/ent_coef"]])
+    losses.append(sb3.tolist())
     report["worst_stat"] = max(report["worst_stat"], relative(sb3, stats[k, :3]))
     if model._n_updates % meta["record_every"] == 0 or model._n_updates == len(stats):
         row = params[report["rows"]]
@@ -208,3 +221,13 @@ print(json.dumps({
     "worst_transition_gap": float(gap.max()), "first_step_over_1e-6": first,
     "gap_at_1k_steps": [float(gap[i:i + 1000].max()) for i in range(0, STEPS, 1000)],
 }), flush=True)
+
+if args.fixture:
+    with open(args.fixture, "w") as f:
+        json.dump({
+            "about": "SB3's SAC.learn() in float64 on the draws of a rewsac trace; see deploy/peers/sb3_sac_lockstep.py",
+            "meta": meta, "q": critic_flat(critic).tolist(), "q_target": critic_flat(critic_target).tolist(),
+            "policy": policy_flat(actor).tolist(), "log_alpha": float(model.log_ent_coef.detach()),
+            "losses": losses,
+        }, f)
+    print("wrote", args.fixture)
