@@ -59,7 +59,7 @@ args = cli.parse_args()
 trace = args.trace
 DTYPE = th.float32 if args.float32 else th.float64
 meta = json.load(open(f"{trace}/meta.json"))
-assert meta["precision"] == 64, "trace an f64 run (omit --f32)"
+assert meta["precision"] == 64 or args.float32, "SB3 in float64 needs an f64 trace (omit --f32)"
 assert meta["updates_per_step"] == 1, "SB3's loop takes one update per env step here"
 O, A, N = meta["obs_dim"], meta["act_dim"], meta["batch_size"]
 NQ, NV, STEPS, R, HIDDEN = meta["nq"], meta["nv"], meta["steps"], meta["random_steps"], meta["hidden"]
