@@ -5,6 +5,8 @@
 //! - [`Checkpoint`]: everything a run needs to continue bit-exactly (`--resume`).
 //! - [`evaluate`]: deterministic evaluation episodes.
 //! - [`train`]: the loop (Algorithm 1's interaction and SAC updates).
+//! - [`trace`]: SAC's loop with every draw written down, for lockstep comparisons with a
+//!   reference implementation.
 //!
 //! Every random draw comes from a stream keyed by the run's seed and a counter — the env step
 //! for actions, the episode for resets, the update for minibatches and noise — so a resumed
