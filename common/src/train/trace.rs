@@ -2,9 +2,9 @@
 //! reference implementation can replay the same run in lockstep and show where the two part
 //! (`deploy/peers/sb3_sac_lockstep.py` replays it in Stable-Baselines3).
 //!
-//! The loop is the trainer's for `--algo sac`: the same streams, the same phases
-//! (`train::sac_step`, private to the crate), the same order of act, store, reset, update. It leaves out evaluation
-//! and checkpoints, which do not touch training. In f32 a trace's learner ends exactly where
+//! The loop is the trainer's for `--algo sac`: the same streams, the same phases (the
+//! crate-private `train::sac_step`), the same order of act, store, reset, update. It leaves out
+//! evaluation and checkpoints, which do not touch training. In f32 a trace's learner ends exactly where
 //! `rewsac train` ends (test `trace::the_f32_trace_is_the_trainers_run`); in f64 two
 //! implementations of one algorithm differ by rounding only, so they stay together for
 //! thousands of updates and a difference of method shows as a jump.
