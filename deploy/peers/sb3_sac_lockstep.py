@@ -61,6 +61,8 @@ DTYPE = th.float32 if args.float32 else th.float64
 meta = json.load(open(f"{trace}/meta.json"))
 assert meta["precision"] == 64 or args.float32, "SB3 in float64 needs an f64 trace (omit --f32)"
 assert meta["updates_per_step"] == 1, "SB3's loop takes one update per env step here"
+assert meta.get("target_entropy_scale", 1.0) == 1.0, "SB3's target entropy is -|A|"
+assert meta.get("squash_epsilon", 1e-6) == 1e-6, "SB3's squashing correction uses epsilon 1e-6"
 O, A, N = meta["obs_dim"], meta["act_dim"], meta["batch_size"]
 NQ, NV, STEPS, R, HIDDEN = meta["nq"], meta["nv"], meta["steps"], meta["random_steps"], meta["hidden"]
 th.set_num_threads(1)
@@ -111,8 +113,9 @@ class TraceResets(gym.Wrapper):
 
 if not args.float32:
     policies_module.preprocess_obs = lambda obs, space, normalize_images=True: obs
-model = SAC("MlpPolicy", TraceResets(gym.make(meta["task"])), learning_rate=3e-4, batch_size=N,
-            buffer_size=STEPS, gamma=0.99, tau=0.005, ent_coef="auto", learning_starts=R - 1,
+model = SAC("MlpPolicy", TraceResets(gym.make(meta["task"])), learning_rate=meta.get("lr", 3e-4),
+            batch_size=N, buffer_size=STEPS, gamma=meta.get("gamma", 0.99), tau=meta.get("tau", 0.005),
+            ent_coef="auto", learning_starts=R - 1,
             policy_kwargs=dict(net_arch=HIDDEN), device="cpu", seed=0)
 model.set_logger(configure(None, []))
 model.policy.to(DTYPE)

@@ -11,7 +11,9 @@
 //!
 //! Files in the output directory, little-endian f64 unless said:
 //! - `meta.json`: task, dimensions (`obs_dim`, `act_dim`, `nq`, `nv`), `steps`,
-//!   `random_steps`, `batch_size`, `hidden`, `record_every`, `precision`;
+//!   `random_steps`, `batch_size`, `hidden`, `record_every`, `precision` and SAC's
+//!   hyper-parameters (`gamma`, `tau`, `lr`, `init_alpha`, `target_entropy_scale`,
+//!   `squash_epsilon`);
 //! - `init.f64`: `θ_Q` (both critics), `θ_π` and `log α` at the start;
 //! - `resets.f64`: `qpos` and `qvel` after the reset of episode `e`, for every `e` up to
 //!   `steps` (a reset's draw does not depend on the run, so a replay that parts from this run
@@ -99,7 +101,10 @@ pub fn trace_sac<T: Real>(
         "nq": task.qpos().len(), "nv": task.qvel().len(), "steps": steps,
         "random_steps": random_steps, "batch_size": config.sac.batch_size,
         "updates_per_step": config.sac.updates_per_step, "hidden": config.sac.hidden,
-        "record_every": record_every, "precision": T::BYTES * 8,
+        "record_every": record_every, "precision": T::BYTES * 8, "gamma": config.sac.gamma,
+        "tau": config.sac.tau, "lr": config.sac.lr, "init_alpha": config.sac.init_alpha,
+        "target_entropy_scale": config.sac.target_entropy_scale,
+        "squash_epsilon": config.sac.squash_epsilon,
     });
     std::fs::write(dir.join("meta.json"), serde_json::to_string_pretty(&meta)?)?;
     let open = |name: &str| Values::create(dir, &format!("{name}.f64"));
