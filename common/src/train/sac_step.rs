@@ -29,6 +29,12 @@ pub(crate) fn explore<T: Real>(
     }
 }
 
+/// `to` becomes `from` in precision `T` (exact: every f32 is a T), reusing `to`'s allocation.
+pub(crate) fn widen<T: Real>(from: &[f32], to: &mut Vec<T>) {
+    to.clear();
+    to.extend(from.iter().map(|&x| T::of(f64::from(x))));
+}
+
 /// A replay minibatch copied into the learner's precision (allocated once, then reused).
 #[derive(Debug, Default)]
 pub(crate) struct Minibatch<T> {
@@ -41,15 +47,11 @@ pub(crate) struct Minibatch<T> {
 
 impl<T: Real> Minibatch<T> {
     fn load(&mut self, b: &Batch) -> SacBatch<'_, T> {
-        let copy = |dst: &mut Vec<T>, src: &[f32]| {
-            dst.clear();
-            dst.extend(src.iter().map(|&x| T::of(f64::from(x))));
-        };
-        copy(&mut self.obs, &b.obs);
-        copy(&mut self.actions, &b.actions);
-        copy(&mut self.rewards, &b.rewards);
-        copy(&mut self.next_obs, &b.next_obs);
-        copy(&mut self.terminated, &b.terminated);
+        widen(&b.obs, &mut self.obs);
+        widen(&b.actions, &mut self.actions);
+        widen(&b.rewards, &mut self.rewards);
+        widen(&b.next_obs, &mut self.next_obs);
+        widen(&b.terminated, &mut self.terminated);
         SacBatch {
             n: b.n,
             obs: &self.obs,

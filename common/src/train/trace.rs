@@ -32,7 +32,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use super::sac_step::{Minibatch, explore, real_update};
+use super::sac_step::{Minibatch, explore, real_update, widen};
 use crate::algo::sac::{Sac, SacState};
 use crate::config::Config;
 use crate::env::make_task;
@@ -53,10 +53,6 @@ impl Values {
     fn put<T: Real>(&mut self, values: &[T]) -> std::io::Result<()> {
         values.iter().try_for_each(|v| self.0.write_all(&v.f64().to_le_bytes()))
     }
-
-    fn put_f64(&mut self, values: &[f64]) -> std::io::Result<()> {
-        values.iter().try_for_each(|v| self.0.write_all(&v.to_le_bytes()))
-    }
 }
 
 fn put_params<T: Real>(out: &mut Values, s: &SacState<T>, target: bool) -> std::io::Result<()> {
@@ -66,10 +62,6 @@ fn put_params<T: Real>(out: &mut Values, s: &SacState<T>, target: bool) -> std::
     }
     out.put(&s.policy)?;
     out.put(&[s.log_alpha])
-}
-
-fn widen<T: Real>(from: &[f32], to: &mut [T]) {
-    to.iter_mut().zip(from).for_each(|(t, &f)| *t = T::of(f64::from(f)));
 }
 
 fn narrow<T: Real>(from: &[T], to: &mut [f32]) {
@@ -115,12 +107,12 @@ pub fn trace_sac<T: Real>(
     let mut resetter = make_task(&config.run.task)?;
     for episode in 0..=steps {
         resetter.reset(&mut stream(seed, Role::Reset, episode));
-        resets.put_f64(resetter.qpos())?;
-        resets.put_f64(resetter.qvel())?;
+        resets.put(resetter.qpos())?;
+        resets.put(resetter.qvel())?;
     }
 
     let (mut obs, mut next_obs, mut unit32) = (vec![0f32; od], vec![0f32; od], vec![0f32; ad]);
-    let (mut obs_t, mut unit) = (vec![T::zero(); od], vec![T::zero(); ad]);
+    let (mut obs_t, mut unit) = (Vec::with_capacity(od), vec![T::zero(); ad]);
     let mut action = vec![0f64; ad];
     let (mut batch, mut minibatch) = (Batch::default(), Minibatch::<T>::default());
     let mut episodes = 0u64;
@@ -145,10 +137,7 @@ pub fn trace_sac<T: Real>(
         for part in [&obs[..], &unit32, &[reward], &next_obs] {
             stored.put(part)?;
         }
-        stored.put_f64(&[
-            f64::from(u8::from(step.terminated)),
-            f64::from(u8::from(step.truncated)),
-        ])?;
+        stored.put(&[f64::from(u8::from(step.terminated)), f64::from(u8::from(step.truncated))])?;
         if step.terminated || step.truncated {
             episodes += 1;
             task.reset(&mut stream(seed, Role::Reset, episodes));
@@ -160,11 +149,11 @@ pub fn trace_sac<T: Real>(
             let n = config.sac.batch_size;
             let s = real_update(&mut sac, &replay, seed, n, &mut batch, &mut minibatch)?;
             let indices: Vec<f64> = batch.indices.iter().map(|&i| i as f64).collect();
-            updates.put_f64(&indices)?;
+            updates.put(&indices)?;
             let (eps_next, eps) = sac.last_noise();
             updates.put(eps_next)?;
             updates.put(eps)?;
-            stats.put_f64(&[s.critic_loss, s.actor_loss, s.alpha, s.entropy, s.q_mean])?;
+            stats.put(&[s.critic_loss, s.actor_loss, s.alpha, s.entropy, s.q_mean])?;
             let last = env_step + 1 == steps;
             if sac.state.updates.is_multiple_of(record_every) || last {
                 put_params(&mut params, &sac.state, true)?;
