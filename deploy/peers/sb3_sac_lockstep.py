@@ -44,6 +44,8 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from rewsac_layout import critic_flat, load_critic, load_policy, mlp_len, policy_flat
+from rewsac_trace import relative, sample_with_noise
+from rewsac_trace import values as trace_values
 from sb3_eval import Evaluate
 
 cli = argparse.ArgumentParser()
@@ -69,8 +71,7 @@ th.set_num_threads(1)
 
 
 def values(name, width):
-    data = np.memmap(f"{trace}/{name}.f64", dtype="<f8", mode="r")
-    return data.reshape(-1, width)
+    return trace_values(trace, name, width)
 
 
 QLEN = 2 * mlp_len(O + A, HIDDEN, 1)
@@ -162,19 +163,7 @@ def sample(batch_size, env=None):
 replay.sample = sample
 
 
-def action_log_prob(obs):
-    mean, log_std, _ = actor.get_action_dist_params(obs)
-    dist = actor.action_dist.proba_distribution(mean, log_std)
-    dist.gaussian_actions = dist.distribution.loc + current["noise"].pop(0) * dist.distribution.scale
-    actions = th.tanh(dist.gaussian_actions)
-    return actions, dist.log_prob(actions, dist.gaussian_actions)
-
-
-actor.action_log_prob = action_log_prob
-
-
-def relative(ours, theirs):
-    return float(np.max(np.abs(ours - theirs)) / max(np.max(np.abs(theirs)), 1e-300))
+actor.action_log_prob = lambda obs: sample_with_noise(actor, obs, current["noise"].pop(0))
 
 
 train = model.train

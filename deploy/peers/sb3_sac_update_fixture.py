@@ -30,6 +30,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from rewsac_layout import critic_flat, layer_dims, load_critic, load_policy, policy_flat
+from rewsac_trace import sample_with_noise
 
 OBS, ACT, HIDDEN, N, UPDATES = 11, 3, [16, 16], 32, 3
 SALTS = {"critic1": 1, "critic2": 2, "policy": 3, "obs": 10, "actions": 11, "rewards": 12,
@@ -92,15 +93,7 @@ current = {}
 model.replay_buffer.sample = lambda batch_size, env=None: current["batch"]
 
 
-def action_log_prob(obs):
-    mean_actions, log_std_, _ = actor.get_action_dist_params(obs)
-    dist = actor.action_dist.proba_distribution(mean_actions, log_std_)
-    dist.gaussian_actions = dist.distribution.loc + current["noise"].pop(0) * dist.distribution.scale
-    actions = th.tanh(dist.gaussian_actions)
-    return actions, dist.log_prob(actions, dist.gaussian_actions)
-
-
-actor.action_log_prob = action_log_prob
+actor.action_log_prob = lambda obs: sample_with_noise(actor, obs, current["noise"].pop(0))
 steps = []
 for k in range(UPDATES):
     def col(name, width):

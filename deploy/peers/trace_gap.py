@@ -10,6 +10,7 @@ import sys
 import numpy as np
 
 from rewsac_layout import mlp_len
+from rewsac_trace import relative, values
 
 ref_dir, other_dir = sys.argv[1], sys.argv[2]
 meta = json.load(open(f"{ref_dir}/meta.json"))
@@ -18,14 +19,6 @@ same = ("task", "steps", "random_steps", "batch_size", "hidden", "record_every")
 assert all(meta[k] == other_meta[k] for k in same), "the traces must share task, steps and sizes"
 O, A, H = meta["obs_dim"], meta["act_dim"], meta["hidden"]
 QLEN, PLEN = 2 * mlp_len(O + A, H, 1), mlp_len(O, H, 2 * A)
-
-
-def values(d, name, width):
-    return np.fromfile(f"{d}/{name}.f64", dtype="<f8").reshape(-1, width)
-
-
-def relative(ours, theirs):
-    return float(np.max(np.abs(ours - theirs)) / max(np.max(np.abs(theirs)), 1e-300))
 
 
 ref, other = (values(d, "params", 2 * QLEN + PLEN + 1) for d in (ref_dir, other_dir))
