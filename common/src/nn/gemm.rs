@@ -10,8 +10,8 @@
 //! applies a [`Pointwise`] step (a layer's activation, or its derivative) before the store. For
 //! f32 on AVX-512 the micro-kernel is 32 × 12 (24 zmm accumulators, two vector loads of `A` and
 //! twelve broadcasts of `B` per step), with a 16 × 12 variant for the last ≤ 16 rows of a block.
-//! Other cases (f64, CPUs without AVX-512) use a portable 8 × 4 kernel that the compiler
-//! vectorises.
+//! For f64 on AVX-512 it is 16 × 12 (8-lane registers) with an 8 × 12 tail variant. CPUs
+//! without AVX-512 use a portable 8 × 4 kernel that the compiler vectorises.
 
 use std::cell::RefCell;
 
@@ -542,6 +542,95 @@ mod avx512 {
             _mm512_mask_storeu_ps(v, mask, vv);
         }
     }
+
+    /// The f64 kernels for AVX-512F: 16 × 12 (24 zmm accumulators of 8 lanes), and 8 × 12
+    /// for the last ≤ 8 rows of a block. The store goes through the portable [`update`]
+    /// (`MR · NR` scalar steps against `kc · MR · NR` multiply–adds), so every epilogue, Adam
+    /// included, is the one the portable kernel applies.
+    pub(crate) struct Avx512F64;
+
+    impl MicroKernel<f64> for Avx512F64 {
+        const MR: usize = 16;
+        const NR: usize = 12;
+        const MR_TAIL: usize = 8;
+        unsafe fn run(
+            kc: usize,
+            alpha: f64,
+            a: *const f64,
+            b: *const f64,
+            out: Epilogue<f64>,
+            c: *mut f64,
+            csc: usize,
+            rows: usize,
+            cols: usize,
+        ) {
+            // SAFETY: only selected after `is_x86_feature_detected!("avx512f")`.
+            unsafe { kernel_f64::<2>(kc, alpha, a, b, out, c, csc, rows, cols) }
+        }
+        unsafe fn run_tail(
+            kc: usize,
+            alpha: f64,
+            a: *const f64,
+            b: *const f64,
+            out: Epilogue<f64>,
+            c: *mut f64,
+            csc: usize,
+            rows: usize,
+            cols: usize,
+        ) {
+            // SAFETY: as `run`.
+            unsafe { kernel_f64::<1>(kc, alpha, a, b, out, c, csc, rows, cols) }
+        }
+    }
+
+    /// `H` zmm registers (8 rows each) per column of the 12-column f64 tile.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn kernel_f64<const H: usize>(
+        kc: usize,
+        alpha: f64,
+        a: *const f64,
+        b: *const f64,
+        out: Epilogue<f64>,
+        c: *mut f64,
+        csc: usize,
+        rows: usize,
+        cols: usize,
+    ) {
+        // SAFETY (whole body): panel reads stay within kc·8H and kc·12 values; the store
+        // writes rows × cols of the caller's tile.
+        unsafe {
+            let mut acc = [[_mm512_setzero_pd(); H]; 12];
+            let (mut ap, mut bp) = (a, b);
+            for _ in 0..kc {
+                let mut av = [_mm512_setzero_pd(); H];
+                for (h, v) in av.iter_mut().enumerate() {
+                    *v = _mm512_loadu_pd(ap.add(8 * h));
+                }
+                macro_rules! column {
+                    ($($j:literal)*) => {$(
+                        let bj = _mm512_set1_pd(*bp.add($j));
+                        for h in 0..H {
+                            acc[$j][h] = _mm512_fmadd_pd(av[h], bj, acc[$j][h]);
+                        }
+                    )*};
+                }
+                column!(0 1 2 3 4 5 6 7 8 9 10 11);
+                ap = ap.add(8 * H);
+                bp = bp.add(12);
+            }
+            let mut tile = [0.0f64; 16];
+            for (j, acc) in acc.iter().enumerate().take(cols) {
+                for (h, &v) in acc.iter().enumerate() {
+                    _mm512_storeu_pd(tile.as_mut_ptr().add(8 * h), v);
+                }
+                for (i, &v) in tile.iter().enumerate().take(rows) {
+                    super::update(c, i + j * csc, v, alpha, out, i);
+                }
+            }
+        }
+    }
 }
 
 /// The thread's packing buffers for one scalar type; they grow to the largest block seen.
@@ -693,7 +782,8 @@ pub(crate) unsafe fn gemm_f32(
     unsafe { job.dispatch::<Portable>(&PACK_F32) }
 }
 
-/// The f64 product (used by the gradient checks), with the portable kernel.
+/// The f64 product (gradient checks, f64 runs and traces): the AVX-512 kernel where the CPU
+/// has it, else the portable one.
 ///
 /// # Safety
 /// As [`gemm_f32`].
@@ -709,8 +799,14 @@ pub(crate) unsafe fn gemm_f64(
     c: *mut f64,
     csc: usize,
 ) {
+    let job = Job { m, k, n, alpha, a, b, out, c, csc };
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: forwarded; the kernel's CPU feature was just detected.
+        return unsafe { job.dispatch::<avx512::Avx512F64>(&PACK_F64) };
+    }
     // SAFETY: forwarded.
-    unsafe { Job { m, k, n, alpha, a, b, out, c, csc }.dispatch::<Portable>(&PACK_F64) }
+    unsafe { job.dispatch::<Portable>(&PACK_F64) }
 }
 
 /// The blocked product of `job` on one thread with its packing buffers `buf`.
