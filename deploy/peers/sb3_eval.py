@@ -24,8 +24,12 @@ class Evaluate(BaseCallback):
         self.start = time.perf_counter()
 
     def _on_step(self):
-        if self.num_timesteps % self.every:
-            return True
+        if self.num_timesteps % self.every == 0:
+            print(json.dumps(self.evaluate()), flush=True)
+        return True
+
+    def evaluate(self):
+        """The episodes of one evaluation, as a row of rewsac's eval.jsonl."""
         returns, q_values, to_go = [], [], []
         gamma = self.model.gamma
         dtype = next(self.model.critic.parameters()).dtype
@@ -62,5 +66,4 @@ class Evaluate(BaseCallback):
         if q_values:
             row.update(q_mean=float(np.mean(q_values)), return_to_go_mean=float(np.mean(to_go)),
                        states=len(q_values))
-        print(json.dumps(row), flush=True)
-        return True
+        return row
