@@ -4,9 +4,14 @@ import numpy as np
 import torch as th
 
 
-def values(trace, name, width):
-    """The rows of `trace/name.f64` (little-endian f64), `width` values each, memory-mapped."""
-    return np.memmap(f"{trace}/{name}.f64", dtype="<f8", mode="r").reshape(-1, width)
+def values(trace, name, width, partial=False):
+    """The rows of `trace/name.f64` (little-endian f64), `width` values each, memory-mapped. With
+    `partial`, a file still being written is read up to its last whole row (otherwise a partial
+    row is an error)."""
+    flat = np.memmap(f"{trace}/{name}.f64", dtype="<f8", mode="r")
+    if partial:
+        flat = flat[:len(flat) // width * width]
+    return flat.reshape(-1, width)
 
 
 def relative(ours, theirs):

@@ -19,6 +19,7 @@ import torch as th
 from stable_baselines3 import SAC
 
 from rewsac_layout import load_critic, load_policy, mlp_len
+from rewsac_trace import values
 from sb3_eval import Evaluate
 
 cli = argparse.ArgumentParser()
@@ -31,9 +32,7 @@ th.set_num_threads(1)
 meta = json.load(open(f"{args.trace}/meta.json"))
 O, A, H = meta["obs_dim"], meta["act_dim"], meta["hidden"]
 QLEN, PLEN = 2 * mlp_len(O + A, H, 1), mlp_len(O, H, 2 * A)
-width = 2 * QLEN + PLEN + 1
-flat = np.memmap(f"{args.trace}/params.f64", dtype="<f8", mode="r")
-rows = flat[:len(flat) // width * width].reshape(-1, width)
+rows = values(args.trace, "params", 2 * QLEN + PLEN + 1, partial=True)
 total_updates = meta["steps"] - meta["random_steps"] + 1
 
 model = SAC("MlpPolicy", gym.make(meta["task"]), policy_kwargs=dict(net_arch=list(H)),
@@ -46,6 +45,5 @@ for k in range(args.from_row, len(rows)):
     load_policy(model.actor, row[2 * QLEN:2 * QLEN + PLEN], O, A, H)
     updates = min((k + 1) * meta["record_every"], total_updates)
     # Update u is taken at env step random_steps - 1 + u (the first at the last random step).
-    model.num_timesteps = meta["random_steps"] - 1 + updates
-    evaluate.num_timesteps = model.num_timesteps
+    evaluate.num_timesteps = meta["random_steps"] - 1 + updates
     print(json.dumps({"updates": updates, **evaluate.evaluate()}), flush=True)
