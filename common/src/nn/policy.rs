@@ -11,6 +11,13 @@
 //! (ε = 1e-6): the correction then stops growing once the action saturates, so a saturated
 //! action costs no extra entropy and feels no pull back towards the unsaturated range.
 //! The deterministic action is `tanh μ`.
+//!
+//! Sampling, log π and their backward pass run in f64 whatever the networks' scalar `T` is: the
+//! inputs are widened and only the outputs rounded to `T`. This is O(n·A) work (768 values for a
+//! batch of 256 with 3 actions), nothing next to the networks' products. With this head in f32,
+//! SAC on Hopper-v5 ended every one of 10 seeds below 1010 at 100 000 env steps; with it in f64,
+//! 9 of the same 10 seeds ended higher (README, "SAC on Hopper-v5"). For `T = f64` the arithmetic
+//! is the generic code's, bit for bit.
 
 use super::Real;
 use super::gaussian::softplus;
@@ -31,38 +38,38 @@ pub struct TanhGaussian {
 
 /// `log(1 − tanh² u)`, stable.
 #[inline(always)]
-fn log_one_minus_tanh_sq<T: Real>(u: T) -> T {
-    T::of(2.0) * (T::of(std::f64::consts::LN_2) - u - softplus(T::of(-2.0) * u))
+fn log_one_minus_tanh_sq(u: f64) -> f64 {
+    2.0 * (std::f64::consts::LN_2 - u - softplus(-2.0 * u))
 }
 
 impl TanhGaussian {
     /// `log(1 − tanh² u [+ ε])` and its derivative in `u`, given `a = tanh u`.
-    fn squash_correction<T: Real>(&self, u: T, a: T) -> (T, T) {
+    fn squash_correction(&self, u: f64, a: f64) -> (f64, f64) {
         if self.squash_epsilon == 0.0 {
             // d/du log(1 − tanh² u) = −2 tanh u.
-            (log_one_minus_tanh_sq(u), T::of(-2.0) * a)
+            (log_one_minus_tanh_sq(u), -2.0 * a)
         } else {
             // 1 − tanh² u = sech² u = 4t / (1 + t)² with t = e^{−2|u|}: no cancellation.
-            let t = (T::of(-2.0) * u.abs()).exp();
-            let one_minus = T::of(4.0) * t / ((T::one() + t) * (T::one() + t));
-            let eps = T::of(self.squash_epsilon);
-            ((one_minus + eps).ln(), T::of(-2.0) * a * one_minus / (one_minus + eps))
+            let t = (-2.0 * u.abs()).exp();
+            let one_minus = 4.0 * t / ((1.0 + t) * (1.0 + t));
+            let eps = self.squash_epsilon;
+            ((one_minus + eps).ln(), -2.0 * a * one_minus / (one_minus + eps))
         }
     }
 
-    fn log_std<T: Real>(raw: T) -> (T, bool) {
-        let (lo, hi) = (T::of(LOG_STD_MIN), T::of(LOG_STD_MAX));
-        if raw < lo {
-            (lo, false)
-        } else if raw > hi {
-            (hi, false)
+    /// `log σ = clamp(ρ)`, and whether ρ lies inside the clamp (passes a gradient).
+    fn log_std(raw: f64) -> (f64, bool) {
+        if raw < LOG_STD_MIN {
+            (LOG_STD_MIN, false)
+        } else if raw > LOG_STD_MAX {
+            (LOG_STD_MAX, false)
         } else {
             (raw, true)
         }
     }
 
     /// Samples actions (`A × n`) and their log-probabilities (`n`) from raw outputs (`2A × n`)
-    /// and noise `eps` (`A × n`) at temperature factor `temperature` (1 for π itself).
+    /// and noise `eps` (`A × n`) at temperature factor `temperature` (1 for π itself), in f64.
     pub fn sample<T: Real>(
         &self,
         raw: &[T],
@@ -73,21 +80,21 @@ impl TanhGaussian {
         log_prob: &mut [T],
     ) {
         let a_dim = self.act_dim;
-        let scale = temperature.sqrt();
-        let half_log_2pi = T::of(0.5 * (2.0 * std::f64::consts::PI).ln());
+        let scale = temperature.f64().sqrt();
+        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
         for r in 0..n {
             let col = &raw[r * 2 * a_dim..(r + 1) * 2 * a_dim];
-            let mut lp = T::zero();
+            let mut lp = 0.0;
             for i in 0..a_dim {
-                let (ls, _) = Self::log_std(col[a_dim + i]);
-                let e = eps[r * a_dim + i];
-                let u = col[i] + scale * ls.exp() * e;
+                let (ls, _) = Self::log_std(col[a_dim + i].f64());
+                let e = eps[r * a_dim + i].f64();
+                let u = col[i].f64() + scale * ls.exp() * e;
                 let a = u.tanh();
-                actions[r * a_dim + i] = a;
+                actions[r * a_dim + i] = T::of(a);
                 let (correction, _) = self.squash_correction(u, a);
-                lp += T::of(-0.5) * e * e - ls - scale.ln() - half_log_2pi - correction;
+                lp += -0.5 * e * e - ls - scale.ln() - half_log_2pi - correction;
             }
-            log_prob[r] = lp;
+            log_prob[r] = T::of(lp);
         }
     }
 
@@ -102,7 +109,7 @@ impl TanhGaussian {
     }
 
     /// Given `∂L/∂a` (`A × n`) and `∂L/∂log π` (`n`) at the same `raw`, `eps`, `temperature` as
-    /// [`TanhGaussian::sample`], writes `∂L/∂raw` (`2A × n`).
+    /// [`TanhGaussian::sample`], writes `∂L/∂raw` (`2A × n`), computed in f64.
     #[allow(clippy::too_many_arguments)]
     pub fn backward<T: Real>(
         &self,
@@ -115,23 +122,64 @@ impl TanhGaussian {
         d_raw: &mut [T],
     ) {
         let a_dim = self.act_dim;
-        let scale = temperature.sqrt();
+        let scale = temperature.f64().sqrt();
         for r in 0..n {
             let col = &raw[r * 2 * a_dim..(r + 1) * 2 * a_dim];
             let out = &mut d_raw[r * 2 * a_dim..(r + 1) * 2 * a_dim];
-            let gl = d_log_prob[r];
+            let gl = d_log_prob[r].f64();
             for i in 0..a_dim {
-                let (ls, free) = Self::log_std(col[a_dim + i]);
-                let e = eps[r * a_dim + i];
+                let (ls, free) = Self::log_std(col[a_dim + i].f64());
+                let e = eps[r * a_dim + i].f64();
                 let std_e = scale * ls.exp() * e;
-                let u = col[i] + std_e;
+                let u = col[i].f64() + std_e;
                 let a = u.tanh();
                 // ∂a/∂u = 1 − a²; ∂ log π/∂u = −∂(correction)/∂u.
                 let (_, d_correction) = self.squash_correction(u, a);
-                let du = d_actions[r * a_dim + i] * (T::one() - a * a) - gl * d_correction;
-                out[i] = du;
+                let du = d_actions[r * a_dim + i].f64() * (1.0 - a * a) - gl * d_correction;
+                out[i] = T::of(du);
                 // u depends on log σ through σε; log π has −log σ directly.
-                out[a_dim + i] = if free { du * std_e - gl } else { T::zero() };
+                out[a_dim + i] = T::of(if free { du * std_e - gl } else { 0.0 });
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
+    /// An f32 network's head gives exactly the f64 head's results rounded to f32.
+    #[test]
+    fn f32_head_is_the_f64_head_rounded() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let (a_dim, n) = (3, 64);
+        let head = TanhGaussian { act_dim: a_dim, squash_epsilon: 0.0 };
+        let mut draw = |len: usize, lo: f32, hi: f32| -> Vec<f32> {
+            (0..len).map(|_| rng.random_range(lo..hi)).collect()
+        };
+        // μ and ρ interleaved per sample; ρ beyond both clamps for some samples.
+        let raw = draw(2 * a_dim * n, -25.0, 5.0);
+        let (eps, d_actions, d_log_prob) =
+            (draw(a_dim * n, -3.0, 3.0), draw(a_dim * n, -1.0, 1.0), draw(n, -1.0, 1.0));
+        let wide = |x: &[f32]| x.iter().map(|&v| f64::from(v)).collect::<Vec<f64>>();
+        for temperature in [1.0f32, 10.0] {
+            let (mut a32, mut lp32, mut d32) =
+                (vec![0.0f32; a_dim * n], vec![0.0f32; n], vec![0.0f32; 2 * a_dim * n]);
+            let (mut a64, mut lp64, mut d64) =
+                (vec![0.0f64; a_dim * n], vec![0.0f64; n], vec![0.0f64; 2 * a_dim * n]);
+            head.sample(&raw, &eps, n, temperature, &mut a32, &mut lp32);
+            head.sample(&wide(&raw), &wide(&eps), n, temperature.into(), &mut a64, &mut lp64);
+            head.backward(&raw, &eps, n, temperature, &d_actions, &d_log_prob, &mut d32);
+            let (ta, tl) = (wide(&d_actions), wide(&d_log_prob));
+            head.backward(&wide(&raw), &wide(&eps), n, temperature.into(), &ta, &tl, &mut d64);
+            for (name, got, want) in
+                [("actions", &a32, &a64), ("log π", &lp32, &lp64), ("∂raw", &d32, &d64)]
+            {
+                for (i, (&g, &w)) in got.iter().zip(want.iter()).enumerate() {
+                    assert_eq!(g, w as f32, "{name}[{i}] at λ = {temperature}");
+                }
             }
         }
     }
