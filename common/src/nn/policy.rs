@@ -37,6 +37,20 @@ pub struct TanhGaussian {
     pub squash_epsilon: f64,
 }
 
+/// One draw `u = μ + √λ σ ε`, `a = tanh u` of one action dimension, with what its gradient needs.
+struct Draw {
+    /// `log σ`, clamped.
+    log_std: f64,
+    /// Whether `ρ` lay inside the clamp (so `log σ` passes a gradient).
+    free: bool,
+    /// `√λ σ ε`.
+    std_e: f64,
+    /// The pre-tanh sample.
+    u: f64,
+    /// The action `tanh u`.
+    a: f64,
+}
+
 /// `log(1 − tanh² u)`, stable.
 #[inline(always)]
 fn log_one_minus_tanh_sq(u: f64) -> f64 {
@@ -69,6 +83,16 @@ impl TanhGaussian {
         }
     }
 
+    /// One reparameterised draw from raw `μ`, `ρ` and noise `e` at noise scale `scale = √λ`.
+    /// Sampling and the backward pass both call this, so the backward pass differentiates
+    /// exactly the draw that sampling made.
+    fn draw(mu: f64, rho: f64, e: f64, scale: f64) -> Draw {
+        let (log_std, free) = Self::log_std(rho);
+        let std_e = scale * log_std.exp() * e;
+        let u = mu + std_e;
+        Draw { log_std, free, std_e, u, a: u.tanh() }
+    }
+
     /// Samples actions (`A × n`) and their log-probabilities (`n`) from raw outputs (`2A × n`)
     /// and noise `eps` (`A × n`) at temperature factor `temperature` (1 for π itself), in f64.
     pub fn sample<T: Real>(
@@ -87,13 +111,11 @@ impl TanhGaussian {
             let col = &raw[r * 2 * a_dim..(r + 1) * 2 * a_dim];
             let mut lp = 0.0;
             for i in 0..a_dim {
-                let (ls, _) = Self::log_std(col[a_dim + i].f64());
                 let e = eps[r * a_dim + i].f64();
-                let u = col[i].f64() + scale * ls.exp() * e;
-                let a = u.tanh();
-                actions[r * a_dim + i] = T::of(a);
-                let (correction, _) = self.squash_correction(u, a);
-                lp += -0.5 * e * e - ls - scale.ln() - half_log_2pi - correction;
+                let d = Self::draw(col[i].f64(), col[a_dim + i].f64(), e, scale);
+                actions[r * a_dim + i] = T::of(d.a);
+                let (correction, _) = self.squash_correction(d.u, d.a);
+                lp += -0.5 * e * e - d.log_std - scale.ln() - half_log_2pi - correction;
             }
             log_prob[r] = T::of(lp);
         }
@@ -129,17 +151,14 @@ impl TanhGaussian {
             let out = &mut d_raw[r * 2 * a_dim..(r + 1) * 2 * a_dim];
             let gl = d_log_prob[r].f64();
             for i in 0..a_dim {
-                let (ls, free) = Self::log_std(col[a_dim + i].f64());
                 let e = eps[r * a_dim + i].f64();
-                let std_e = scale * ls.exp() * e;
-                let u = col[i].f64() + std_e;
-                let a = u.tanh();
+                let d = Self::draw(col[i].f64(), col[a_dim + i].f64(), e, scale);
                 // ∂a/∂u = 1 − a²; ∂ log π/∂u = −∂(correction)/∂u.
-                let (_, d_correction) = self.squash_correction(u, a);
-                let du = d_actions[r * a_dim + i].f64() * (1.0 - a * a) - gl * d_correction;
+                let (_, d_correction) = self.squash_correction(d.u, d.a);
+                let du = d_actions[r * a_dim + i].f64() * (1.0 - d.a * d.a) - gl * d_correction;
                 out[i] = T::of(du);
                 // u depends on log σ through σε; log π has −log σ directly.
-                out[a_dim + i] = T::of(if free { du * std_e - gl } else { 0.0 });
+                out[a_dim + i] = T::of(if d.free { du * d.std_e - gl } else { 0.0 });
             }
         }
     }
