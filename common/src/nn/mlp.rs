@@ -52,6 +52,37 @@ impl<T: Real> MlpCache<T> {
     pub fn delta(&self, layer: usize) -> &[T] {
         &self.delta[layer]
     }
+
+    /// Keeps only the samples `columns` of the last forward pass, in that order, as if the
+    /// forward pass had seen just them: a backward pass then costs their share alone (SAC's
+    /// actor loss sends each sample's gradient through only the critic attaining the minimum).
+    /// Each kept sample's values move unchanged, so a backward pass gives them the gradients
+    /// it gives them in the whole batch. Deltas are dropped; buffers keep their capacity.
+    ///
+    /// # Panics
+    /// If `columns` is not strictly increasing or names a sample past the batch.
+    pub fn keep_columns(&mut self, columns: &[usize]) {
+        let n = self.n;
+        assert!(
+            columns.windows(2).all(|w| w[0] < w[1]) && columns.last().is_none_or(|&c| c < n),
+            "keep_columns: columns must increase strictly and stay below the batch of {n}"
+        );
+        let buffers = std::iter::once(&mut self.x).chain(&mut self.slope).chain(&mut self.a);
+        for buf in buffers.filter(|b| !b.is_empty()) {
+            let width = buf.len() / n;
+            // Column `c ≥ j` moves down to `j`: nothing is overwritten before it is read.
+            for (j, &c) in columns.iter().enumerate() {
+                if c != j {
+                    buf.copy_within(c * width..(c + 1) * width, j * width);
+                }
+            }
+            buf.truncate(columns.len() * width);
+        }
+        for d in &mut self.delta {
+            d.clear();
+        }
+        self.n = columns.len();
+    }
 }
 
 /// Reusable buffers of [`Mlp::predict`].
@@ -328,6 +359,46 @@ impl Mlp {
             fit(scratch, layer.out_dim * n);
             let input = if l == 0 { &cache.x[..] } else { &cache.a[l - 1][..] };
             layer.sample_dots(v, input, &cache.delta[l], n, scratch, out);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
+    use super::*;
+
+    /// The input gradient of the kept samples equals theirs in the whole batch, bit for bit,
+    /// for activations with and without a kept slope, and for an empty selection.
+    #[test]
+    fn kept_columns_backpropagate_as_in_the_whole_batch() {
+        let mut rng = StdRng::seed_from_u64(7);
+        for hidden in [Activation::Relu, Activation::Silu] {
+            let (n, dims) = (37, [14, 64, 48, 1]);
+            let mlp = Mlp::new(&dims, hidden, Activation::Identity);
+            let mut p = vec![0.0f32; mlp.num_params()];
+            mlp.init(&mut p, Init::TorchDefault, None, &mut rng);
+            let x: Vec<f32> = (0..dims[0] * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let dy: Vec<f32> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut whole = MlpCache::default();
+            mlp.forward(&p, &x, n, &mut whole);
+            let mut dx_whole = vec![0.0; dims[0] * n];
+            mlp.backward_input(&p, &mut whole, &dy, &mut dx_whole);
+            for columns in [vec![0, 3, 4, 20, 36], (0..n).collect(), vec![]] {
+                let mut kept = MlpCache::default();
+                mlp.forward(&p, &x, n, &mut kept);
+                kept.keep_columns(&columns);
+                assert_eq!(kept.batch(), columns.len());
+                let dy_kept: Vec<f32> = columns.iter().map(|&c| dy[c]).collect();
+                let mut dx = vec![0.0; dims[0] * columns.len()];
+                mlp.backward_input(&p, &mut kept, &dy_kept, &mut dx);
+                for (j, &c) in columns.iter().enumerate() {
+                    let w = dims[0];
+                    assert_eq!(dx[j * w..(j + 1) * w], dx_whole[c * w..(c + 1) * w], "{hidden:?}");
+                }
+            }
         }
     }
 }

@@ -91,6 +91,8 @@ struct Lane<T> {
     q: Vec<T>,
     d_q: Vec<T>,
     d_input: Vec<T>,
+    /// The samples whose minimum this critic attains (actor loss).
+    rows: Vec<usize>,
 }
 
 /// `[f(0, a0), f(1, a1)]`, the first on [`crate::par`]'s helper thread if `parallel` (it
@@ -304,12 +306,14 @@ impl SacNets {
             let out = self.critic.forward(self.twin(q, i), input, n, &mut lane.cache);
             lane.q.copy_from_slice(out);
         });
-        // The minimum's gradient flows through whichever critic attains it.
+        // ∂ min(Q₁, Q₂)/∂â flows through whichever critic attains the minimum (ties: Q₁), so
+        // each critic backpropagates only its own samples: one critic's backward pass in all,
+        // not two with half their inputs zero.
         let (mut loss, mut log_prob_sum) = (T::zero(), T::zero());
         resize(&mut ws.d_log_prob, n);
         let [l1, l2] = ws.lanes.each_mut();
-        resize(&mut l1.d_q, n);
-        resize(&mut l2.d_q, n);
+        l1.rows.clear();
+        l2.rows.clear();
         for r in 0..n {
             let w = weight(weights, r);
             let first = l1.q[r] <= l2.q[r];
@@ -317,11 +321,13 @@ impl SacNets {
             loss += w * (alpha * ws.log_prob[r] - q_min);
             log_prob_sum += ws.log_prob[r];
             ws.d_log_prob[r] = inv_n * w * alpha;
-            l1.d_q[r] = if first { -inv_n * w } else { T::zero() };
-            l2.d_q[r] = if first { T::zero() } else { -inv_n * w };
+            if first { &mut l1.rows } else { &mut l2.rows }.push(r);
         }
         both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
-            resize(&mut lane.d_input, in_dim * n);
+            lane.cache.keep_columns(&lane.rows);
+            lane.d_q.clear();
+            lane.d_q.extend(lane.rows.iter().map(|&r| -inv_n * weight(weights, r)));
+            resize(&mut lane.d_input, in_dim * lane.rows.len());
             self.critic.backward_input(
                 self.twin(q, i),
                 &mut lane.cache,
@@ -330,11 +336,9 @@ impl SacNets {
             );
         });
         resize(&mut ws.d_actions, a_dim * n);
-        for (r, d) in ws.d_actions.chunks_exact_mut(a_dim).enumerate() {
-            let from = r * in_dim + self.obs_dim..(r + 1) * in_dim;
-            let (g1, g2) = (&ws.lanes[0].d_input[from.clone()], &ws.lanes[1].d_input[from]);
-            for ((d, &a), &b) in d.iter_mut().zip(g1).zip(g2) {
-                *d = a + b;
+        for lane in &ws.lanes {
+            for (&r, d_in) in lane.rows.iter().zip(lane.d_input.chunks_exact(in_dim)) {
+                ws.d_actions[r * a_dim..(r + 1) * a_dim].copy_from_slice(&d_in[self.obs_dim..]);
             }
         }
         resize(&mut ws.d_raw, 2 * a_dim * n);
