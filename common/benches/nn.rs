@@ -399,8 +399,9 @@ fn sac_update_flops(nets: &SacNets, n: usize) -> u64 {
     let (c, c0, p, p0) =
         (macs(&nets.critic), first(&nets.critic), macs(&nets.policy), first(&nets.policy));
     // Targets: π(s') + 2 Q̄. Critic step: 2 Q forward + 2 backward (dW, dx above layer 0).
-    // Actor step: π(s) + 2 Q forward + 2 input-only backward + π backward (dW, dx above 0).
-    let per_sample = (p + 2 * c) + (2 * c + 2 * (2 * c - c0)) + (p + 2 * c + 2 * c + 2 * p - p0);
+    // Actor step: π(s) + 2 Q forward + one input-only backward (each sample through the
+    // critic attaining the minimum) + π backward (dW, dx above 0).
+    let per_sample = (p + 2 * c) + (2 * c + 2 * (2 * c - c0)) + (p + 2 * c + c + 2 * p - p0);
     (2 * per_sample * n) as u64
 }
 

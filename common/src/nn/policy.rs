@@ -16,9 +16,10 @@
 //! inputs are widened and only the outputs rounded to `T`. This is O(n·A) work (768 values for a
 //! batch of 256 with 3 actions), nothing next to the networks' products. With this head in f32,
 //! SAC on Hopper-v5 (10 000 random steps) ended every one of 10 seeds below 1010 at 100 000 env
-//! steps; with it in f64, 9 of the same 10 seeds ended higher. With 5000 random steps the f64
-//! head ended higher on only 3 of 6 seeds (README, "SAC on Hopper-v5"): the effect is measured,
-//! its mechanism is not known. For `T = f64` the arithmetic is the generic code's, bit for bit.
+//! steps; with it in f64, 9 of the same 10 seeds ended higher. With 1000 random steps (the `fast`
+//! preset) the f64 head ended higher on only 3 of 6 seeds (README, "SAC on Hopper-v5"): the
+//! effect depends on the setting, its mechanism is not known. For `T = f64` the arithmetic is the
+//! generic code's, bit for bit.
 
 use super::Real;
 use super::gaussian::softplus;
