@@ -1,8 +1,53 @@
 //! Embeds the run-time search path of libmujoco (see `.cargo/config.toml`), so test and bench
-//! binaries of this package find it with nothing exported.
+//! binaries of this package find it with nothing exported, and the build's provenance
+//! (`REWSAC_BUILD`: version, commit, whether tracked files differed from it) that every run
+//! records in its `summary.json`.
+use std::path::Path;
+use std::process::Command;
+
 fn main() {
     println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
     if let Ok(dir) = std::env::var("MUJOCO_DYNAMIC_LINK_DIR") {
         println!("cargo::rustc-link-arg=-Wl,-rpath,{dir}");
+    }
+    println!("cargo::rustc-env=REWSAC_BUILD={}", provenance());
+}
+
+/// `"<version> <commit>"`, with ` (modified)` when tracked files differ from the commit, or
+/// `"<version> (no git checkout)"`.
+fn provenance() -> String {
+    let version = std::env::var("CARGO_PKG_VERSION").unwrap_or_default();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    // A new commit moves .git/logs/HEAD; an edit anywhere in the workspace's sources makes the
+    // `modified` flag stale unless the script reruns, so it watches them too (directories are
+    // scanned recursively; `target/` is not among them).
+    for watched in [".git/HEAD", ".git/logs/HEAD", ".git/index", "Cargo.toml", "Cargo.lock"] {
+        println!("cargo::rerun-if-changed=../{watched}");
+    }
+    for member in ["common", "deploy", "actor", "learner", "model-trainer", "weight-meta", "tests"]
+    {
+        for part in ["src", "Cargo.toml", "build.rs", "benches", "tests", "examples"] {
+            if root.join(member).join(part).exists() {
+                println!("cargo::rerun-if-changed=../{member}/{part}");
+            }
+        }
+    }
+    let git = |args: &[&str]| {
+        Command::new("git")
+            .arg("-C")
+            .arg(&root)
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    match git(&["rev-parse", "--short=12", "HEAD"]) {
+        Some(commit) => {
+            let modified = git(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            format!("{version} {commit}{}", if modified { " (modified)" } else { "" })
+        }
+        None => format!("{version} (no git checkout)"),
     }
 }

@@ -17,6 +17,7 @@ import os
 import gymnasium as gym
 import numpy as np
 import torch
+import stable_baselines3
 from stable_baselines3 import SAC
 
 from sb3_eval import Evaluate
@@ -70,7 +71,9 @@ class TrainLog:
         model.train = train
 
 
-print(json.dumps({"load": os.getloadavg(), "args": vars(args)}), flush=True)
+versions = {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
+            "gymnasium": gym.__version__}
+print(json.dumps({"load": os.getloadavg(), "args": vars(args), "versions": versions}), flush=True)
 model = SAC(
     "MlpPolicy",
     gym.make(args.env),

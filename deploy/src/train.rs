@@ -90,6 +90,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         resume,
         stop: &stop,
         progress: &mut |p| display.update(p),
+        build: env!("REWSAC_BUILD"),
     };
     let outcome = train(&config, options);
     display.finish();

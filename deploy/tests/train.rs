@@ -79,6 +79,10 @@ fn a_smoke_run_writes_the_whole_run_directory() {
         assert!(summary.get(key).is_some(), "summary.json lacks {key}: {summary}");
     }
     assert_eq!(summary["env_steps"], 600);
+    // The binary says what it was built from: the workspace's version and a commit (or that
+    // there was no git checkout).
+    let build = summary["build"].as_str().unwrap_or_default();
+    assert!(build.starts_with(env!("CARGO_PKG_VERSION")), "summary.json build: {build:?}");
     assert_eq!(summary["algo"], "sac");
     let train = rows(&dir, "train");
     assert_eq!(train.len(), 6, "a row every 100 of 600 steps");

@@ -40,6 +40,10 @@ pub struct Summary {
     pub best_eval_return_mean: f64,
     /// Wall-clock seconds of training, summed over resumed segments.
     pub wall_s: f64,
+    /// The binary that finished the run: version and commit, ` (modified)` if it was built
+    /// from a tree that differed from the commit (empty in summaries written before it existed).
+    #[serde(default)]
+    pub build: String,
 }
 
 /// Paths of one run directory.

@@ -191,8 +191,13 @@ mod tests {
             .unwrap_or_else(|e| panic!("{e}"));
         let (run_dir, trace_dir) = (scratch("run"), scratch("files"));
         let stop = AtomicBool::new(false);
-        let options =
-            TrainOptions { run_dir: &run_dir, resume: false, stop: &stop, progress: &mut |_| {} };
+        let options = TrainOptions {
+            run_dir: &run_dir,
+            resume: false,
+            stop: &stop,
+            progress: &mut |_| {},
+            build: "test",
+        };
         train(&config, options).unwrap_or_else(|e| panic!("{e:#}"));
         let trained = Checkpoint::load(&RunDir::at(&run_dir).latest_checkpoint())
             .unwrap_or_else(|e| panic!("{e}"));

@@ -41,6 +41,8 @@ pub struct TrainOptions<'a> {
     pub stop: &'a AtomicBool,
     /// Called after every env step with the progress so far.
     pub progress: &'a mut dyn FnMut(&Progress),
+    /// The running binary's version and commit, recorded in `summary.json`.
+    pub build: &'a str,
 }
 
 /// What a progress display shows.
@@ -200,7 +202,7 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
             last_eval: run.last_eval.as_ref().map(|e| e.return_mean),
         });
     }
-    let summary = run.summary();
+    let summary = run.summary(options.build);
     run.dir.write_summary(&summary)?;
     Ok(Outcome::Completed(summary))
 }
@@ -502,7 +504,7 @@ impl Run {
         ck.save(&self.dir.latest_checkpoint())
     }
 
-    fn summary(&self) -> Summary {
+    fn summary(&self, build: &str) -> Summary {
         let last = self.last_eval.as_ref();
         Summary {
             algo: self.config.run.algo.name().to_string(),
@@ -515,6 +517,7 @@ impl Run {
             final_eval_return_std: last.map_or(f64::NAN, |e| e.return_std),
             best_eval_return_mean: self.best_eval_mean,
             wall_s: self.wall_s(),
+            build: build.to_string(),
         }
     }
 }
