@@ -14,7 +14,8 @@ and gives, per implementation, the evaluation return at `--at` of every run that
 best evaluation up to then in brackets where higher), the mean, and a two-sided permutation
 test of the difference of the means; over all settings of a task, a stratified one (labels
 shuffled within each setting). `--reach X` reports instead the first env step whose evaluation
-reached X. Plain Python 3, no packages.
+reached X; `--mean-from S` the mean of each run's evaluations from S to `--at` (less noisy than
+one evaluation; runs whose curve was not kept drop out). Plain Python 3.11, no packages.
 """
 import argparse
 import csv
@@ -130,8 +131,13 @@ def report(args):
         sys.exit(f"no runs of {args.task} in {args.csv}")
     runs = runs_of(rows)
     rng = random.Random(1)
-    print(f"{args.task}, " + (f"first evaluation >= {args.reach:g} (by {args.at})" if args.reach
-                              is not None else f"evaluation return at {args.at} env steps"))
+    if args.reach is not None:
+        what = f"first evaluation >= {args.reach:g} (by {args.at})"
+    elif args.mean_from is not None:
+        what = f"mean evaluation return from {args.mean_from} to {args.at} env steps"
+    else:
+        what = f"evaluation return at {args.at} env steps"
+    print(f"{args.task}, {what}")
     print()
     print("| random steps | implementation | seeds: value | runs | mean | sd |")
     print("|---|---|---|---|---|---|")
@@ -151,6 +157,12 @@ def report(args):
                     first = next((s for s, v in upto if v >= args.reach), None)
                     cells.append(f"{seed}: {first if first else 'never'}")
                     vals.append(1.0 if first else 0.0)
+                elif args.mean_from is not None:
+                    window = [v for s, v in upto if s >= args.mean_from]
+                    if len(window) < 2:
+                        continue  # only the final evaluation was kept
+                    cells.append(f"{seed}: {statistics.mean(window):.0f}")
+                    vals.append(statistics.mean(window))
                 else:
                     last, best = upto[-1][1], max(v for _, v in upto)
                     extra = f" ({best:.0f})" if len(upto) > 1 and round(best) > round(last) else ""
@@ -196,6 +208,8 @@ def main():
     r.add_argument("--task", required=True)
     r.add_argument("--at", type=int, default=100_000, help="env step compared (default 100000)")
     r.add_argument("--reach", type=float, help="report the first env step reaching this return")
+    r.add_argument("--mean-from", type=int, metavar="STEP",
+                   help="compare each run's mean evaluation from STEP to --at (runs with a curve)")
     args = p.parse_args()
     (add if args.command == "add" else report)(args)
 
