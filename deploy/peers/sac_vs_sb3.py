@@ -7,15 +7,16 @@ evaluation, so that the README's learning tables can be recomputed and extended 
     python3 deploy/peers/sac_vs_sb3.py report --task Hopper-v5 --at 100000
     python3 deploy/peers/sac_vs_sb3.py report --task InvertedPendulum-v5 --at 15000 --reach 950
 
-`add` takes rewsac run directories (`rewsac train --algo sac ...`) and the JSON-lines output of
-`deploy/peers/sb3_sac_curve.py`; a run already recorded (same implementation, variant, task,
-random steps and seed) is replaced. `report` groups runs by task and number of random steps
-and gives, per implementation, the evaluation return at `--at` of every run that got there (the
-best evaluation up to then in brackets where higher), the mean, and a two-sided permutation
-test of the difference of the means; over all settings of a task, a stratified one (labels
-shuffled within each setting). `--reach X` reports instead the first env step whose evaluation
-reached X; `--mean-from S` the mean of each run's evaluations from S to `--at` (less noisy than
-one evaluation; runs whose curve was not kept drop out). Plain Python 3.11, no packages.
+`add` takes rewsac run directories (`rewsac train --algo sac ...`) and the JSON-lines output
+of `deploy/peers/sb3_sac_curve.py`; a run already recorded (same implementation, variant,
+task, random steps and seed) is replaced. `report` groups runs by task and number of random
+steps and gives, per implementation, the evaluation return at `--at` of every run that got
+there (the best evaluation up to then in brackets where higher) and the mean; then the
+difference of the means with a 95 % percentile-bootstrap interval and a two-sided permutation
+test of it, and over all settings of a task a stratified permutation test (labels shuffled
+within each setting). `--reach X` reports instead the first env step whose evaluation reached
+X; `--mean-from S` the mean of each run's evaluations from S to `--at` (less noisy than one
+evaluation; runs whose curve was not kept drop out). Plain Python 3.11, no packages.
 """
 import argparse
 import csv
@@ -113,6 +114,16 @@ def permutation_p(groups, rng, draws=100_000):
     return hits / draws
 
 
+def bootstrap_ci(a, b, rng, draws=20_000, level=0.95):
+    """Percentile bootstrap interval of mean(a) − mean(b), each sample resampled on its own."""
+    def resampled_mean(x):
+        return statistics.mean(rng.choices(x, k=len(x)))
+
+    diffs = sorted(resampled_mean(a) - resampled_mean(b) for _ in range(draws))
+    lo, hi = int((1 - level) / 2 * draws), int((1 + level) / 2 * draws) - 1
+    return diffs[lo], diffs[hi]
+
+
 def runs_of(rows):
     """{(impl, variant, random_steps): {seed: [(env_step, return), ...]}} of one task."""
     out = {}
@@ -185,8 +196,11 @@ def report(args):
         print()
         for rs, a, b in paired:
             p = permutation_p([(a, b)], rng)
+            lo, hi = bootstrap_ci(a, b, rng)
             print(f"- {rs} random steps: rewsac {statistics.mean(a):.0f} over {len(a)}, SB3 "
-                  f"{statistics.mean(b):.0f} over {len(b)}, permutation p = {p:.2f}")
+                  f"{statistics.mean(b):.0f} over {len(b)}: difference "
+                  f"{statistics.mean(a) - statistics.mean(b):+.0f}, 95 % bootstrap interval "
+                  f"[{lo:+.0f}, {hi:+.0f}], permutation p = {p:.2f}")
         if len(paired) > 1:
             groups = [(a, b) for _, a, b in paired]
             all_a = [v for a, _ in groups for v in a]
