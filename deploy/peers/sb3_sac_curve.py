@@ -31,7 +31,8 @@ p.add_argument("--eval-every", type=int, default=1000)
 p.add_argument("--eval-episodes", type=int, default=5)
 p.add_argument("--threads", type=int, default=1)
 p.add_argument("--train-log", help="also write SB3's update statistics here, one JSON line per "
-               "1000 env steps (the fields of rewsac's metrics/train.jsonl that SB3 measures)")
+               "1000 env steps (the fields of rewsac's metrics/train.jsonl that SB3 measures, and "
+               "its training episodes)")
 args = p.parse_args()
 torch.set_num_threads(args.threads)
 
@@ -41,7 +42,16 @@ class TrainLog:
 
     def __init__(self, model, path):
         self.model, self.out, self.rows = model, open(path, "w"), []
-        self.log_probs = []
+        self.log_probs, self.q1_means, self.episodes_seen = [], [], 0
+        critic = model.critic
+        inner_critic = critic.forward
+
+        def critic_forward(obs, actions):
+            q = inner_critic(obs, actions)
+            self.q1_means.append(q[0].detach().mean().item())
+            return q
+
+        critic.forward = critic_forward
         actor = model.actor
         inner = actor.action_log_prob
 
@@ -55,15 +65,25 @@ class TrainLog:
 
         def train(gradient_steps, batch_size=64):
             self.log_probs.clear()
+            self.q1_means.clear()
             inner_train(gradient_steps, batch_size)
             v = model.logger.name_to_value
-            # The first action_log_prob of an update is the actor's, on s (the second is on s').
+            # The first action_log_prob of an update is the actor's, on s (the second is on s');
+            # the first critic call is Q(s, a) of the critic loss (the second is the actor's).
             self.rows.append((v["train/critic_loss"], v["train/actor_loss"], v["train/ent_coef"],
-                              -self.log_probs[0]))
+                              -self.log_probs[0], self.q1_means[0]))
             if model.num_timesteps % 1000 == 0:
-                keys = ("critic_loss", "actor_loss", "alpha", "entropy")
+                keys = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
                 row = {"env_step": model.num_timesteps}
                 row.update({k: float(np.mean([r[i] for r in self.rows])) for i, k in enumerate(keys)})
+                # Training episodes finished since the last row (Monitor keeps the last 100).
+                new = model._episode_num - self.episodes_seen
+                self.episodes_seen = model._episode_num
+                finished = list(model.ep_info_buffer)[-new:] if 0 < new <= 100 else []
+                row["episodes"] = model._episode_num
+                if finished:
+                    row["episode_return_mean"] = float(np.mean([e["r"] for e in finished]))
+                    row["episode_length_mean"] = float(np.mean([e["l"] for e in finished]))
                 self.out.write(json.dumps(row) + "\n")
                 self.out.flush()
                 self.rows.clear()
