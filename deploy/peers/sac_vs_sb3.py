@@ -16,7 +16,11 @@ difference of the means with a 95 % percentile-bootstrap interval and a two-side
 test of it, and over all settings of a task a stratified permutation test (labels shuffled
 within each setting). `--reach X` reports instead the first env step whose evaluation reached
 X; `--mean-from S` the mean of each run's evaluations from S to `--at` (less noisy than one
-evaluation; runs whose curve was not kept drop out). Plain Python 3.11, no packages.
+evaluation; runs whose curve was not kept drop out). `training` compares what the updates
+measure (critic and actor loss, α, entropy, Q, training episodes) at equal env steps, from
+rewsac run directories and `sb3_sac_curve.py --train-log` files: these vary far less between
+seeds than evaluation returns, so they show a difference in the algorithm sooner. Plain
+Python 3.11, no packages.
 """
 import argparse
 import csv
@@ -211,6 +215,37 @@ def report(args):
                   f"p = {p:.2f}")
 
 
+TRAIN_KEYS = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean", "episode_return_mean",
+              "episode_length_mean")
+
+
+def training(args):
+    """Training metrics at equal env steps: rewsac's metrics/train.jsonl against SB3's
+    --train-log files (the same fields, means over the same 1000-step windows)."""
+    def load(path):
+        with open(path) as f:
+            return {d["env_step"]: d for d in map(json.loads, f) if "env_step" in d}
+
+    sides = {"rewsac": [load(os.path.join(d, "metrics", "train.jsonl")) for d in args.rewsac],
+             "sb3": [load(path) for path in args.sb3]}
+    rng = random.Random(1)
+    print(f"training metrics: rewsac {len(args.rewsac)} runs, SB3 {len(args.sb3)}; mean ± sd "
+          "over runs, permutation p of the difference")
+    print()
+    print("| metric | env step | rewsac | SB3 | p |")
+    print("|---|---|---|---|---|")
+    for key in TRAIN_KEYS:
+        for step in args.steps:
+            values = {side: [r[step][key] for r in runs if step in r and key in r[step]]
+                      for side, runs in sides.items()}
+            a, b = values["rewsac"], values["sb3"]
+            if len(a) < 2 or len(b) < 2:
+                continue
+            p = permutation_p([(a, b)], rng, draws=20_000)
+            cell = lambda v: f"{statistics.mean(v):.3g} ± {statistics.stdev(v):.2g} ({len(v)})"
+            print(f"| {key} | {step} | {cell(a)} | {cell(b)} | {p:.2f} |")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--csv", default=DEFAULT_CSV, help="the record (default: %(default)s)")
@@ -224,8 +259,12 @@ def main():
     r.add_argument("--reach", type=float, help="report the first env step reaching this return")
     r.add_argument("--mean-from", type=int, metavar="STEP",
                    help="compare each run's mean evaluation from STEP to --at (runs with a curve)")
+    t = sub.add_parser("training", help="training metrics at equal env steps")
+    t.add_argument("--rewsac", nargs="+", required=True, help="rewsac run directories")
+    t.add_argument("--sb3", nargs="+", required=True, help="sb3_sac_curve.py --train-log files")
+    t.add_argument("--steps", type=int, nargs="+", default=[5000, 10000, 15000, 20000])
     args = p.parse_args()
-    (add if args.command == "add" else report)(args)
+    {"add": add, "report": report, "training": training}[args.command](args)
 
 
 if __name__ == "__main__":
