@@ -37,17 +37,16 @@ FIELDS = ["impl", "variant", "task", "random_steps", "seed", "env_step", "return
 KEY = ("impl", "variant", "task", "random_steps", "seed")
 
 
-def rewsac_run(path, variant):
-    """Rows of a rewsac run directory."""
+def rewsac_run(path, variant, build):
+    """Rows of a rewsac run directory (`build` where its summary.json names none)."""
     with open(os.path.join(path, "config.toml"), "rb") as f:
         config = tomllib.load(f)
     if config["run"]["algo"] != "sac":
         sys.exit(f"{path}: algo {config['run']['algo']!r}, only SAC runs compare with SB3's SAC")
-    build = ""
     summary = os.path.join(path, "summary.json")
     if os.path.exists(summary):
         with open(summary) as f:
-            build = json.load(f).get("build", "")
+            build = json.load(f).get("build") or build
     key = dict(impl="rewsac", variant=variant, task=config["run"]["task"],
                random_steps=config["sac"]["random_steps"], seed=config["run"]["seed"])
     with open(os.path.join(path, "metrics", "eval.jsonl")) as f:
@@ -81,7 +80,10 @@ def read(path):
 def add(args):
     rows = read(args.csv)
     for path in args.runs:
-        new = rewsac_run(path, args.variant) if os.path.isdir(path) else sb3_run(path, args.variant)
+        if os.path.isdir(path):
+            new = rewsac_run(path, args.variant, args.build)
+        else:
+            new = sb3_run(path, args.variant)
         if not new:
             sys.exit(f"{path}: no evaluation yet")
         key = tuple(str(new[0][k]) for k in KEY)
@@ -253,6 +255,8 @@ def main():
     a = sub.add_parser("add", help="record runs")
     a.add_argument("runs", nargs="+", help="rewsac run directories or sb3_sac_curve.py outputs")
     a.add_argument("--variant", default="", help="a label for a modified build (default: none)")
+    a.add_argument("--build", default="", help="the build of rewsac runs whose summary.json "
+                   "does not name it (binaries from before it did)")
     r = sub.add_parser("report", help="tables and permutation tests")
     r.add_argument("--task", required=True)
     r.add_argument("--at", type=int, default=100_000, help="env step compared (default 100000)")
