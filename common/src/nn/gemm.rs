@@ -10,8 +10,10 @@
 //! applies a [`Pointwise`] step (a layer's activation, or its derivative) before the store. For
 //! f32 on AVX-512 the micro-kernel is 32 × 12 (24 zmm accumulators, two vector loads of `A` and
 //! twelve broadcasts of `B` per step), with a 16 × 12 variant for the last ≤ 16 rows of a block.
-//! For f64 on AVX-512 it is 16 × 12 (8-lane registers) with an 8 × 12 tail variant. CPUs
-//! without AVX-512 use a portable 8 × 4 kernel that the compiler vectorises.
+//! For f64 on AVX-512 it is 16 × 12 (8-lane registers) with an 8 × 12 tail variant. CPUs with
+//! AVX2 and FMA but no AVX-512 run the f32 products on the 16 × 6 kernel of `gemm_avx2`, whose
+//! arithmetic per element is the AVX-512 kernel's. Other CPUs, and f64 without AVX-512, use a
+//! portable 8 × 4 kernel that the compiler vectorises.
 
 use std::cell::RefCell;
 
@@ -778,6 +780,11 @@ pub(crate) unsafe fn gemm_f32(
         // SAFETY: forwarded; the kernel's CPU feature was just detected.
         return unsafe { job.dispatch::<avx512::Avx512>(&PACK_F32) };
     }
+    #[cfg(target_arch = "x86_64")]
+    if super::gemm_avx2::available() {
+        // SAFETY: forwarded; the kernel's CPU features were just detected.
+        return unsafe { job.dispatch::<super::gemm_avx2::Avx2>(&PACK_F32) };
+    }
     // SAFETY: forwarded.
     unsafe { job.dispatch::<Portable>(&PACK_F32) }
 }
@@ -920,6 +927,7 @@ unsafe fn pack_width<T: Real>(
     unsafe {
         match w {
             4 => pack::<T, 4>(dst, src, r0, d0, kc, len, rows_of_a),
+            6 => pack::<T, 6>(dst, src, r0, d0, kc, len, rows_of_a),
             8 => pack::<T, 8>(dst, src, r0, d0, kc, len, rows_of_a),
             12 => pack::<T, 12>(dst, src, r0, d0, kc, len, rows_of_a),
             16 => pack::<T, 16>(dst, src, r0, d0, kc, len, rows_of_a),
@@ -929,8 +937,9 @@ unsafe fn pack_width<T: Real>(
     }
 }
 
-/// The f32 transposing pack on AVX-512 ([`avx512::pack_rows_transposed`]); false if it does
-/// not apply (another scalar type, or no AVX-512).
+/// The f32 transposing pack on AVX-512 or AVX2 ([`avx512::pack_rows_transposed`],
+/// `gemm_avx2::pack_rows_transposed`); false if it does not apply (another scalar type, or
+/// neither instruction set).
 ///
 /// # Safety
 /// As [`avx512::pack_rows_transposed`], minus the CPU feature, which is checked here.
@@ -947,6 +956,13 @@ unsafe fn transposed_f32<T: Real>(
     {
         // SAFETY: T is f32 (checked), so the casts are identities; the rest is forwarded.
         unsafe { avx512::pack_rows_transposed(from.cast(), sx, w, kc, panel.cast()) };
+        return true;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && super::gemm_avx2::available()
+    {
+        // SAFETY: as above, with AVX2 detected.
+        unsafe { super::gemm_avx2::pack_rows_transposed(from.cast(), sx, w, kc, panel.cast()) };
         return true;
     }
     let _ = (panel, from, sx, w, kc);

@@ -22,6 +22,8 @@ mod ensemble;
 pub mod fast_f32;
 mod gaussian;
 mod gemm;
+#[cfg(target_arch = "x86_64")]
+mod gemm_avx2;
 pub mod gradcheck;
 mod gru;
 mod init;
