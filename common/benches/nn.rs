@@ -1,6 +1,6 @@
 //! Speed of the network core (criterion). Throughput is in FLOPs, so criterion's `elem/s` is
 //! FLOP/s; `peak/fma` measures this core's fp32 FMA peak in the same run (16 independent
-//! 512-bit FMA chains), the denominator of the "% of peak" in the closing notes.
+//! 512-bit FMA chains, or 12 of 256 bits on a CPU without AVX-512), the denominator of the "% of peak" in the closing notes.
 //!
 //! `cargo bench -p rewsac-common --bench nn` (pin with `taskset -c 1`).
 
@@ -35,13 +35,41 @@ unsafe fn fma_chains(iters: usize) -> f32 {
     _mm512_reduce_add_ps(total)
 }
 
+/// The AVX2 peak: 12 independent 256-bit FMA chains (two FMA ports of latency 4–5 need at
+/// least 10 in flight; 12 leave registers for the two constants).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fma_chains_avx2(iters: usize) -> f32 {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm256_set1_ps(1.0); 12];
+    let (a, b) = (_mm256_set1_ps(0.999_999), _mm256_set1_ps(1e-7));
+    for _ in 0..iters {
+        for x in acc.iter_mut() {
+            *x = _mm256_fmadd_ps(*x, a, b);
+        }
+    }
+    let mut lanes = [0.0f32; 8];
+    let total = acc.iter().fold(_mm256_setzero_ps(), |t, &x| _mm256_add_ps(t, x));
+    // SAFETY: `lanes` holds 8 values.
+    unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), total) };
+    lanes.iter().sum()
+}
+
+/// `peak/fma`: the FMA peak of the widest vectors the GEMM kernel uses here (512-bit with
+/// AVX-512, else 256-bit with AVX2).
 fn peak(c: &mut Criterion) {
     let mut g = c.benchmark_group("peak");
     let iters = 100_000;
-    g.throughput(Throughput::Elements((iters * 16 * 16 * 2) as u64));
-    // SAFETY: the CPU of this project has AVX-512F (toolchain notes); checked here anyway.
     if std::arch::is_x86_feature_detected!("avx512f") {
+        g.throughput(Throughput::Elements((iters * 16 * 16 * 2) as u64));
+        // SAFETY: AVX-512F was just detected.
         g.bench_function("fma", |b| b.iter(|| unsafe { fma_chains(black_box(iters)) }));
+    } else if std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
+        g.throughput(Throughput::Elements((iters * 12 * 8 * 2) as u64));
+        // SAFETY: AVX2 and FMA were just detected.
+        g.bench_function("fma", |b| b.iter(|| unsafe { fma_chains_avx2(black_box(iters)) }));
     }
     g.finish();
 }

@@ -1187,6 +1187,140 @@ mod tests {
         fused_matches_unfused::<f64>(&mut rng, 0.0);
     }
 
+    /// The f32 arithmetic every vector kernel must give bit for bit, whatever its tile: per
+    /// element one FMA chain over each slab's depth from zero, stored as
+    /// `fma(sum, α, fma(β, C, bias))`. A machine with another kernel then computes the same
+    /// products, ReLU layers and Adam steps (the SiLU, tanh and sigmoid epilogues differ in
+    /// their reciprocal and are checked to a tolerance above).
+    struct FmaReference;
+
+    impl super::MicroKernel<f32> for FmaReference {
+        const MR: usize = 8;
+        const NR: usize = 4;
+        unsafe fn run(
+            kc: usize,
+            alpha: f32,
+            a: *const f32,
+            b: *const f32,
+            out: super::Epilogue<f32>,
+            c: *mut f32,
+            csc: usize,
+            rows: usize,
+            cols: usize,
+        ) {
+            use super::Pointwise;
+            for j in 0..cols {
+                for i in 0..rows {
+                    // SAFETY: i < rows, j < cols and p < kc stay inside the panels and tile.
+                    unsafe {
+                        let mut sum = 0.0f32;
+                        for p in 0..kc {
+                            sum = (*a.add(p * 8 + i)).mul_add(*b.add(p * 4 + j), sum);
+                        }
+                        let at = i + j * csc;
+                        let bias = if out.bias.is_null() { 0.0 } else { *out.bias.add(i) };
+                        let with_c =
+                            if out.beta == 0.0 { bias } else { out.beta.mul_add(*c.add(at), bias) };
+                        let x = sum.mul_add(alpha, with_c);
+                        let relu = |x: f32| if x > 0.0 { x } else { 0.0 };
+                        let value = match out.pointwise {
+                            Pointwise::None | Pointwise::Apply(Activation::Identity) => x,
+                            Pointwise::Apply(Activation::Relu) => relu(x),
+                            Pointwise::Slope(Activation::Relu, y, _) => {
+                                if *y.add(at) > 0.0 {
+                                    x
+                                } else {
+                                    0.0
+                                }
+                            }
+                            Pointwise::Adam(t) => {
+                                let (p, m, v) = (t.p.add(at), t.m.add(at), t.v.add(at));
+                                (*t.step).apply(&mut *p, x, &mut *m, &mut *v);
+                                continue;
+                            }
+                            _ => unreachable!("not a bit-exact epilogue"),
+                        };
+                        *c.add(at) = value;
+                    }
+                }
+            }
+        }
+    }
+
+    use crate::nn::Activation;
+
+    #[test]
+    fn f32_kernels_are_one_fma_chain_per_element() {
+        use super::{AdamTile, Epilogue, Job, Operand, PackBuffers, Pointwise, blocked, gemm_f32};
+        use crate::nn::fast_f32::AdamStep;
+        let mut rng = StdRng::seed_from_u64(6);
+        let step = AdamStep {
+            beta: (0.9, 0.999),
+            one_minus_beta: (0.1, 0.001),
+            step_size: 3e-4,
+            inv_bias2_sqrt: 7.0,
+            eps: 1e-8,
+            l2: 1e-4,
+            decoupled: 0.0,
+        };
+        let shapes = [(256, 256, 256), (33, 300, 14), (45, 17, 29), (7, 1, 3), (40, 520, 70)];
+        for (case, &(m, k, n)) in shapes.iter().enumerate() {
+            let mut v = |len: usize| -> Vec<f32> {
+                (0..len).map(|_| rng.random_range(-1.0..1.0)).collect()
+            };
+            let (a, b, c0, bias, y, p0, m0) =
+                (v(m * k), v(k * n), v(m * n), v(m), v(m * n), v(m * n), v(m * n));
+            let v0: Vec<f32> = v(m * n).iter().map(|x| x * x).collect();
+            for variant in 0..8 {
+                let (ta, tb) = (variant % 2 == 1, (variant / 2) % 2 == 1);
+                let beta = [0.0, 1.0, 0.5][(variant + case) % 3];
+                let ao = if ta {
+                    Operand { ptr: a.as_ptr(), rs: k as isize, cs: 1 }
+                } else {
+                    Operand { ptr: a.as_ptr(), rs: 1, cs: m as isize }
+                };
+                let bo = if tb {
+                    Operand { ptr: b.as_ptr(), rs: n as isize, cs: 1 }
+                } else {
+                    Operand { ptr: b.as_ptr(), rs: 1, cs: k as isize }
+                };
+                let run = |vector: bool| {
+                    let (mut c, mut p, mut mo, mut vo) =
+                        (c0.clone(), p0.clone(), m0.clone(), v0.clone());
+                    let pointwise = match variant / 4 {
+                        _ if case == 0 && variant == 7 => Pointwise::Adam(AdamTile {
+                            p: p.as_mut_ptr(),
+                            m: mo.as_mut_ptr(),
+                            v: vo.as_mut_ptr(),
+                            step: &step,
+                        }),
+                        0 => Pointwise::Apply(Activation::Relu),
+                        _ if beta == 0.0 => {
+                            Pointwise::Slope(Activation::Relu, y.as_ptr(), y.as_ptr())
+                        }
+                        _ => Pointwise::None,
+                    };
+                    let bias = if variant % 3 == 0 { std::ptr::null() } else { bias.as_ptr() };
+                    let out = Epilogue { beta, bias, pointwise };
+                    let c_ptr = c.as_mut_ptr();
+                    // SAFETY: the operands hold m·k, k·n and m·n values in the layouts given.
+                    unsafe {
+                        if vector {
+                            gemm_f32(m, k, n, 0.75, ao, bo, out, c_ptr, m);
+                        } else {
+                            let job =
+                                Job { m, k, n, alpha: 0.75, a: ao, b: bo, out, c: c_ptr, csc: m };
+                            blocked::<f32, FmaReference>(job, &mut PackBuffers::new());
+                        }
+                    }
+                    let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<u32>>();
+                    (bits(&c), bits(&p), bits(&mo), bits(&vo))
+                };
+                assert!(run(true) == run(false), "{m}x{k}x{n}, variant {variant}: not bit-exact");
+            }
+        }
+    }
+
     #[test]
     fn two_threads_give_bit_identical_products() {
         use crate::nn::with_gemm_threads;

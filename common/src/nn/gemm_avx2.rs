@@ -69,6 +69,32 @@ fn row_mask(live: usize) -> __m256i {
     _mm256_cmpgt_epi32(_mm256_set1_epi32(live as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7))
 }
 
+/// How many depth steps ahead the kernel prefetches its `A` panel.
+const PREFETCH_STEPS: usize = 8;
+
+/// Loads 8 lanes, or those under `mask` (zero elsewhere) when not `full`.
+///
+/// # Safety
+/// The lanes loaded are readable.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn load(p: *const f32, mask: __m256i, full: bool) -> __m256 {
+    // SAFETY: the caller's contract.
+    unsafe { if full { _mm256_loadu_ps(p) } else { _mm256_maskload_ps(p, mask) } }
+}
+
+/// Stores 8 lanes, or those under `mask` when not `full` (`vmaskmovps` stores are slow on
+/// AMD's cores, so full tiles do without).
+///
+/// # Safety
+/// The lanes stored are writable.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn store(p: *mut f32, mask: __m256i, full: bool, x: __m256) {
+    // SAFETY: the caller's contract.
+    unsafe { if full { _mm256_storeu_ps(p, x) } else { _mm256_maskstore_ps(p, mask, x) } }
+}
+
 /// `H` ymm registers (8 rows each) per column of the 6-column tile.
 #[target_feature(enable = "avx2,fma")]
 #[inline]
@@ -94,6 +120,10 @@ unsafe fn kernel<const H: usize>(
             for (h, v) in av.iter_mut().enumerate() {
                 *v = _mm256_loadu_ps(ap.add(8 * h));
             }
+            // The A panel streams from L2: ask for it PREFETCH_STEPS steps ahead, a line
+            // (two steps of a 16-row panel) at a time (a prefetch never faults, so running
+            // past the panel's end is harmless).
+            _mm_prefetch::<_MM_HINT_T0>(ap.wrapping_add(8 * H * PREFETCH_STEPS) as *const i8);
             macro_rules! column {
                 ($($j:literal)*) => {$(
                     let bj = _mm256_broadcast_ss(&*bp.add($j));
@@ -108,56 +138,51 @@ unsafe fn kernel<const H: usize>(
         }
         let (va, vb) = (_mm256_set1_ps(alpha), _mm256_set1_ps(out.beta));
         let mut mask = [_mm256_setzero_si256(); H];
-        let mut live = [false; H];
+        let (mut live, mut full) = ([0usize; H], [false; H]);
         let mut bias = [_mm256_setzero_ps(); H];
         for h in 0..H {
-            let n = rows.saturating_sub(8 * h).min(8);
-            (mask[h], live[h]) = (row_mask(n), n > 0);
-            if n > 0 && !out.bias.is_null() {
-                bias[h] = _mm256_maskload_ps(out.bias.add(8 * h), mask[h]);
+            live[h] = rows.saturating_sub(8 * h).min(8);
+            (mask[h], full[h]) = (row_mask(live[h]), live[h] == 8);
+            if live[h] > 0 && !out.bias.is_null() {
+                bias[h] = load(out.bias.add(8 * h), mask[h], full[h]);
             }
         }
         for (j, acc) in acc.iter().enumerate().take(cols) {
             for (h, &v) in acc.iter().enumerate() {
-                if !live[h] {
+                if live[h] == 0 {
                     continue;
                 }
-                let (m, at) = (mask[h], j * csc + 8 * h);
+                let (m, f, at) = (mask[h], full[h], j * csc + 8 * h);
                 let with_c = if out.beta == 0.0 {
                     bias[h]
                 } else {
-                    _mm256_fmadd_ps(vb, _mm256_maskload_ps(c.add(at), m), bias[h])
+                    _mm256_fmadd_ps(vb, load(c.add(at), m, f), bias[h])
                 };
                 let x = _mm256_fmadd_ps(v, va, with_c);
                 let x = match out.pointwise {
                     Pointwise::None => x,
-                    Pointwise::Apply(f) => activate(f, x),
-                    Pointwise::WithSlope(f, s) => {
-                        let (y, slope) = activate_with_slope(f, x);
-                        _mm256_maskstore_ps(s.add(at), m, slope);
+                    Pointwise::Apply(act) => activate(act, x),
+                    Pointwise::WithSlope(act, s) => {
+                        let (y, slope) = activate_with_slope(act, x);
+                        store(s.add(at), m, f, slope);
                         y
                     }
-                    Pointwise::Slope(f, y, s) => {
-                        let y = _mm256_maskload_ps(y.add(at), m);
-                        let s = if f.needs_slope() { _mm256_maskload_ps(s.add(at), m) } else { y };
-                        times_slope(f, x, y, s)
+                    Pointwise::Slope(act, y, s) => {
+                        let y = load(y.add(at), m, f);
+                        let s = if act.needs_slope() { load(s.add(at), m, f) } else { y };
+                        times_slope(act, x, y, s)
                     }
                     Pointwise::Adam(t) => {
                         let (p, mo, v) = (t.p.add(at), t.m.add(at), t.v.add(at));
-                        let (pv, mv, vv) = adam_lanes(
-                            &*t.step,
-                            x,
-                            _mm256_maskload_ps(p, m),
-                            _mm256_maskload_ps(mo, m),
-                            _mm256_maskload_ps(v, m),
-                        );
-                        _mm256_maskstore_ps(p, m, pv);
-                        _mm256_maskstore_ps(mo, m, mv);
-                        _mm256_maskstore_ps(v, m, vv);
+                        let (pv, mv, vv) =
+                            adam_lanes(&*t.step, x, load(p, m, f), load(mo, m, f), load(v, m, f));
+                        store(p, m, f, pv);
+                        store(mo, m, f, mv);
+                        store(v, m, f, vv);
                         continue;
                     }
                 };
-                _mm256_maskstore_ps(c.add(at), m, x);
+                store(c.add(at), m, f, x);
             }
         }
     }
@@ -308,7 +333,12 @@ pub(crate) unsafe fn pack_rows_transposed(
                     }
                 });
                 for (q, col) in transpose8(r).iter().enumerate() {
-                    _mm256_maskstore_ps(panel.add((p0 + q) * w + x0), mask, *col);
+                    // A panel narrower than 8 (B's, 6 wide) takes whole stores: the 8 − w
+                    // zero lanes land on the next step's first values, which the next store
+                    // writes. Only a store with nothing after it inside the panel is masked.
+                    let last = blk + 1 == blocks && q == 7 && blocks * 8 == kc;
+                    let whole = rows == 8 || (w < 8 && !last);
+                    store(panel.add((p0 + q) * w + x0), mask, whole, *col);
                 }
             }
             for p in blocks * 8..kc {
