@@ -83,6 +83,11 @@ fn a_smoke_run_writes_the_whole_run_directory() {
     // there was no git checkout).
     let build = summary["build"].as_str().unwrap_or_default();
     assert!(build.starts_with(env!("CARGO_PKG_VERSION")), "summary.json build: {build:?}");
+    let kernel = summary["gemm_kernel"].as_str().unwrap_or_default();
+    assert!(
+        ["avx512", "avx2", "portable"].contains(&kernel),
+        "summary.json gemm_kernel: {kernel:?}"
+    );
     assert_eq!(summary["algo"], "sac");
     let train = rows(&dir, "train");
     assert_eq!(train.len(), 6, "a row every 100 of 600 steps");

@@ -758,6 +758,23 @@ impl<T: Real> Job<T> {
     }
 }
 
+/// The f32 micro-kernel this CPU runs: `"avx512"` or `"avx2"` (the same bits for products,
+/// ReLU layers and Adam; the reciprocal of SiLU, tanh and sigmoid differs in the last bit), or
+/// `"portable"` (other rounding throughout). Runs record it, since it decides which machines
+/// reproduce them bit for bit.
+pub fn gemm_kernel() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512";
+        }
+        if super::gemm_avx2::available() {
+            return "avx2";
+        }
+    }
+    "portable"
+}
+
 /// `C = α · A · B + β · C` (`m × k` times `k × n`), `C` column-major with column stride `csc`.
 ///
 /// # Safety

@@ -39,7 +39,7 @@ pub mod snapshot;
 pub use activation::{Activation, sigmoid};
 pub use ensemble::{Ensemble, GaussianCache, GaussianMlp, IndexedScratch};
 pub use gaussian::{GaussianHead, softplus};
-pub use gemm::with_gemm_threads;
+pub use gemm::{gemm_kernel, with_gemm_threads};
 pub use gru::{Gru, GruCache};
 pub use init::Init;
 pub use linear::{Linear, Through};

@@ -44,6 +44,10 @@ pub struct Summary {
     /// from a tree that differed from the commit (empty in summaries written before it existed).
     #[serde(default)]
     pub build: String,
+    /// The f32 GEMM kernel the run computed with ([`crate::nn::gemm_kernel`]): runs are bit for
+    /// bit reproducible on machines with the same kernel (SAC also across `avx512` and `avx2`).
+    #[serde(default)]
+    pub gemm_kernel: String,
 }
 
 /// Paths of one run directory.

@@ -518,6 +518,7 @@ impl Run {
             best_eval_return_mean: self.best_eval_mean,
             wall_s: self.wall_s(),
             build: build.to_string(),
+            gemm_kernel: crate::nn::gemm_kernel().to_string(),
         }
     }
 }
