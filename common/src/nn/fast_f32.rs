@@ -3,8 +3,8 @@
 //! The library is built for baseline x86-64 (SSE2), so loops the compiler vectorises are 4
 //! wide at best, and `f32::exp` is a scalar libm call (~7 ns). Here each kernel is written once
 //! as plain branch-free arithmetic (`exp` by Cody–Waite range reduction and Cephes' degree-6
-//! polynomial, relative error < 2e-7), compiled twice — for AVX-512F and for the baseline —
-//! and picked at run time. The f64 path (gradient checks) keeps the exact `std` functions.
+//! polynomial, relative error < 2e-7), compiled three times — for AVX-512F, for AVX2 + FMA
+//! and for the baseline — and picked at run time. The f64 path (gradient checks) keeps the exact `std` functions.
 
 /// `eˣ` for f32, branch-free: `x = k ln 2 + r`, `eʳ` by polynomial, `2ᵏ` by exponent bits.
 /// Inputs are clamped to [−87.3, 88.3], so `2ᵏ` stays a normal f32 (e^88.3 ≈ 2.1e38).
@@ -81,7 +81,9 @@ pub fn tanh(z: f32) -> f32 {
     1.0 - 2.0 / (exp(2.0 * z) + 1.0)
 }
 
-/// Declares a slice kernel with a baseline and an AVX-512F build, dispatched at run time.
+/// Declares a slice kernel with a baseline, an AVX2 + FMA and an AVX-512F build, dispatched at
+/// run time. The body is plain arithmetic, which the compiler never fuses into FMAs, so every
+/// build gives the same bits.
 macro_rules! kernel {
     ($(#[$doc:meta])* $name:ident($($arg:ident: $ty:ty),*) $body:block) => {
         kernel!($(#[$doc])* $name($($arg: $ty),*) -> () $body);
@@ -100,6 +102,16 @@ macro_rules! kernel {
                 if std::arch::is_x86_feature_detected!("avx512f") {
                     // SAFETY: the CPU supports AVX-512F (just checked).
                     return unsafe { wide($($arg),*) };
+                }
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn avx2($($arg: $ty),*) -> $ret {
+                    body($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: the CPU supports AVX2 and FMA (just checked).
+                    return unsafe { avx2($($arg),*) };
                 }
             }
             body($($arg),*)
@@ -131,6 +143,11 @@ pub fn silu_forward(z: &[f32], y: &mut [f32]) {
     if std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU supports AVX-512F (just checked).
         return unsafe { avx512::silu_forward(z, y) };
+    }
+    #[cfg(target_arch = "x86_64")]
+    if super::gemm_avx2::available() {
+        // SAFETY: the CPU supports AVX2 and FMA (just checked).
+        return unsafe { super::gemm_avx2::silu_forward(z, y) };
     }
     for (y, &z) in y.iter_mut().zip(z) {
         *y = z * sigmoid(z);

@@ -300,6 +300,25 @@ fn times_slope(f: Activation, d: __m256, y: __m256, s: __m256) -> __m256 {
     }
 }
 
+/// `y = z σ(z)` with the GEMM epilogue's arithmetic ([`activate`]), so a separate SiLU pass
+/// gives the bits of a fused one, as on AVX-512.
+///
+/// # Safety
+/// The CPU has AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn silu_forward(z: &[f32], y: &mut [f32]) {
+    let n = z.len().min(y.len());
+    for start in (0..n).step_by(8) {
+        let live = (n - start).min(8);
+        let (mask, full) = (row_mask(live), live == 8);
+        // SAFETY: the mask limits every access to indices below n.
+        unsafe {
+            let zv = load(z.as_ptr().add(start), mask, full);
+            store(y.as_mut_ptr().add(start), mask, full, activate(Activation::Silu, zv));
+        }
+    }
+}
+
 /// Packs `w` rows that are contiguous along the depth (row `x` at `from + x·sx`) into
 /// step-major panel order (`panel[p·w + x]`): 8 × 8 blocks are transposed in registers, the
 /// depth tail below 8 is copied one value at a time.
