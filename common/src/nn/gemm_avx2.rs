@@ -1,5 +1,5 @@
 //! The f32 GEMM micro-kernel and tile epilogues for CPUs with AVX2 and FMA but no AVX-512
-//! (AMD Zen 2/3, Intel before Skylake-SP).
+//! (AMD before Zen 4, most Intel client CPUs).
 //!
 //! Every element of `C` gets exactly the arithmetic of the AVX-512 kernel: its sum is one
 //! fused multiply–add chain over the depth of a `KC` slab starting from zero, and the store is
