@@ -77,12 +77,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .context("cannot install the Ctrl-C handler")?;
 
     eprintln!(
-        "rewsac train: {} on {}, seed {}, {} env steps -> {}",
+        "rewsac train: {} on {}, seed {}, {} env steps -> {} ({}, {} GEMM kernel)",
         config.run.algo.name(),
         config.run.task,
         config.run.seed,
         config.run.steps,
-        run_dir.display()
+        run_dir.display(),
+        env!("REWSAC_BUILD"),
+        rewsac_common::nn::gemm_kernel()
     );
     let mut display = ProgressDisplay::new(&config);
     let options = TrainOptions {
