@@ -1051,7 +1051,7 @@ mod tests {
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
 
-    use crate::nn::{Mat, MatMut, Real, gemm};
+    use crate::nn::{Activation, Mat, MatMut, Real, gemm};
 
     fn check<T: Real>(
         m: usize,
@@ -1134,7 +1134,6 @@ mod tests {
     /// The fused activation and derivative equal the product followed by the slice kernels,
     /// on full tiles, edge tiles and a depth of two slabs (where only the last may activate).
     fn fused_matches_unfused<T: Real>(rng: &mut StdRng, tol: f64) {
-        use crate::nn::Activation;
         use crate::nn::real::{Fused, product};
         let all = [
             Activation::Identity,
@@ -1264,12 +1263,15 @@ mod tests {
         }
     }
 
-    use crate::nn::Activation;
-
     #[test]
     fn f32_kernels_are_one_fma_chain_per_element() {
         use super::{AdamTile, Epilogue, Job, Operand, PackBuffers, Pointwise, blocked, gemm_f32};
         use crate::nn::fast_f32::AdamStep;
+        if super::gemm_kernel() == "portable" {
+            // The portable kernel multiplies and adds: another rounding, by design.
+            eprintln!("no vector f32 kernel on this CPU: nothing to check");
+            return;
+        }
         let mut rng = StdRng::seed_from_u64(6);
         let step = AdamStep {
             beta: (0.9, 0.999),
