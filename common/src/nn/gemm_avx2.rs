@@ -120,9 +120,9 @@ unsafe fn kernel<const H: usize>(
             for (h, v) in av.iter_mut().enumerate() {
                 *v = _mm256_loadu_ps(ap.add(8 * h));
             }
-            // The A panel streams from L2: ask for it PREFETCH_STEPS steps ahead, a line
-            // (two steps of a 16-row panel) at a time (a prefetch never faults, so running
-            // past the panel's end is harmless).
+            // The A panel streams from L2: ask for it PREFETCH_STEPS steps ahead (a step of
+            // the 16-row panel is one 64-byte line; a prefetch never faults, so running past
+            // the panel's end is harmless).
             _mm_prefetch::<_MM_HINT_T0>(ap.wrapping_add(8 * H * PREFETCH_STEPS) as *const i8);
             macro_rules! column {
                 ($($j:literal)*) => {$(
