@@ -4,7 +4,8 @@
 //! wide at best, and `f32::exp` is a scalar libm call (~7 ns). Here each kernel is written once
 //! as plain branch-free arithmetic (`exp` by Cody–Waite range reduction and Cephes' degree-6
 //! polynomial, relative error < 2e-7), compiled three times — for AVX-512F, for AVX2 + FMA
-//! and for the baseline — and picked at run time. The f64 path (gradient checks) keeps the exact `std` functions.
+//! and for the baseline — and picked at run time. The f64 path (gradient checks) keeps the
+//! exact `std` functions.
 
 /// `eˣ` for f32, branch-free: `x = k ln 2 + r`, `eʳ` by polynomial, `2ᵏ` by exponent bits.
 /// Inputs are clamped to [−87.3, 88.3], so `2ᵏ` stays a normal f32 (e^88.3 ≈ 2.1e38).
