@@ -1,6 +1,7 @@
 //! Speed of the network core (criterion). Throughput is in FLOPs, so criterion's `elem/s` is
 //! FLOP/s; `peak/fma` measures this core's fp32 FMA peak in the same run (16 independent
-//! 512-bit FMA chains, or 12 of 256 bits on a CPU without AVX-512), the denominator of the "% of peak" in the closing notes.
+//! 512-bit FMA chains, or 12 of 256 bits where the GEMM runs its AVX2 kernel), the denominator
+//! of the "% of peak" in the closing notes.
 //!
 //! `cargo bench -p rewsac-common --bench nn` (pin with `taskset -c 1`).
 
@@ -60,16 +61,19 @@ unsafe fn fma_chains_avx2(iters: usize) -> f32 {
 fn peak(c: &mut Criterion) {
     let mut g = c.benchmark_group("peak");
     let iters = 100_000;
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        g.throughput(Throughput::Elements((iters * 16 * 16 * 2) as u64));
-        // SAFETY: AVX-512F was just detected.
-        g.bench_function("fma", |b| b.iter(|| unsafe { fma_chains(black_box(iters)) }));
-    } else if std::arch::is_x86_feature_detected!("avx2")
-        && std::arch::is_x86_feature_detected!("fma")
-    {
-        g.throughput(Throughput::Elements((iters * 12 * 8 * 2) as u64));
-        // SAFETY: AVX2 and FMA were just detected.
-        g.bench_function("fma", |b| b.iter(|| unsafe { fma_chains_avx2(black_box(iters)) }));
+    // The kernel the GEMM picked names the vectors to measure (its CPU features are detected).
+    match gemm_kernel() {
+        "avx512" => {
+            g.throughput(Throughput::Elements((iters * 16 * 16 * 2) as u64));
+            // SAFETY: the AVX-512 kernel runs only where AVX-512F was detected.
+            g.bench_function("fma", |b| b.iter(|| unsafe { fma_chains(black_box(iters)) }));
+        }
+        "avx2" => {
+            g.throughput(Throughput::Elements((iters * 12 * 8 * 2) as u64));
+            // SAFETY: the AVX2 kernel runs only where AVX2 and FMA were detected.
+            g.bench_function("fma", |b| b.iter(|| unsafe { fma_chains_avx2(black_box(iters)) }));
+        }
+        _ => {}
     }
     g.finish();
 }

@@ -758,21 +758,41 @@ impl<T: Real> Job<T> {
     }
 }
 
+/// The f32 kernel family this CPU runs: one decision for the products, the transposing pack
+/// and the name runs record.
+#[derive(Clone, Copy, PartialEq)]
+enum F32Kernel {
+    Avx512,
+    Avx2,
+    Portable,
+}
+
+impl F32Kernel {
+    /// The widest kernel this CPU supports (feature detection is cached by `std`).
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Self::Avx512;
+            }
+            if super::gemm_avx2::available() {
+                return Self::Avx2;
+            }
+        }
+        Self::Portable
+    }
+}
+
 /// The f32 micro-kernel this CPU runs: `"avx512"` or `"avx2"` (the same bits for products,
 /// ReLU layers and Adam; the reciprocal of SiLU, tanh and sigmoid differs in the last bit), or
 /// `"portable"` (other rounding throughout). Runs record it, since it decides which machines
 /// reproduce them bit for bit.
 pub fn gemm_kernel() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return "avx512";
-        }
-        if super::gemm_avx2::available() {
-            return "avx2";
-        }
+    match F32Kernel::detect() {
+        F32Kernel::Avx512 => "avx512",
+        F32Kernel::Avx2 => "avx2",
+        F32Kernel::Portable => "portable",
     }
-    "portable"
 }
 
 /// `C = α · A · B + β · C` (`m × k` times `k × n`), `C` column-major with column stride `csc`.
@@ -792,18 +812,16 @@ pub(crate) unsafe fn gemm_f32(
     csc: usize,
 ) {
     let job = Job { m, k, n, alpha, a, b, out, c, csc };
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: forwarded; the kernel's CPU feature was just detected.
-        return unsafe { job.dispatch::<avx512::Avx512>(&PACK_F32) };
+    // SAFETY (every arm): forwarded; each vector kernel is the one its CPU features detected.
+    unsafe {
+        match F32Kernel::detect() {
+            #[cfg(target_arch = "x86_64")]
+            F32Kernel::Avx512 => job.dispatch::<avx512::Avx512>(&PACK_F32),
+            #[cfg(target_arch = "x86_64")]
+            F32Kernel::Avx2 => job.dispatch::<super::gemm_avx2::Avx2>(&PACK_F32),
+            _ => job.dispatch::<Portable>(&PACK_F32),
+        }
     }
-    #[cfg(target_arch = "x86_64")]
-    if super::gemm_avx2::available() {
-        // SAFETY: forwarded; the kernel's CPU features were just detected.
-        return unsafe { job.dispatch::<super::gemm_avx2::Avx2>(&PACK_F32) };
-    }
-    // SAFETY: forwarded.
-    unsafe { job.dispatch::<Portable>(&PACK_F32) }
 }
 
 /// The f64 product (gradient checks, f64 runs and traces): the AVX-512 kernel where the CPU
@@ -967,23 +985,27 @@ unsafe fn transposed_f32<T: Real>(
     w: usize,
     kc: usize,
 ) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
-        && std::arch::is_x86_feature_detected!("avx512f")
-    {
-        // SAFETY: T is f32 (checked), so the casts are identities; the rest is forwarded.
-        unsafe { avx512::pack_rows_transposed(from.cast(), sx, w, kc, panel.cast()) };
-        return true;
+    if std::any::TypeId::of::<T>() != std::any::TypeId::of::<f32>() {
+        return false;
     }
-    #[cfg(target_arch = "x86_64")]
-    if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() && super::gemm_avx2::available()
-    {
-        // SAFETY: as above, with AVX2 detected.
-        unsafe { super::gemm_avx2::pack_rows_transposed(from.cast(), sx, w, kc, panel.cast()) };
-        return true;
+    // SAFETY (every arm): T is f32 (checked), so the casts are identities; each pack is the
+    // one its CPU features detected; the rest is forwarded.
+    match F32Kernel::detect() {
+        #[cfg(target_arch = "x86_64")]
+        F32Kernel::Avx512 => unsafe {
+            avx512::pack_rows_transposed(from.cast(), sx, w, kc, panel.cast());
+            true
+        },
+        #[cfg(target_arch = "x86_64")]
+        F32Kernel::Avx2 => unsafe {
+            super::gemm_avx2::pack_rows_transposed(from.cast(), sx, w, kc, panel.cast());
+            true
+        },
+        _ => {
+            let _ = (panel, from, sx, w, kc);
+            false
+        }
     }
-    let _ = (panel, from, sx, w, kc);
-    false
 }
 
 /// Packs a block into step-major panels of width `W`, zero-padded.
@@ -1267,7 +1289,7 @@ mod tests {
     fn f32_kernels_are_one_fma_chain_per_element() {
         use super::{AdamTile, Epilogue, Job, Operand, PackBuffers, Pointwise, blocked, gemm_f32};
         use crate::nn::fast_f32::AdamStep;
-        if super::gemm_kernel() == "portable" {
+        if super::F32Kernel::detect() == super::F32Kernel::Portable {
             // The portable kernel multiplies and adds: another rounding, by design.
             eprintln!("no vector f32 kernel on this CPU: nothing to check");
             return;
