@@ -133,6 +133,13 @@ fn resize<T: Real>(v: &mut Vec<T>, len: usize) {
     v.resize(len, T::zero());
 }
 
+/// Empties `v` and gives it room for `capacity` values: for a buffer that holds a varying
+/// share of the batch, so that a new largest share does not reallocate it.
+fn clear_with_room<V>(v: &mut Vec<V>, capacity: usize) {
+    v.clear();
+    v.reserve(capacity);
+}
+
 /// Writes `[a_r; b_r]` for every sample into `out` (`(da + db) × n`).
 fn stack_columns<T: Real>(a: &[T], da: usize, b: &[T], db: usize, n: usize, out: &mut Vec<T>) {
     resize(out, (da + db) * n);
@@ -312,8 +319,8 @@ impl SacNets {
         let (mut loss, mut log_prob_sum) = (T::zero(), T::zero());
         resize(&mut ws.d_log_prob, n);
         let [l1, l2] = ws.lanes.each_mut();
-        l1.rows.clear();
-        l2.rows.clear();
+        clear_with_room(&mut l1.rows, n);
+        clear_with_room(&mut l2.rows, n);
         for r in 0..n {
             let w = weight(weights, r);
             let first = l1.q[r] <= l2.q[r];
@@ -325,8 +332,9 @@ impl SacNets {
         }
         both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
             lane.cache.keep_columns(&lane.rows);
-            lane.d_q.clear();
+            clear_with_room(&mut lane.d_q, n);
             lane.d_q.extend(lane.rows.iter().map(|&r| -inv_n * weight(weights, r)));
+            clear_with_room(&mut lane.d_input, in_dim * n);
             resize(&mut lane.d_input, in_dim * lane.rows.len());
             self.critic.backward_input(
                 self.twin(q, i),
