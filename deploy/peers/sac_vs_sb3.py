@@ -25,6 +25,7 @@ Python 3.11, no packages.
 import argparse
 import csv
 import json
+import math
 import os
 import random
 import statistics
@@ -143,6 +144,8 @@ def runs_of(rows):
 
 
 def report(args):
+    if args.triples is not None and args.reach is None and math.isnan(args.triples):
+        sys.exit("--triples needs a THRESHOLD for returns (it takes none with --reach)")
     rows = [r for r in read(args.csv) if r["task"] == args.task]
     if not rows:
         sys.exit(f"no runs of {args.task} in {args.csv}")
@@ -159,13 +162,13 @@ def report(args):
     print("| random steps | implementation | seeds: value | runs | mean | sd |")
     print("|---|---|---|---|---|---|")
     settings = sorted({rs for _, _, rs in runs})
-    paired = []
+    paired, triples = [], []
     for rs in settings:
         values = {}
         for (impl, variant, steps), curves in sorted(runs.items()):
             if steps != rs:
                 continue
-            cells, vals = [], []
+            cells, vals, by_seed = [], [], {}
             for seed, curve in sorted(curves.items()):
                 upto = [(s, v) for s, v in curve if s <= args.at]
                 if not upto or upto[-1][0] != args.at:
@@ -185,9 +188,11 @@ def report(args):
                     extra = f" ({best:.0f})" if len(upto) > 1 and round(best) > round(last) else ""
                     cells.append(f"{seed}: {last:.0f}{extra}")
                     vals.append(last)
+                by_seed[seed] = vals[-1]
             if not vals:
                 continue
             name = impl + (f" ({variant})" if variant else "")
+            triples.append((rs, name, by_seed))
             values[(impl, variant)] = vals
             if args.reach is not None:
                 mean, sd = f"{sum(vals):.0f} reached", ""
@@ -198,6 +203,9 @@ def report(args):
         a, b = values.get(("rewsac", "")), values.get(("sb3", ""))
         if a and b and args.reach is None:
             paired.append((rs, a, b))
+    if args.triples is not None:
+        print()
+        print_triples(triples, args.triples, args.reach is not None)
     if paired:
         print()
         for rs, a, b in paired:
@@ -215,6 +223,29 @@ def report(args):
             print(f"- all settings: rewsac {statistics.mean(all_a):.0f} over {len(all_a)}, SB3 "
                   f"{statistics.mean(all_b):.0f} over {len(all_b)}, stratified permutation "
                   f"p = {p:.2f}")
+
+
+def print_triples(rows, threshold, reach):
+    """Issue 4's test on every disjoint seed triple (1-3, 4-6, ...) recorded in full: a mean
+    >= threshold, or (with --reach) all three seeds reaching."""
+    for rs, name, by_seed in rows:
+        cells, met = [], 0
+        for first in range(1, max(by_seed) + 1, 3):
+            seeds = range(first, first + 3)
+            if not all(s in by_seed for s in seeds):
+                continue
+            vals = [by_seed[s] for s in seeds]
+            if reach:
+                ok = all(vals)
+                cells.append(f"{first}-{first + 2}: {sum(vals):.0f} of 3")
+            else:
+                ok = statistics.mean(vals) >= threshold
+                cells.append(f"{first}-{first + 2}: {statistics.mean(vals):.0f}")
+            met += ok
+        if cells:
+            test = "all 3 reach" if reach else f"mean >= {threshold:g}"
+            print(f"- {rs} random steps, {name}: seed triples {' / '.join(cells)}; "
+                  f"{test} in {met} of {len(cells)}")
 
 
 TRAIN_KEYS = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean", "episode_return_mean",
@@ -261,6 +292,9 @@ def main():
     r.add_argument("--task", required=True)
     r.add_argument("--at", type=int, default=100_000, help="env step compared (default 100000)")
     r.add_argument("--reach", type=float, help="report the first env step reaching this return")
+    r.add_argument("--triples", type=float, nargs="?", const=float("nan"), metavar="THRESHOLD",
+                   help="test each disjoint seed triple (1-3, 4-6, ...) as issue 4 does: mean "
+                        ">= THRESHOLD, or with --reach all three reaching (no THRESHOLD)")
     r.add_argument("--mean-from", type=int, metavar="STEP",
                    help="compare each run's mean evaluation from STEP to --at (runs with a curve)")
     t = sub.add_parser("training", help="training metrics at equal env steps")
