@@ -35,7 +35,7 @@ pub struct Args {
     /// Override one key, e.g. `--set sac.lr=1e-3` (repeatable; applied after --config).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
-    /// Where to write the run (default: runs/<algo>-<task>-seed<seed>, numbered if taken).
+    /// Where to write the run (default: runs/ALGO-TASK-seedSEED, numbered if taken).
     #[arg(long)]
     run_dir: Option<PathBuf>,
     /// Continue the run in this directory from its latest checkpoint (its config.toml is used;

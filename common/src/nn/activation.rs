@@ -3,7 +3,7 @@
 //! | activation | f(z) | f'(z) |
 //! |---|---|---|
 //! | identity | z | 1 |
-//! | ReLU | max(z, 0) | [z > 0] |
+//! | ReLU | max(z, 0) | 1 if z > 0, else 0 |
 //! | SiLU | z·σ(z) | σ(z)·(1 + z·(1 − σ(z))) |
 //! | tanh | tanh z | 1 − tanh² z |
 //! | sigmoid | σ(z) = 1/(1 + e^{−z}) | σ(z)(1 − σ(z)) |

@@ -3,7 +3,7 @@
 //!
 //! Matrices are column-major views over slices with explicit row and column strides, so a
 //! transpose is a view (swap the strides), never a copy. The product is rewsac's own blocked
-//! GEMM ([`super::gemm`]), whose packing buffers live for the thread: matrixmultiply (what
+//! GEMM ([`mod@super::gemm`]), whose packing buffers live for the thread: matrixmultiply (what
 //! nalgebra calls for large products) allocates them on every call, nalgebra's own `gemm`
 //! falls back to a naive loop whenever a dimension is ≤ 5 (a Q head's single output), and its
 //! `tr_mul` runs at 6 % of peak on this CPU (toolchain notes §3).

@@ -3,7 +3,7 @@
 //!
 //! - [`RunDir`]: the directory layout, `config.toml`, metrics streams, `summary.json`.
 //! - [`Checkpoint`]: everything a run needs to continue bit-exactly (`--resume`).
-//! - [`evaluate`]: deterministic evaluation episodes.
+//! - [`evaluate()`]: deterministic evaluation episodes.
 //! - [`train`]: the loop (Algorithm 1's interaction and SAC updates).
 //! - [`trace`]: SAC's loop with every draw written down, for lockstep comparisons with a
 //!   reference implementation.
