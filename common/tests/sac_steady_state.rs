@@ -8,7 +8,7 @@ use counting_alloc::allocations_on_all_threads_during;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rewsac_common::algo::sac::{Sac, SacBatch};
-use rewsac_common::config::SacConfig;
+use rewsac_common::config::{Overrides, Preset, SacConfig, resolve};
 
 #[test]
 fn sac_updates_allocate_nothing_in_steady_state() {
@@ -20,20 +20,11 @@ fn sac_updates_allocate_nothing_in_steady_state() {
     let weights = vec![0.5f32; n];
     let batch =
         SacBatch { n, obs: &o, actions: &a, rewards: &r, next_obs: &o2, terminated: &terminated };
+    let paper = resolve(Preset::Paper, &Overrides::default()).expect("the paper preset resolves");
+    assert_eq!(paper.sac.hidden, [256, 256]);
     for threads in [1, 2] {
-        let cfg = SacConfig {
-            hidden: vec![256, 256],
-            lr: 3e-4,
-            batch_size: n,
-            gamma: 0.99,
-            tau: 0.005,
-            init_alpha: 1.0,
-            target_entropy_scale: 1.0,
-            random_steps: 0,
-            updates_per_step: 1,
-            squash_epsilon: 1e-6,
-            threads,
-        };
+        // The paper preset's SAC (DESIGN.md §5) on the trainer's shapes.
+        let cfg = SacConfig { batch_size: n, threads, ..paper.sac.clone() };
         let mut sac = Sac::<f32>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(6));
         let mut noise = StdRng::seed_from_u64(7);
         let (mut actions, mut q) = (vec![0.0f32; act * n], vec![0.0f32; n]);
