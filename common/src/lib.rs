@@ -1,10 +1,14 @@
 //! rewsac's library: everything the processes run, as plain functions testable without IPC.
 //!
+//! - [`algo`]: SAC, the dynamics ensemble, imaginary transition sets and their pool.
+//! - [`config`]: run configs: presets, overrides, validation with errors that name the key.
 //! - [`env`](mod@env): MuJoCo tasks (the paper's six, Gymnasium v5) behind the [`env::Task`] trait.
 //! - [`nn`]: networks on flat parameter vectors with hand-written gradients, optimisers, snapshots.
 //! - [`par`]: a second thread that spins for work, for hand-offs within one update.
 //! - [`process`]: what the pipeline process binaries share.
+//! - [`replay`]: the ring buffer of real transitions, with minibatch and subsequence sampling.
 //! - [`rng`]: seeded random streams per role.
+//! - [`train`]: the single-process trainer behind `rewsac train`, writing the run directory.
 
 #![warn(missing_docs)]
 

@@ -3,6 +3,9 @@
 //!
 //! - [`sac`]: soft actor–critic, the model-free baseline and the inner learner of PE-SAC and
 //!   ReW-PE-SAC; its losses take per-sample weights.
+//! - [`model`]: the bootstrapped ensemble of Gaussian MLPs (the dynamics model).
+//! - [`imagine`]: imaginary transition sets by trajectory sampling through the ensemble.
+//! - [`pool`]: the imaginary pool the learner samples weighted transitions from.
 
 pub mod imagine;
 pub mod model;
