@@ -138,7 +138,8 @@ fn default_run_dir(config: &Config) -> PathBuf {
 struct ProgressDisplay {
     bar: Option<ProgressBar>,
     line_every: u64,
-    first_step: Option<(u64, std::time::Instant)>,
+    /// The env step and time of the last plain line (or of this process's first step).
+    last_line: Option<(u64, std::time::Instant)>,
 }
 
 impl ProgressDisplay {
@@ -152,7 +153,7 @@ impl ProgressDisplay {
             bar.set_style(style);
             bar
         });
-        Self { bar, line_every: config.log.train_every, first_step: None }
+        Self { bar, line_every: config.log.train_every, last_line: None }
     }
 
     fn message(p: &Progress) -> String {
@@ -161,9 +162,9 @@ impl ProgressDisplay {
     }
 
     fn update(&mut self, p: &Progress) {
-        // The rate counts from this process's first step (a resumed run starts mid-way).
-        let (first, since) =
-            *self.first_step.get_or_insert((p.env_steps - 1, std::time::Instant::now()));
+        // A resumed run starts mid-way: its first line counts from its own first step.
+        let (from, since) =
+            *self.last_line.get_or_insert((p.env_steps - 1, std::time::Instant::now()));
         match &self.bar {
             Some(bar) => {
                 bar.set_position(p.env_steps);
@@ -172,9 +173,12 @@ impl ProgressDisplay {
                 }
             }
             None if p.env_steps.is_multiple_of(self.line_every) => {
+                // The rate of the last interval, not of the whole run: the random steps run
+                // thousands of steps a second and would make every later estimate too fast.
                 let secs = since.elapsed().as_secs_f64().max(1e-9);
-                let rate = (p.env_steps - first) as f64 / secs;
+                let rate = (p.env_steps - from) as f64 / secs;
                 let eta = (p.total_steps - p.env_steps) as f64 / rate.max(1e-9);
+                self.last_line = Some((p.env_steps, std::time::Instant::now()));
                 eprintln!(
                     "step {}/{}  {}  {rate:.0} env steps/s  ETA {eta:.0} s",
                     p.env_steps,
