@@ -37,14 +37,19 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// How much `count` grows over two calls of `f` after a warm-up call (which sizes the buffers).
+fn growth_during(f: &mut dyn FnMut(), count: fn() -> usize) -> usize {
+    f();
+    let before = count();
+    f();
+    f();
+    count() - before
+}
+
 /// Allocations of two calls of `f` after a warm-up call (which sizes the buffers).
 #[allow(dead_code)] // each test binary compiles this module and uses one of the two counts
 pub fn allocations_during(f: &mut dyn FnMut()) -> usize {
-    f();
-    let before = ALLOCATIONS.with(|a| a.get());
-    f();
-    f();
-    ALLOCATIONS.with(|a| a.get()) - before
+    growth_during(f, || ALLOCATIONS.with(|a| a.get()))
 }
 
 /// [`allocations_during`] on every thread of the process, for work `f` hands to other
@@ -52,9 +57,5 @@ pub fn allocations_during(f: &mut dyn FnMut()) -> usize {
 /// count too.
 #[allow(dead_code)]
 pub fn allocations_on_all_threads_during(f: &mut dyn FnMut()) -> usize {
-    f();
-    let before = ALL_THREADS.load(Ordering::SeqCst);
-    f();
-    f();
-    ALL_THREADS.load(Ordering::SeqCst) - before
+    growth_during(f, || ALL_THREADS.load(Ordering::SeqCst))
 }
