@@ -437,7 +437,8 @@ fn sac_update_flops(nets: &SacNets, n: usize) -> u64 {
     (2 * per_sample * n) as u64
 }
 
-/// One SAC update of the size of the issue's goal: Hopper (obs 11, act 3), 2×256, batch 256.
+/// One SAC update of the size of issue 4's goal: Hopper (obs 11, act 3), 2×256, batch 256; and
+/// one of mbrl-lib's MBPO size.
 fn sac_update(c: &mut Criterion) {
     let mut rng = StdRng::seed_from_u64(3);
     let mut g = c.benchmark_group("sac");
@@ -474,6 +475,19 @@ fn sac_update(c: &mut Criterion) {
     // Only the products split (the critics one after the other), for comparison.
     g.bench_function("update obs11 act3 2x256 b256 2 gemm threads", |b| {
         b.iter(|| with_gemm_threads(2, || sac.update(&batch, None, &mut rng)))
+    });
+
+    // The SAC of mbrl-lib's MBPO HalfCheetah defaults (`deploy/configs/mbrl-lib-halfcheetah.toml`):
+    // obs 17, act 6, 2×512, where the products are large enough for any BLAS to run well.
+    let (obs, act) = (17, 6);
+    let wide = rewsac_common::config::SacConfig { hidden: vec![512, 512], ..config };
+    let mut sac = Sac::<f32>::new(obs, act, &wide, &mut rng);
+    let (o, a) = (uniform(&mut rng, obs * n), uniform(&mut rng, act * n));
+    let o2 = uniform(&mut rng, obs * n);
+    let batch = SacBatch { n, obs: &o, actions: &a, rewards: &r, next_obs: &o2, terminated: &d };
+    g.throughput(Throughput::Elements(sac_update_flops(&sac.nets, n)));
+    g.bench_function("update obs17 act6 2x512 b256", |b| {
+        b.iter(|| sac.update(&batch, None, &mut rng))
     });
     g.finish();
 }
