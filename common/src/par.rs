@@ -8,6 +8,12 @@
 //! microsecond. It is one process-wide thread: a second caller while it is busy, or a call
 //! from the helper itself, runs both closures on the calling thread — same results, since
 //! every caller of `join` combines the two results in a fixed order.
+//!
+//! With one CPU to run on (an affinity mask or a container's quota:
+//! [`thread::available_parallelism`]) there is no helper, and `join` runs both closures in
+//! turn. Two spinning threads on one CPU take turns at scheduler time slices instead of
+//! microseconds: pinned to one core, the explore rollouts with two threads took 1.5 s a call
+//! against 12 ms with one.
 
 use std::cell::Cell;
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
@@ -43,6 +49,9 @@ thread_local! {
 fn helper() -> Option<&'static Helper> {
     static HELPER: OnceLock<Option<&'static Helper>> = OnceLock::new();
     *HELPER.get_or_init(|| {
+        if thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+            return None;
+        }
         let (tx, rx) = std::sync::mpsc::channel::<&'static Helper>();
         let spawned = thread::Builder::new().name("rewsac-helper".into()).spawn(move || {
             ON_HELPER.with(|h| h.set(true));
@@ -78,6 +87,12 @@ fn serve(me: &Helper) {
         unsafe { (*job)() };
         me.state.store(DONE, Ordering::Release);
     }
+}
+
+/// Whether [`join`] can run its first closure on a second thread: false with one CPU to run
+/// on, where splitting work in two only adds the cost of the split.
+pub fn has_helper() -> bool {
+    helper().is_some()
 }
 
 /// Runs `a` and `b` at the same time — `a` on the helper thread when it is free — and
@@ -141,8 +156,10 @@ mod tests {
         let caught = std::panic::catch_unwind(|| join(|| panic!("in the helper"), || 1));
         assert!(caught.is_err());
         // The helper still takes work: `a` runs on another thread (once it is free: other
-        // tests share it).
-        let caller = std::thread::current().id();
-        assert!((0..100_000).any(|_| join(|| std::thread::current().id(), || ()).0 != caller));
+        // tests share it). With one CPU there is no helper (see `tests/par_one_cpu.rs`).
+        if std::thread::available_parallelism().map_or(1, |n| n.get()) >= 2 {
+            let caller = std::thread::current().id();
+            assert!((0..100_000).any(|_| join(|| std::thread::current().id(), || ()).0 != caller));
+        }
     }
 }

@@ -279,7 +279,9 @@ pub fn with_gemm_threads<R>(threads: usize, f: impl FnOnce() -> R) -> R {
             THREADS.with(|t| t.set(self.0));
         }
     }
-    let _restore = Restore(THREADS.with(|t| t.replace(threads.clamp(1, 2))));
+    // Split products are bit for bit the whole ones, so one CPU may just as well not split.
+    let threads = if threads >= 2 && crate::par::has_helper() { 2 } else { 1 };
+    let _restore = Restore(THREADS.with(|t| t.replace(threads)));
     f()
 }
 
