@@ -86,6 +86,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         env!("REWSAC_BUILD"),
         rewsac_common::nn::gemm_kernel()
     );
+    if (config.sac.threads > 1 || config.model.threads > 1) && !rewsac_common::par::has_helper() {
+        eprintln!(
+            "rewsac train: one CPU to run on, so sac.threads and model.threads act as 1 (same results)"
+        );
+    }
     let mut display = ProgressDisplay::new(&config);
     let options = TrainOptions {
         run_dir: &run_dir,
