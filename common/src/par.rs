@@ -46,10 +46,15 @@ thread_local! {
     static ON_HELPER: Cell<bool> = const { Cell::new(false) };
 }
 
+/// The CPUs this process may run on (1 when the system cannot tell).
+fn cpus() -> usize {
+    thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 fn helper() -> Option<&'static Helper> {
     static HELPER: OnceLock<Option<&'static Helper>> = OnceLock::new();
     *HELPER.get_or_init(|| {
-        if thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+        if cpus() < 2 {
             return None;
         }
         let (tx, rx) = std::sync::mpsc::channel::<&'static Helper>();
@@ -129,7 +134,7 @@ pub fn join<RA: Send, RB>(a: impl FnOnce() -> RA + Send, b: impl FnOnce() -> RB)
 
 #[cfg(test)]
 mod tests {
-    use super::join;
+    use super::{cpus, join};
 
     #[test]
     fn both_results_come_back_in_order() {
@@ -157,7 +162,7 @@ mod tests {
         assert!(caught.is_err());
         // The helper still takes work: `a` runs on another thread (once it is free: other
         // tests share it). With one CPU there is no helper (see `tests/par_one_cpu.rs`).
-        if std::thread::available_parallelism().map_or(1, |n| n.get()) >= 2 {
+        if cpus() >= 2 {
             let caller = std::thread::current().id();
             assert!((0..100_000).any(|_| join(|| std::thread::current().id(), || ()).0 != caller));
         }
