@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use rewsac_common::config::{
     Algo, CheckpointConfig, Config, ConfigError, EvalConfig, ImagineConfig, LogConfig, ModelConfig,
-    Overrides, Preset, ReplayConfig, RunConfig, SacConfig, load_resolved, resolve,
+    Overrides, Preset, ReplayConfig, ReweightConfig, RunConfig, SacConfig, load_resolved, resolve,
 };
 
 fn with_sets(sets: &[&str]) -> Overrides {
@@ -167,6 +167,19 @@ fn smoke_preset_values_are_what_the_file_says() {
             retain: 10,
             updates_per_step: 2,
             real_updates_per_step: 1,
+        },
+        reweight: ReweightConfig {
+            learn: true,
+            gru_hidden: 16,
+            last_bias: 3.0,
+            lr: 1e-3,
+            inner_lr: 1e-3,
+            meta_rollouts: 4,
+            meta_batch: 32,
+            meta_every: 1,
+            probe_temperatures: vec![1.0, 10.0],
+            probe_rollouts: 4,
+            probe_every: 50,
         },
         eval: EvalConfig { every: 300, episodes: 2 },
         checkpoint: CheckpointConfig { every: 200 },

@@ -6,8 +6,10 @@
 //! - [`model`]: the bootstrapped ensemble of Gaussian MLPs (the dynamics model).
 //! - [`imagine`]: imaginary transition sets by trajectory sampling through the ensemble.
 //! - [`pool`]: the imaginary pool the learner samples weighted transitions from.
+//! - [`reweight`]: the weight network and its meta step (ReW-PE-SAC).
 
 pub mod imagine;
 pub mod model;
 pub mod pool;
+pub mod reweight;
 pub mod sac;

@@ -180,7 +180,7 @@ impl Config {
     /// [`ConfigError::OutOfRange`] naming the key, the value and the allowed range;
     /// [`ConfigError::UnknownTask`] listing the tasks.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let Config { run, sac, replay, model, imagine, eval, checkpoint, log } = self;
+        let Config { run, sac, replay, model, imagine, reweight, eval, checkpoint, log } = self;
         let tasks = crate::env::task_names();
         if !tasks.contains(&run.task.as_str()) {
             return Err(ConfigError::UnknownTask { task: run.task.clone(), valid: tasks });
@@ -213,6 +213,7 @@ impl Config {
         float_in("sac.target_entropy_scale", sac.target_entropy_scale, "finite", f64::is_finite)?;
         validate_model(model)?;
         validate_imagine(imagine)?;
+        validate_reweight(reweight)?;
         if sac.batch_size > replay.capacity {
             let allowed = format!("≤ `replay.capacity` ({})", replay.capacity);
             return Err(out_of_range("sac.batch_size", sac.batch_size, &allowed));
@@ -273,6 +274,24 @@ fn validate_imagine(imagine: &ImagineConfig) -> Result<(), ConfigError> {
     positive("imagine.retain", imagine.retain as u64)?;
     fits_toml("imagine.updates_per_step", imagine.updates_per_step as u64)?;
     fits_toml("imagine.real_updates_per_step", imagine.real_updates_per_step as u64)
+}
+
+fn validate_reweight(reweight: &ReweightConfig) -> Result<(), ConfigError> {
+    positive("reweight.gru_hidden", reweight.gru_hidden as u64)?;
+    let bias = reweight.last_bias;
+    float_in("reweight.last_bias", bias, "finite", f64::is_finite)?;
+    float_in("reweight.lr", reweight.lr, "finite and ≥ 0", |x| x.is_finite() && x >= 0.0)?;
+    let mu = reweight.inner_lr;
+    float_in("reweight.inner_lr", mu, "finite and > 0", |x| x.is_finite() && x > 0.0)?;
+    positive("reweight.meta_rollouts", reweight.meta_rollouts as u64)?;
+    positive("reweight.meta_batch", reweight.meta_batch as u64)?;
+    positive("reweight.meta_every", reweight.meta_every)?;
+    for (i, &t) in reweight.probe_temperatures.iter().enumerate() {
+        let key = format!("reweight.probe_temperatures[{i}]");
+        float_in(&key, t, "finite and > 0", |x| x.is_finite() && x > 0.0)?;
+    }
+    positive("reweight.probe_rollouts", reweight.probe_rollouts as u64)?;
+    positive("reweight.probe_every", reweight.probe_every)
 }
 
 fn out_of_range(key: &str, value: impl fmt::Display, allowed: &str) -> ConfigError {

@@ -17,6 +17,8 @@ pub struct Config {
     pub model: ModelConfig,
     /// Imaginary transition sets and the updates on them (PE-SAC, ReW-PE-SAC).
     pub imagine: ImagineConfig,
+    /// The weight network and its meta step (ReW-PE-SAC).
+    pub reweight: ReweightConfig,
     /// Periodic deterministic evaluation.
     pub eval: EvalConfig,
     /// Checkpoints.
@@ -146,6 +148,36 @@ pub struct ImagineConfig {
     pub updates_per_step: usize,
     /// SAC updates on real minibatches per env step.
     pub real_updates_per_step: usize,
+}
+
+/// `[reweight]`: the weight network and its meta step (ReW-PE-SAC; DESIGN.md §3, §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReweightConfig {
+    /// Learn the weights. `false` skips the meta step and fixes every weight at 1: PE-SAC,
+    /// exactly (a test checks it).
+    pub learn: bool,
+    /// Hidden units of the GRU.
+    pub gru_hidden: usize,
+    /// Initial bias of the last layer: every weight starts near `σ(last_bias)`.
+    pub last_bias: f64,
+    /// `μ_w`: Adam learning rate of `θ_w`.
+    pub lr: f64,
+    /// `μ`: the inner step `θ' = θ − μ ∇…` of Eq. 3 (the paper's SAC learning rate).
+    pub inner_lr: f64,
+    /// `N_e`: rollouts along real action sequences per meta step.
+    pub meta_rollouts: usize,
+    /// `N_v`: real transitions of `J_meta`.
+    pub meta_batch: usize,
+    /// Env steps between meta steps.
+    pub meta_every: u64,
+    /// `λ_e` of the probe sets whose median weights `metrics/probes.jsonl` records (the
+    /// paper's Figure 4: 0.1, 1, 3, 10, 30, 100); empty: no probes.
+    pub probe_temperatures: Vec<f64>,
+    /// Rollouts per probe temperature.
+    pub probe_rollouts: usize,
+    /// Env steps between probes.
+    pub probe_every: u64,
 }
 
 /// `[replay]`.

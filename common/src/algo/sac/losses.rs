@@ -81,6 +81,17 @@ impl<T: Real> SacWorkspace<T> {
     pub fn new(parallel: bool) -> Self {
         Self { parallel, ..Self::default() }
     }
+
+    /// Critic `i`'s forward cache of the last pass; after [`SacNets::critic_loss`] it holds
+    /// the backward pass's deltas too, for per-sample dot products ([`Mlp::sample_dots`]).
+    pub fn critic_cache(&self, i: usize) -> &MlpCache<T> {
+        &self.lanes[i].cache
+    }
+
+    /// The policy's forward cache of the last [`SacNets::actor_loss`], with its deltas.
+    pub fn policy_cache(&self) -> &MlpCache<T> {
+        &self.policy_cache
+    }
 }
 
 /// One critic's buffers: the twins never share a buffer, so they can run concurrently.

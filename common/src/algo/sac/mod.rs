@@ -128,6 +128,11 @@ impl<T: Real> Sac<T> {
         self.state.log_alpha.exp()
     }
 
+    /// The discount `γ`.
+    pub fn gamma(&self) -> T {
+        self.gamma
+    }
+
     /// The target entropy `H̄`.
     pub fn target_entropy(&self) -> T {
         self.target_entropy

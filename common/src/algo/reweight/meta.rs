@@ -1,0 +1,227 @@
+//! The meta-gradient of the set weights (DESIGN.md §3, the paper's Eq. 3–7), as a function of
+//! explicit parameters so that finite differences can check it in f64.
+//!
+//! With `N` imaginary sets of `S = M·B` transitions each and weights `w_i`:
+//! - Eq. 3: `θ_q' = θ_q − μ ∇ (1/N) Σ_i w_i J_Q(tr_i; θ_q)` and
+//!   `θ_π' = θ_π − μ ∇ (1/N) Σ_i w_i J_π(tr_i; θ_π)`, where `J(tr_i)` sums over the set's `S`
+//!   transitions (Eq. 4);
+//! - Eq. 5: `J_meta = J_Q(real; θ_q') + J_π(real; θ_π')` over `N_v` real transitions (means);
+//! - Eq. 6: `θ'` is linear in `w`, so
+//!   `∂J_meta/∂w_i = −(μ/N) [∇J_Q(tr_i; θ_q)·∇J_Q(real; θ_q') + ∇J_π(tr_i; θ_π)·∇J_π(real; θ_π')]`.
+//!
+//! The per-set dot products come from the imaginary passes' own backward deltas
+//! ([`Mlp::sample_dots`](crate::nn::Mlp::sample_dots)): no per-set gradient is formed. Those
+//! deltas carry each set's weight, so the product they give without a division is
+//! `w_i ∂J_meta/∂w_i = ∂J_meta/∂ log w_i` — exactly what the weight network's sigmoid needs
+//! (`∂J/∂z_i = (1 − w_i) ∂J/∂ log w_i`), and exact even where a weight underflows.
+//!
+//! Fixed within one meta step, so that `J_meta(w)` is a deterministic function: the critic
+//! targets (computed at `θ` with the given noise), the reparameterisation noise of every
+//! action, `α`, and the critics inside both actor losses (`θ_q`, not `θ_q'`: Eq. 6 pairs
+//! `J_π` with `θ_π` alone).
+
+use crate::algo::sac::{SacBatch, SacNets, SacWorkspace};
+use crate::nn::Real;
+
+/// The SAC parameters a meta step differentiates through (not modified).
+#[derive(Debug, Clone, Copy)]
+pub struct MetaParams<'a, T> {
+    /// Twin critics `θ_q`.
+    pub q: &'a [T],
+    /// Target critics `θ̄_q` (they only enter the fixed targets).
+    pub q_target: &'a [T],
+    /// Policy `θ_π`.
+    pub policy: &'a [T],
+    /// Temperature `α`.
+    pub alpha: T,
+    /// Discount `γ`.
+    pub gamma: T,
+    /// Inner learning rate `μ` of Eq. 3.
+    pub inner_lr: T,
+}
+
+/// The imaginary sets of one meta step: transitions `i·S..(i+1)·S` belong to set `i`.
+#[derive(Debug, Clone, Copy)]
+pub struct MetaSets<'a, T> {
+    /// All `N·S` transitions (`obs` is each set's `ŝ`, repeated for its samples).
+    pub transitions: SacBatch<'a, T>,
+    /// Transitions per set, `S = M·B`.
+    pub samples: usize,
+    /// `ŝ` of every set (`obs × N`), where the actor loss reads the policy.
+    pub states: &'a [T],
+}
+
+/// The reparameterisation noise of one meta step (each `A ×` its batch).
+#[derive(Debug, Clone, Copy)]
+pub struct MetaNoise<'a, T> {
+    /// `a'` of the imaginary critic targets (`A × N·S`).
+    pub imagined_next: &'a [T],
+    /// `â` of the imaginary actor loss, one per set (`A × N`).
+    pub imagined: &'a [T],
+    /// `a'` of the real critic targets (`A × N_v`).
+    pub real_next: &'a [T],
+    /// `â` of the real actor loss (`A × N_v`).
+    pub real: &'a [T],
+}
+
+/// `J_meta` and its two terms.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MetaObjective<T> {
+    /// `J_Q(real; θ_q') + J_π(real; θ_π')`.
+    pub total: T,
+    /// `J_Q(real; θ_q')`.
+    pub critic: T,
+    /// `J_π(real; θ_π')`.
+    pub actor: T,
+}
+
+/// Buffers of [`meta_gradient`], sized on first use and reused.
+#[derive(Debug, Clone, Default)]
+pub struct MetaWorkspace<T> {
+    imagined_critic: SacWorkspace<T>,
+    imagined_actor: SacWorkspace<T>,
+    real: SacWorkspace<T>,
+    y_imagined: Vec<T>,
+    y_real: Vec<T>,
+    transition_weights: Vec<T>,
+    set_weights: Vec<T>,
+    grad_q: Vec<T>,
+    grad_policy: Vec<T>,
+    q_inner: Vec<T>,
+    policy_inner: Vec<T>,
+    v_q: Vec<T>,
+    v_policy: Vec<T>,
+    transition_dots: Vec<T>,
+    set_dots: Vec<T>,
+    scratch: Vec<T>,
+}
+
+/// `θ − μ g` into `out`.
+fn inner_step<T: Real>(theta: &[T], g: &[T], mu: T, out: &mut Vec<T>) {
+    out.clear();
+    out.extend(theta.iter().zip(g).map(|(&t, &g)| t - mu * g));
+}
+
+/// `J_meta(θ'(w))` of Eq. 5 for the set weights `w` (`N`), and
+/// `log_weight_grad[i] = w_i ∂J_meta/∂w_i` by Eq. 6 (see the [module docs](self)).
+///
+/// # Panics
+/// If the slices do not have the lengths the docs of their fields give.
+#[allow(clippy::too_many_arguments)]
+pub fn meta_gradient<T: Real>(
+    nets: &SacNets,
+    params: &MetaParams<'_, T>,
+    sets: &MetaSets<'_, T>,
+    real: &SacBatch<'_, T>,
+    noise: &MetaNoise<'_, T>,
+    weights: &[T],
+    ws: &mut MetaWorkspace<T>,
+    log_weight_grad: &mut [T],
+) -> MetaObjective<T> {
+    let (s, n_sets) = (sets.samples, weights.len());
+    assert_eq!(sets.transitions.n, n_sets * s, "meta step: {n_sets} sets of {s} transitions");
+    let p = *params;
+    let mu = p.inner_lr;
+    // Targets at θ with the fixed noise: constants of J_meta(w).
+    nets.critic_targets(
+        p.policy,
+        p.q_target,
+        p.alpha,
+        p.gamma,
+        &sets.transitions,
+        noise.imagined_next,
+        &mut ws.imagined_critic,
+        &mut ws.y_imagined,
+    );
+    nets.critic_targets(
+        p.policy,
+        p.q_target,
+        p.alpha,
+        p.gamma,
+        real,
+        noise.real_next,
+        &mut ws.real,
+        &mut ws.y_real,
+    );
+
+    // Eq. 3 for θ_q: critic_loss's (1/(N·S)) Σ_r c_r ℓ_r with c_r = S·w_i is
+    // (1/N) Σ_i w_i J_Q(tr_i).
+    let scale = T::of(s as f64);
+    ws.transition_weights.clear();
+    for &w in weights {
+        ws.transition_weights.extend(std::iter::repeat_n(w * scale, s));
+    }
+    ws.grad_q.resize(p.q.len(), T::zero());
+    nets.critic_loss(
+        p.q,
+        &sets.transitions,
+        &ws.y_imagined,
+        Some(&ws.transition_weights),
+        &mut ws.imagined_critic,
+        &mut ws.grad_q,
+    );
+    inner_step(p.q, &ws.grad_q, mu, &mut ws.q_inner);
+
+    // Eq. 3 for θ_π: a set's S transitions share ŝ, so J_π(tr_i) is S times the loss of one
+    // reparameterised action at ŝ_i.
+    ws.set_weights.clear();
+    ws.set_weights.extend(weights.iter().map(|&w| w * scale));
+    ws.grad_policy.resize(p.policy.len(), T::zero());
+    nets.actor_loss(
+        p.policy,
+        p.q,
+        p.alpha,
+        sets.states,
+        n_sets,
+        noise.imagined,
+        Some(&ws.set_weights),
+        &mut ws.imagined_actor,
+        &mut ws.grad_policy,
+    );
+    inner_step(p.policy, &ws.grad_policy, mu, &mut ws.policy_inner);
+
+    // Eq. 5 at θ', and its gradients v = ∇J(real; θ').
+    ws.v_q.resize(p.q.len(), T::zero());
+    let critic = nets.critic_loss(&ws.q_inner, real, &ws.y_real, None, &mut ws.real, &mut ws.v_q);
+    ws.v_policy.resize(p.policy.len(), T::zero());
+    let actor = nets.actor_loss(
+        &ws.policy_inner,
+        p.q,
+        p.alpha,
+        real.obs,
+        real.n,
+        noise.real,
+        None,
+        &mut ws.real,
+        &mut ws.v_policy,
+    );
+
+    // Eq. 6: the imaginary passes' deltas are (w_i/N)·(per-transition delta) for the critics
+    // and (S·w_i/N)·(per-set delta) for the policy, so the dots they give, summed per set
+    // and times −μ, are w_i ∂J_meta/∂w_i.
+    ws.transition_dots.clear();
+    ws.transition_dots.resize(n_sets * s, T::zero());
+    let per = nets.critic.num_params();
+    for twin in 0..2 {
+        nets.critic.sample_dots(
+            &ws.v_q[twin * per..(twin + 1) * per],
+            ws.imagined_critic.critic_cache(twin),
+            &mut ws.scratch,
+            &mut ws.transition_dots,
+        );
+    }
+    ws.set_dots.clear();
+    ws.set_dots.resize(n_sets, T::zero());
+    nets.policy.sample_dots(
+        &ws.v_policy,
+        ws.imagined_actor.policy_cache(),
+        &mut ws.scratch,
+        &mut ws.set_dots,
+    );
+    for (i, out) in log_weight_grad[..n_sets].iter_mut().enumerate() {
+        let critic_dot =
+            ws.transition_dots[i * s..(i + 1) * s].iter().fold(T::zero(), |a, &d| a + d);
+        *out = -mu * (critic_dot + ws.set_dots[i]);
+    }
+    MetaObjective { total: critic.loss + actor.loss, critic: critic.loss, actor: actor.loss }
+}

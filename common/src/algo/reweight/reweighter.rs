@@ -1,0 +1,277 @@
+//! The weight network's learner: its parameters, optimiser and feature statistics, the
+//! chain of one meta step (weights → `J_meta` → `∂J_meta/∂θ_w`, Algorithm 1's "training the
+//! weight function" block) and the scoring of sets with the newest `θ_w`.
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::features::RunningStandardizer;
+use super::meta::{MetaNoise, MetaObjective, MetaParams, MetaSets, MetaWorkspace, meta_gradient};
+use super::weight_net::{SetGrid, SetGridError, WeightCache, WeightNet};
+use crate::algo::imagine::TransitionSets;
+use crate::algo::sac::{Sac, SacBatch, SacNets, normal_noise};
+use crate::config::ReweightConfig;
+use crate::nn::{Adam, AdamConfig, Real};
+use crate::replay::Batch;
+
+/// Buffers of [`weight_net_gradient`].
+#[derive(Debug, Clone, Default)]
+pub struct ChainWorkspace<T> {
+    cache: WeightCache<T>,
+    /// The sets' weights of the last call.
+    pub weights: Vec<T>,
+    /// `w_i ∂J_meta/∂w_i` of the last call.
+    pub log_weight_grad: Vec<T>,
+    d_logits: Vec<T>,
+    meta: MetaWorkspace<T>,
+}
+
+/// One meta step's whole chain (DESIGN.md §3): the weights `w = σ(net(x; θ_w))` of the sets
+/// on `grid` from their standardised features `x`, `J_meta(θ'(w))`, and `∂J_meta/∂θ_w` into
+/// `g` by Eq. 6 and backpropagation through the weight network. The weights and
+/// `w_i ∂J_meta/∂w_i` stay in `ws`.
+#[allow(clippy::too_many_arguments)]
+pub fn weight_net_gradient<T: Real>(
+    net: &WeightNet,
+    theta_w: &[T],
+    x: &[T],
+    grid: &SetGrid,
+    nets: &SacNets,
+    params: &MetaParams<'_, T>,
+    sets: &MetaSets<'_, T>,
+    real: &SacBatch<'_, T>,
+    noise: &MetaNoise<'_, T>,
+    ws: &mut ChainWorkspace<T>,
+    g: &mut [T],
+) -> MetaObjective<T> {
+    let n = grid.len();
+    ws.weights.resize(n, T::zero());
+    net.forward(theta_w, x, grid, &mut ws.cache, &mut ws.weights);
+    ws.log_weight_grad.resize(n, T::zero());
+    let objective = meta_gradient(
+        nets,
+        params,
+        sets,
+        real,
+        noise,
+        &ws.weights,
+        &mut ws.meta,
+        &mut ws.log_weight_grad,
+    );
+    // ∂J/∂z_i = σ'(z_i) ∂J/∂w_i = (1 − w_i) · w_i ∂J/∂w_i.
+    ws.d_logits.clear();
+    ws.d_logits
+        .extend(ws.weights.iter().zip(&ws.log_weight_grad).map(|(&w, &d)| (T::one() - w) * d));
+    net.backward(theta_w, grid, &mut ws.cache, &ws.d_logits, g);
+    objective
+}
+
+/// Everything of the weight learner a checkpoint holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReweightState {
+    /// `θ_w`.
+    pub theta_w: Vec<f32>,
+    /// Adam of `θ_w` (learning rate `μ_w`).
+    pub adam: Adam<f32>,
+    /// Running statistics of the features.
+    pub features: RunningStandardizer,
+    /// Meta steps taken.
+    pub meta_steps: u64,
+}
+
+/// What one meta step measured.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct MetaStats {
+    /// `J_meta` at `θ'(w)`.
+    pub objective: f64,
+    /// Its critic term `J_Q(real; θ_q')`.
+    pub critic: f64,
+    /// Its actor term `J_π(real; θ_π')`.
+    pub actor: f64,
+    /// Imaginary sets weighed.
+    pub sets: usize,
+    /// `‖∂J_meta/∂θ_w‖`.
+    pub grad_norm: f64,
+}
+
+/// The weight network, its state and the meta step's buffers.
+#[derive(Debug, Clone)]
+pub struct Reweighter {
+    /// The network.
+    pub net: WeightNet,
+    /// Parameters, optimiser, statistics.
+    pub state: ReweightState,
+    inner_lr: f32,
+    grid: SetGrid,
+    x: Vec<f32>,
+    cache: WeightCache<f32>,
+    chain: ChainWorkspace<f32>,
+    g: Vec<f32>,
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    noise: [Vec<f32>; 4],
+}
+
+impl Reweighter {
+    /// A fresh weight network for sets of `obs_dim`-wide states and `act_dim` actions;
+    /// `θ_w` is drawn from `rng`.
+    pub fn new(obs_dim: usize, act_dim: usize, config: &ReweightConfig, rng: &mut dyn Rng) -> Self {
+        let dim = TransitionSets::feature_dim(obs_dim, act_dim);
+        let net = WeightNet::new(dim, config.gru_hidden);
+        let mut theta_w = vec![0.0; net.num_params()];
+        net.init(&mut theta_w, config.last_bias, rng);
+        let adam = Adam::new(AdamConfig { lr: config.lr, ..AdamConfig::default() }, theta_w.len());
+        let state =
+            ReweightState { theta_w, adam, features: RunningStandardizer::new(dim), meta_steps: 0 };
+        Self::from_state(net, state, config)
+    }
+
+    /// A weight learner around a restored `state`.
+    ///
+    /// # Errors
+    /// If `state` does not fit the network `config` and the widths describe.
+    pub fn restore(
+        obs_dim: usize,
+        act_dim: usize,
+        config: &ReweightConfig,
+        state: ReweightState,
+    ) -> Result<Self, String> {
+        let dim = TransitionSets::feature_dim(obs_dim, act_dim);
+        let net = WeightNet::new(dim, config.gru_hidden);
+        if state.theta_w.len() != net.num_params() || state.features.dim() != dim {
+            return Err(format!(
+                "the checkpoint's weight network has {} parameters over {} features, but \
+                 [reweight] gru_hidden = {} needs {} over {dim}",
+                state.theta_w.len(),
+                state.features.dim(),
+                config.gru_hidden,
+                net.num_params()
+            ));
+        }
+        Ok(Self::from_state(net, state, config))
+    }
+
+    fn from_state(net: WeightNet, state: ReweightState, config: &ReweightConfig) -> Self {
+        Self {
+            net,
+            state,
+            inner_lr: config.inner_lr as f32,
+            grid: SetGrid::default(),
+            x: Vec::new(),
+            cache: WeightCache::default(),
+            chain: ChainWorkspace::default(),
+            g: Vec::new(),
+            obs: Vec::new(),
+            actions: Vec::new(),
+            noise: Default::default(),
+        }
+    }
+
+    /// Merges the features of `sets` into the running statistics.
+    pub fn observe(&mut self, sets: &TransitionSets) {
+        self.state.features.update(&sets.features);
+    }
+
+    /// Standardises the features of `sets` and places them on the grid.
+    fn prepare(&mut self, sets: &TransitionSets) -> Result<(), SetGridError> {
+        self.grid.place(&sets.rollout, &sets.depth)?;
+        self.x.resize(sets.features.len(), 0.0);
+        self.state.features.apply(&sets.features, &mut self.x);
+        Ok(())
+    }
+
+    /// The weights of `sets` with the newest `θ_w` and statistics, into `weights`.
+    ///
+    /// # Errors
+    /// If the sets' rollout ids and depths do not describe whole rollouts.
+    pub fn score(
+        &mut self,
+        sets: &TransitionSets,
+        weights: &mut Vec<f32>,
+    ) -> Result<(), SetGridError> {
+        self.prepare(sets)?;
+        weights.resize(sets.len(), 0.0);
+        self.net.forward(&self.state.theta_w, &self.x, &self.grid, &mut self.cache, weights);
+        Ok(())
+    }
+
+    /// One meta step (Algorithm 1, "training the weight function"): `sets` are imaginary
+    /// sets from real start states along real action sequences, `real` the `N_v` real
+    /// transitions of `J_meta`; the features of `sets` join the statistics first. Noise is
+    /// drawn from `rng`. Leaves the weights it used in [`Reweighter::last_weights`].
+    ///
+    /// # Errors
+    /// If the sets' rollout ids and depths do not describe whole rollouts.
+    pub fn meta_step(
+        &mut self,
+        sac: &Sac<f32>,
+        sets: &TransitionSets,
+        real: &Batch,
+        rng: &mut dyn Rng,
+    ) -> Result<MetaStats, SetGridError> {
+        self.observe(sets);
+        self.prepare(sets)?;
+        let (n, s, obs, act) = (sets.len(), sets.samples, sets.obs_dim, sets.act_dim);
+        // Each transition reads its set's ŝ and a.
+        self.obs.clear();
+        self.actions.clear();
+        for i in 0..n {
+            for _ in 0..s {
+                self.obs.extend_from_slice(&sets.states[i * obs..(i + 1) * obs]);
+                self.actions.extend_from_slice(&sets.actions[i * act..(i + 1) * act]);
+            }
+        }
+        for (buf, len) in self.noise.iter_mut().zip([n * s, n, real.n, real.n]) {
+            buf.resize(act * len, 0.0);
+            normal_noise(rng, buf);
+        }
+        let transitions = SacBatch {
+            n: n * s,
+            obs: &self.obs,
+            actions: &self.actions,
+            rewards: &sets.rewards,
+            next_obs: &sets.next_states,
+            terminated: &sets.terminals,
+        };
+        let meta_sets = MetaSets { transitions, samples: s, states: &sets.states };
+        let [imagined_next, imagined, real_next, real_noise] = &self.noise;
+        let noise = MetaNoise { imagined_next, imagined, real_next, real: real_noise };
+        let st = &sac.state;
+        let params = MetaParams {
+            q: &st.q,
+            q_target: &st.q_target,
+            policy: &st.policy,
+            alpha: sac.alpha(),
+            gamma: sac.gamma(),
+            inner_lr: self.inner_lr,
+        };
+        self.g.resize(self.state.theta_w.len(), 0.0);
+        let objective = weight_net_gradient(
+            &self.net,
+            &self.state.theta_w,
+            &self.x,
+            &self.grid,
+            &sac.nets,
+            &params,
+            &meta_sets,
+            &SacBatch::from(real),
+            &noise,
+            &mut self.chain,
+            &mut self.g,
+        );
+        self.state.adam.step(&mut self.state.theta_w, &self.g);
+        self.state.meta_steps += 1;
+        Ok(MetaStats {
+            objective: objective.total.f64(),
+            critic: objective.critic.f64(),
+            actor: objective.actor.f64(),
+            sets: n,
+            grad_norm: self.g.iter().map(|&g| f64::from(g).powi(2)).sum::<f64>().sqrt(),
+        })
+    }
+
+    /// The weights the last meta step used (before its update of `θ_w`).
+    pub fn last_weights(&self) -> &[f32] {
+        &self.chain.weights
+    }
+}
