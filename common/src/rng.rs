@@ -25,6 +25,10 @@ pub enum Role {
     Learner,
     /// Evaluation episodes.
     Evaluation,
+    /// The meta step's imaginary sets (rollouts along real action sequences).
+    MetaImagine,
+    /// Diagnostic probe sets (they never feed training).
+    Probe,
 }
 
 impl Role {
@@ -37,6 +41,8 @@ impl Role {
             Role::WeightMeta => 5,
             Role::Learner => 6,
             Role::Evaluation => 7,
+            Role::MetaImagine => 8,
+            Role::Probe => 9,
         }
     }
 }

@@ -253,12 +253,7 @@ fn bad_configs_fail_before_training_and_name_the_key() {
 }
 
 #[test]
-fn unimplemented_algorithms_and_broken_resumes_are_clear_errors() {
-    let dir = run_path("pe-sac");
-    let out = smoke(&dir, &["--algo", "rew-pe-sac"]);
-    assert!(!out.status.success());
-    assert!(stderr(&out).contains("not implemented yet"), "{}", stderr(&out));
-
+fn broken_resumes_are_clear_errors() {
     let missing = rewsac(&["train", "--resume", "/nonexistent/run"]);
     assert!(
         !missing.status.success() && stderr(&missing).contains("/nonexistent/run"),
@@ -307,4 +302,59 @@ fn pe_sac_repeats_by_seed_and_resumes_bit_exactly() {
     }
     assert_eq!(final_policy(&a, 600), final_policy(&b, 600));
     assert_eq!(final_policy(&a, 600), final_policy(&split, 600));
+}
+
+/// ReW-PE-SAC writes its weights and probes, repeats by seed, continues bit-exactly from a
+/// checkpoint (weight network, its optimiser and feature statistics included), and with
+/// `reweight.learn = false` (no meta step, every weight 1) is PE-SAC exactly.
+#[test]
+fn rew_pe_sac_repeats_resumes_and_without_learning_is_pe_sac() {
+    let rew = ["--algo", "rew-pe-sac", "--task", "Hopper"];
+    let (a, b, split) = (run_path("rew-a"), run_path("rew-b"), run_path("rew-split"));
+    assert!(smoke(&a, &rew).status.success());
+    assert!(smoke(&b, &rew).status.success());
+    let first = smoke(&split, &[&rew[..], &["--steps", "300"]].concat());
+    assert!(first.status.success(), "{}", stderr(&first));
+    let rest = rewsac(&["train", "--resume", split.to_str().unwrap(), "--steps", "600"]);
+    assert!(rest.status.success(), "{}", stderr(&rest));
+    let weights = rows(&a, "weights");
+    assert_eq!(weights.len(), 501, "a row per iteration from env step 100 to 600");
+    let sigma3 = 1.0 / (1.0 + (-3.0f64).exp());
+    let first_median = weights[0]["weight_q50"].as_f64().unwrap();
+    assert!((first_median - sigma3).abs() < 0.05, "initial weights near σ(3): {first_median}");
+    for row in &weights {
+        let q = ["weight_q25", "weight_q50", "weight_q75"].map(|k| row[k].as_f64().unwrap());
+        assert!(0.0 < q[0] && q[0] <= q[1] && q[1] <= q[2] && q[2] < 1.0, "{row}");
+        assert!(row["meta"]["objective"].as_f64().is_some_and(f64::is_finite), "{row}");
+    }
+    assert_eq!(rows(&a, "probes").len(), 11, "probes every 50 env steps from step 100");
+    for stream in ["train", "episodes", "eval", "model", "weights", "probes"] {
+        assert_eq!(rows(&a, stream), rows(&b, stream), "{stream}: same seed, same run");
+        assert_eq!(rows(&a, stream), rows(&split, stream), "{stream}: resumed run differs");
+    }
+    assert_eq!(final_policy(&a, 600), final_policy(&b, 600));
+    assert_eq!(final_policy(&a, 600), final_policy(&split, 600));
+    assert_ne!(rows(&a, "train"), rows(&run_pe(), "train"), "learned weights change the run");
+
+    let fixed = run_path("rew-fixed");
+    let out = smoke(&fixed, &[&rew[..], &["--set", "reweight.learn=false"]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let pe = run_pe();
+    for stream in ["train", "episodes", "eval", "model"] {
+        assert_eq!(rows(&fixed, stream), rows(&pe, stream), "{stream}: fixed weights are PE-SAC");
+    }
+    assert_eq!(final_policy(&fixed, 600), final_policy(&pe, 600));
+    assert!(rows(&fixed, "weights").is_empty());
+}
+
+/// A PE-SAC smoke run on the paper's Hopper (made once per test binary).
+fn run_pe() -> PathBuf {
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = run_path("pe-reference");
+        let out = smoke(&dir, &["--algo", "pe-sac", "--task", "Hopper"]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        dir
+    })
+    .clone()
 }

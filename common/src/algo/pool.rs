@@ -59,6 +59,23 @@ impl ImaginaryPool {
         dropped.map(|g| (g.sets, g.weights))
     }
 
+    /// Recomputes the weights of every held set with `score(sets, weights)` (the newest
+    /// `θ_w`, DESIGN.md §3); stops at the first error.
+    ///
+    /// # Errors
+    /// The first error of `score`.
+    pub fn rescore<E>(
+        &mut self,
+        mut score: impl FnMut(&TransitionSets, &mut Vec<f32>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        self.generations.iter_mut().try_for_each(|g| score(&g.sets, &mut g.weights))
+    }
+
+    /// The newest iteration's sets and their weights.
+    pub fn newest(&self) -> Option<(&TransitionSets, &[f32])> {
+        self.generations.back().map(|g| (&g.sets, &g.weights[..]))
+    }
+
     fn drop_oldest(&mut self) -> Option<Generation> {
         if self.generations.len() == self.retain { self.generations.pop_front() } else { None }
     }

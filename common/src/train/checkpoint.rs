@@ -20,7 +20,7 @@ use crate::replay::ReplayBuffer;
 
 const MAGIC: &[u8; 8] = b"RWSCKPT\0";
 /// The checkpoint format this build writes and reads.
-pub const CHECKPOINT_VERSION: u32 = 1;
+pub const CHECKPOINT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 8;
 
 /// Everything a run needs to continue exactly where it stopped.
@@ -48,13 +48,15 @@ pub struct Checkpoint {
     pub episode_return: f64,
     /// Length of the episode in flight so far.
     pub episode_length: u64,
+    /// Sum and count of the real updates' `J_Q` in the episode in flight.
+    pub episode_real_critic: (f64, u64),
     /// Metric sums since the last `train.jsonl` row.
     pub interval: IntervalStats,
     /// The newest evaluation.
     pub last_eval: Option<EvalResult>,
     /// The best evaluation mean so far.
     pub best_eval_mean: f64,
-    /// The ensemble and the imaginary pool (PE-SAC).
+    /// The ensemble, the imaginary pool and the weight network (PE-SAC, ReW-PE-SAC).
     pub model_based: Option<ModelBasedState>,
     /// Wall-clock seconds of training so far.
     pub wall_s: f64,

@@ -4,7 +4,8 @@
 //! - [`RunDir`]: the directory layout, `config.toml`, metrics streams, `summary.json`.
 //! - [`Checkpoint`]: everything a run needs to continue bit-exactly (`--resume`).
 //! - [`evaluate()`]: deterministic evaluation episodes.
-//! - [`train`]: the loop (Algorithm 1's interaction and SAC updates).
+//! - [`Trainer`]: Algorithm 1 as one type with public phase functions; [`train`]: its loop.
+//! - [`diagnostics`]: the weights' metrics rows (quantiles, by depth, probes).
 //! - [`trace`]: SAC's loop with every draw written down, for lockstep comparisons with a
 //!   reference implementation.
 //!
@@ -13,6 +14,7 @@
 //! run draws exactly what the uninterrupted run would have, without storing generator state.
 
 mod checkpoint;
+pub mod diagnostics;
 mod evaluate;
 mod metrics;
 mod model_based;
@@ -26,4 +28,4 @@ pub use evaluate::{CriticCheck, EvalResult, evaluate};
 pub use metrics::MetricsWriter;
 pub use model_based::ModelBasedState;
 pub use run_dir::{RunDir, Summary};
-pub use trainer::{Outcome, Progress, TrainOptions, train};
+pub use trainer::{Outcome, Progress, TrainOptions, Trainer, train};

@@ -1,17 +1,21 @@
-//! The model-based half of an iteration of Algorithm 1 (PE-SAC: every weight 1): refit the
-//! ensemble every `model.train_every` env steps, imagine `N_t` rollouts with the explore
-//! policy, and take `K` SAC updates on minibatches of the imaginary pool.
+//! The model-based phases of an iteration of Algorithm 1: refit the ensemble every
+//! `model.train_every` env steps; for ReW-PE-SAC imagine `N_e` sets along real action
+//! sequences and take a meta step of the weight network; imagine `N_t` rollouts with the
+//! explore policy into the pool (reweighted with the newest `θ_w`); take `K` SAC updates on
+//! minibatches of the pool. PE-SAC is the same without the weight block: every weight 1.
 
 use serde::{Deserialize, Serialize};
 
+use super::diagnostics::{ProbeRow, WeightsRow, median, weights_row};
 use crate::algo::imagine::{Actions, Imaginer, TransitionSets};
 use crate::algo::model::{DynamicsModel, FitReport, ModelData, ModelState};
 use crate::algo::pool::ImaginaryPool;
+use crate::algo::reweight::{MetaStats, ReweightState, Reweighter};
 use crate::algo::sac::{Sac, SacBatch, SacStats};
 use crate::config::Config;
 use crate::env::Task;
 use crate::nn::with_gemm_threads;
-use crate::replay::{Batch, ReplayBuffer};
+use crate::replay::{Batch, ReplayBuffer, SequenceBatch};
 use crate::rng::{Role, stream};
 
 /// What a checkpoint holds of the model-based part.
@@ -23,18 +27,26 @@ pub struct ModelBasedState {
     pub pool: ImaginaryPool,
     /// Fits so far.
     pub fits: u64,
+    /// The weight network (ReW-PE-SAC with `reweight.learn`).
+    pub reweight: Option<ReweightState>,
 }
 
-/// The ensemble, the imaginary pool and their buffers.
+/// The ensemble, the imaginary pool, the weight learner and their buffers.
 pub(super) struct ModelBased {
     pub(super) model: DynamicsModel,
     pub(super) pool: ImaginaryPool,
     pub(super) fits: u64,
+    /// The weight network (ReW-PE-SAC with `reweight.learn`).
+    pub(super) reweighter: Option<Reweighter>,
     imaginer: Imaginer,
     sets: TransitionSets,
+    meta_sets: TransitionSets,
+    probe_sets: TransitionSets,
+    sequences: SequenceBatch,
     starts: Batch,
     batch: Batch,
     weights: Vec<f32>,
+    scratch: Vec<f64>,
 }
 
 /// One row of `metrics/model.jsonl`.
@@ -50,26 +62,58 @@ pub(super) struct ModelRow<'a> {
 impl ModelBased {
     pub(super) fn new(config: &Config, obs_dim: usize, act_dim: usize) -> Self {
         let mut rng = stream(config.run.seed, Role::ModelTrainer, u64::MAX);
+        let model = DynamicsModel::new(obs_dim, act_dim, &config.model, &mut rng);
+        let reweighter = reweighting(config).then(|| {
+            let mut rng = stream(config.run.seed, Role::WeightMeta, u64::MAX);
+            Reweighter::new(obs_dim, act_dim, &config.reweight, &mut rng)
+        });
         Self {
-            model: DynamicsModel::new(obs_dim, act_dim, &config.model, &mut rng),
+            model,
             pool: ImaginaryPool::new(config.imagine.retain),
             fits: 0,
+            reweighter,
             imaginer: Imaginer::default(),
             sets: TransitionSets::default(),
+            meta_sets: TransitionSets::default(),
+            probe_sets: TransitionSets::default(),
+            sequences: SequenceBatch::default(),
             starts: Batch::default(),
             batch: Batch::default(),
             weights: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 
     pub(super) fn state(&self) -> ModelBasedState {
-        ModelBasedState { model: self.model.state(), pool: self.pool.clone(), fits: self.fits }
+        ModelBasedState {
+            model: self.model.state(),
+            pool: self.pool.clone(),
+            fits: self.fits,
+            reweight: self.reweighter.as_ref().map(|r| r.state.clone()),
+        }
     }
 
-    pub(super) fn restore(&mut self, state: ModelBasedState) -> anyhow::Result<()> {
+    pub(super) fn restore(
+        &mut self,
+        config: &Config,
+        state: ModelBasedState,
+    ) -> anyhow::Result<()> {
         self.model.restore(state.model).map_err(anyhow::Error::msg)?;
         self.pool = state.pool;
         self.fits = state.fits;
+        let spec = (self.model.obs_dim(), self.model.act_dim());
+        self.reweighter = match state.reweight {
+            Some(s) if reweighting(config) => Some(
+                Reweighter::restore(spec.0, spec.1, &config.reweight, s)
+                    .map_err(anyhow::Error::msg)?,
+            ),
+            None if !reweighting(config) => None,
+            _ => anyhow::bail!(
+                "the checkpoint's weight network does not match --algo {} with reweight.learn = {}",
+                config.run.algo.name(),
+                config.reweight.learn
+            ),
+        };
         Ok(())
     }
 
@@ -91,7 +135,61 @@ impl ModelBased {
         }
     }
 
-    /// `N_t` explore rollouts from real start states into the pool.
+    /// `N_e` rollouts from real start states along their real action sequences (Algorithm
+    /// 1's first imagination): the sets of the meta step.
+    pub(super) fn imagine_meta(
+        &mut self,
+        config: &Config,
+        env_step: u64,
+        task: &dyn Task,
+        replay: &ReplayBuffer,
+    ) -> anyhow::Result<()> {
+        let (c, r) = (&config.imagine, &config.reweight);
+        let mut rng = stream(config.run.seed, Role::MetaImagine, env_step);
+        replay.sample_subsequences(c.horizon, r.meta_rollouts, &mut rng, &mut self.sequences)?;
+        let (obs, h) = (self.model.obs_dim(), c.horizon);
+        self.starts.obs.clear();
+        for k in 0..self.sequences.n {
+            let first = k * h * obs;
+            self.starts.obs.extend_from_slice(&self.sequences.obs[first..first + obs]);
+        }
+        let actions = Actions::Replayed(&self.sequences.actions);
+        with_gemm_threads(config.model.threads, || {
+            self.imaginer.rollout(
+                &self.model,
+                task,
+                &self.starts.obs,
+                h,
+                c.samples_per_member,
+                actions,
+                &mut rng,
+                &mut self.meta_sets,
+            )
+        });
+        Ok(())
+    }
+
+    /// The meta step of the weight network on the sets of [`ModelBased::imagine_meta`]
+    /// and `N_v` real transitions, if reweighting and one is due.
+    pub(super) fn meta_step(
+        &mut self,
+        config: &Config,
+        env_step: u64,
+        replay: &ReplayBuffer,
+        sac: &Sac<f32>,
+    ) -> anyhow::Result<Option<MetaStats>> {
+        let Some(reweighter) = self.reweighter.as_mut() else { return Ok(None) };
+        let mut rng = stream(config.run.seed, Role::WeightMeta, env_step);
+        replay.sample(config.reweight.meta_batch, &mut rng, &mut self.batch)?;
+        let stats = with_gemm_threads(config.sac.threads, || {
+            reweighter.meta_step(sac, &self.meta_sets, &self.batch, &mut rng)
+        })?;
+        Ok(Some(stats))
+    }
+
+    /// `N_t` explore rollouts from real start states into the pool; when reweighting, their
+    /// features join the statistics and every set of the pool is weighed with the newest
+    /// `θ_w`.
     pub(super) fn imagine(
         &mut self,
         config: &Config,
@@ -117,11 +215,75 @@ impl ModelBased {
                 &mut self.sets,
             )
         });
+        if let Some(reweighter) = self.reweighter.as_mut() {
+            reweighter.observe(&self.sets);
+        }
         // The iteration the pool drops lends its buffers to the next rollout.
         if let Some(dropped) = self.pool.push(std::mem::take(&mut self.sets)) {
             self.sets = dropped;
         }
+        if let Some(reweighter) = self.reweighter.as_mut() {
+            self.pool.rescore(|sets, weights| reweighter.score(sets, weights))?;
+        }
         Ok(())
+    }
+
+    /// The weights row of the iteration just imagined (ReW-PE-SAC only).
+    pub(super) fn weights_row(
+        &mut self,
+        env_step: u64,
+        meta: Option<MetaStats>,
+    ) -> Option<WeightsRow> {
+        self.reweighter.as_ref()?;
+        let (sets, weights) = self.pool.newest()?;
+        Some(weights_row(env_step, meta, sets, weights, &mut self.scratch))
+    }
+
+    /// Median weights of `reweight.probe_rollouts` explore rollouts at each of
+    /// `reweight.probe_temperatures`, from their own stream: probes never feed training.
+    pub(super) fn probe(
+        &mut self,
+        config: &Config,
+        env_step: u64,
+        task: &dyn Task,
+        replay: &ReplayBuffer,
+        sac: &mut Sac<f32>,
+    ) -> anyhow::Result<Option<ProbeRow>> {
+        let r = &config.reweight;
+        let Some(reweighter) = self.reweighter.as_mut() else { return Ok(None) };
+        if r.probe_temperatures.is_empty() || !env_step.is_multiple_of(r.probe_every) {
+            return Ok(None);
+        }
+        let mut rng = stream(config.run.seed, Role::Probe, env_step);
+        let mut row = ProbeRow {
+            env_step,
+            temperatures: r.probe_temperatures.clone(),
+            median_weight: Vec::new(),
+            sets: Vec::new(),
+        };
+        for &temperature in &r.probe_temperatures {
+            replay.sample(r.probe_rollouts, &mut rng, &mut self.starts)?;
+            let actions = Actions::Explore { sac, temperature: temperature as f32 };
+            let c = &config.imagine;
+            with_gemm_threads(config.model.threads, || {
+                self.imaginer.rollout(
+                    &self.model,
+                    task,
+                    &self.starts.obs,
+                    c.horizon,
+                    c.samples_per_member,
+                    actions,
+                    &mut rng,
+                    &mut self.probe_sets,
+                )
+            });
+            reweighter.score(&self.probe_sets, &mut self.weights)?;
+            self.scratch.clear();
+            self.scratch.extend(self.weights.iter().map(|&w| f64::from(w)));
+            row.median_weight.push(median(&mut self.scratch));
+            row.sets.push(self.probe_sets.len());
+        }
+        Ok(Some(row))
     }
 
     /// One SAC update on an imaginary minibatch (each sample weighted by its set).
@@ -136,4 +298,9 @@ impl ModelBased {
         let weights = self.weights.iter().any(|&w| w != 1.0).then_some(&self.weights[..]);
         Some(sac.update(&view, weights, &mut rng))
     }
+}
+
+/// Whether the run learns weights: ReW-PE-SAC with `reweight.learn`.
+fn reweighting(config: &Config) -> bool {
+    config.run.algo == crate::config::Algo::RewPeSac && config.reweight.learn
 }

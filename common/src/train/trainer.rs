@@ -1,4 +1,6 @@
-//! The single-process training loop: interact, store, update, log, evaluate, checkpoint.
+//! The single-process trainer: Algorithm 1 as one type, [`Trainer`], whose phases are public
+//! functions (the multi-process pipeline calls the same ones), and [`train`], its loop with
+//! logging, evaluation and checkpoints.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -7,11 +9,14 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::Checkpoint;
+use super::diagnostics::ProbeRow;
 use super::evaluate::{CriticCheck, EvalResult, evaluate};
 use super::metrics::MetricsWriter;
 use super::model_based::ModelBased;
 use super::run_dir::{RunDir, Summary};
 use super::sac_step::{Minibatch, explore, real_update};
+use crate::algo::model::FitReport;
+use crate::algo::reweight::MetaStats;
 use crate::algo::sac::{Sac, SacStats};
 use crate::config::{Algo, Config};
 use crate::env::{Task, make_task};
@@ -118,6 +123,9 @@ struct EpisodeRow {
     #[serde(rename = "return")]
     episode_return: f64,
     length: u64,
+    /// Mean `J_Q` of the real updates during the episode (the paper's Figure 5: the critic's
+    /// loss on real samples, for every algorithm).
+    real_critic_loss: Option<f64>,
 }
 
 /// One row of `metrics/eval.jsonl`: the evaluation and the critics' check against it.
@@ -129,10 +137,24 @@ struct EvalRow<'a> {
     critic: Option<CriticCheck>,
 }
 
-const STREAMS: [&str; 4] = ["train", "episodes", "eval", "model"];
+const STREAMS: [&str; 6] = ["train", "episodes", "eval", "model", "weights", "probes"];
+const TRAIN: usize = 0;
+const EPISODES: usize = 1;
+const EVAL: usize = 2;
+const MODEL: usize = 3;
+const WEIGHTS: usize = 4;
+const PROBES: usize = 5;
 
-/// The mutable state of a run; a [`Checkpoint`] is a copy of it.
-struct Run {
+/// A training run of SAC, PE-SAC or ReW-PE-SAC in one process, and its run directory; a
+/// [`Checkpoint`] is a copy of its state.
+///
+/// [`Trainer::iteration`] is one iteration of Algorithm 1, made of the phase functions in
+/// order: [`interact`](Trainer::interact), [`fit_model`](Trainer::fit_model),
+/// [`imagine_meta`](Trainer::imagine_meta), [`meta_step`](Trainer::meta_step),
+/// [`imagine_train`](Trainer::imagine_train), [`imaginary_updates`](Trainer::imaginary_updates)
+/// and [`real_updates`](Trainer::real_updates). A phase the algorithm lacks does nothing
+/// (SAC has no model; PE-SAC has no meta step).
+pub struct Trainer {
     config: Config,
     dir: RunDir,
     task: Box<dyn Task>,
@@ -147,6 +169,10 @@ struct Run {
     evals: u64,
     episode_return: f64,
     episode_length: u64,
+    /// Sum and count of the real updates' `J_Q` in the episode in flight.
+    episode_real_critic: (f64, u64),
+    /// The meta step of the iteration in flight, for its weights row.
+    meta: Option<MetaStats>,
     interval: IntervalStats,
     last_eval: Option<EvalResult>,
     best_eval_mean: f64,
@@ -157,53 +183,33 @@ struct Run {
     interval_started: Instant,
     interval_first_update: u64,
     interval_first_step: u64,
+    buffers: StepBuffers,
 }
 
-/// Trains `config` (SAC or PE-SAC), writing the run directory; resumes from its latest
-/// checkpoint if asked.
+/// Trains `config` (SAC, PE-SAC or ReW-PE-SAC), writing the run directory; resumes from its
+/// latest checkpoint if asked.
 pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outcome> {
-    if config.run.algo == Algo::RewPeSac {
-        anyhow::bail!(
-            "--algo rew-pe-sac is not implemented yet (issue 6); use --algo sac or --algo pe-sac"
-        );
-    }
-    let mut run = if options.resume {
-        Run::resume(config, options.run_dir)?
+    let mut trainer = if options.resume {
+        Trainer::resume(config, options.run_dir)?
     } else {
-        Run::fresh(config, options.run_dir)?
+        Trainer::new(config, options.run_dir)?
     };
     let total = config.run.steps;
-    let mut buffers = StepBuffers::new(run.task.spec().obs_dim, run.task.spec().act_dim);
-    while run.env_steps < total {
+    while trainer.env_steps < total {
         if options.stop.load(Ordering::Relaxed) {
-            run.checkpoint()?;
-            return Ok(Outcome::Interrupted { env_steps: run.env_steps });
+            trainer.checkpoint()?;
+            return Ok(Outcome::Interrupted { env_steps: trainer.env_steps });
         }
-        run.interact(&mut buffers)?;
-        if run.env_steps >= config.sac.random_steps {
-            run.learn(&mut buffers.batch, &mut buffers.minibatch)?;
-        }
-        let at = |every: u64| run.env_steps.is_multiple_of(every) || run.env_steps == total;
-        let (log_now, eval_now, checkpoint_now) =
-            (at(config.log.train_every), at(config.eval.every), at(config.checkpoint.every));
-        if log_now {
-            run.log_train_row()?;
-        }
-        if eval_now {
-            run.evaluate()?;
-        }
-        if checkpoint_now {
-            run.checkpoint()?;
-        }
+        trainer.iteration()?;
         (options.progress)(&Progress {
-            env_steps: run.env_steps,
+            env_steps: trainer.env_steps,
             total_steps: total,
-            last_return: run.interval.last_return,
-            last_eval: run.last_eval.as_ref().map(|e| e.return_mean),
+            last_return: trainer.interval.last_return,
+            last_eval: trainer.last_eval.as_ref().map(|e| e.return_mean),
         });
     }
-    let summary = run.summary(options.build);
-    run.dir.write_summary(&summary)?;
+    let summary = trainer.summary(options.build);
+    trainer.dir.write_summary(&summary)?;
     Ok(Outcome::Completed(summary))
 }
 
@@ -230,10 +236,61 @@ impl StepBuffers {
     }
 }
 
-impl Run {
+impl Trainer {
+    /// Env steps taken.
+    pub fn env_steps(&self) -> u64 {
+        self.env_steps
+    }
+
+    /// The SAC learner (critics, policy, temperature).
+    pub fn sac(&self) -> &Sac<f32> {
+        &self.sac
+    }
+
+    /// The weight network's parameters `θ_w` (ReW-PE-SAC).
+    pub fn weight_params(&self) -> Option<&[f32]> {
+        let reweighter = self.model_based.as_ref()?.reweighter.as_ref()?;
+        Some(&reweighter.state.theta_w)
+    }
+
+    /// One iteration of Algorithm 1, then its metrics rows, evaluation and checkpoint when
+    /// they are due. Learning starts after `sac.random_steps` env steps.
+    ///
+    /// # Errors
+    /// From the task, the replay buffer, the weight network's input or the run directory.
+    pub fn iteration(&mut self) -> anyhow::Result<()> {
+        self.interact()?;
+        if self.env_steps >= self.config.sac.random_steps {
+            self.fit_model()?;
+            self.imagine_meta()?;
+            self.meta_step()?;
+            self.imagine_train()?;
+            self.imaginary_updates();
+            self.real_updates()?;
+        }
+        let (total, log) = (self.config.run.steps, &self.config.log);
+        let at = |every: u64| self.env_steps.is_multiple_of(every) || self.env_steps == total;
+        let (log_now, eval_now, checkpoint_now) =
+            (at(log.train_every), at(self.config.eval.every), at(self.config.checkpoint.every));
+        if log_now {
+            self.log_train_row()?;
+        }
+        if eval_now {
+            self.evaluate()?;
+        }
+        if checkpoint_now {
+            self.checkpoint()?;
+        }
+        Ok(())
+    }
+
     /// One env step: uniform random actions during `sac.random_steps`, then the policy's
     /// samples; the transition goes to the replay buffer, a finished episode is logged.
-    fn interact(&mut self, b: &mut StepBuffers) -> anyhow::Result<()> {
+    ///
+    /// # Errors
+    /// From the task's step or the replay buffer.
+    pub fn interact(&mut self) -> anyhow::Result<()> {
+        let b = &mut self.buffers;
         let spec = self.task.spec();
         self.task.observation_f32(&mut b.obs);
         let (seed, random_steps) = (self.config.run.seed, self.config.sac.random_steps);
@@ -258,38 +315,112 @@ impl Run {
         Ok(())
     }
 
-    /// The updates of one env step: SAC's `sac.updates_per_step` real ones, or PE-SAC's
-    /// refit, imagination, `K` imaginary and `imagine.real_updates_per_step` real ones
-    /// (Algorithm 1 without the weight block).
-    fn learn(&mut self, batch: &mut Batch, minibatch: &mut Minibatch<f32>) -> anyhow::Result<()> {
-        let config = &self.config;
-        let real_updates = match self.model_based.as_mut() {
-            None => config.sac.updates_per_step,
-            Some(mb) => {
-                let since_random = self.env_steps - config.sac.random_steps;
-                if since_random.is_multiple_of(config.model.train_every) {
-                    let report = mb.refit(config, &self.replay);
-                    self.writers[3].write(&mb.row(self.env_steps, &report))?;
-                }
-                let task = self.task.as_ref();
-                mb.imagine(config, self.env_steps, task, &self.replay, &mut self.sac)?;
-                for _ in 0..config.imagine.updates_per_step {
-                    if let Some(stats) = mb.update(config, &mut self.sac) {
-                        self.interval.add_update(&stats);
-                    }
-                }
-                config.imagine.real_updates_per_step
-            }
-        };
-        for _ in 0..real_updates {
-            let (seed, n) = (config.run.seed, config.sac.batch_size);
-            let stats = real_update(&mut self.sac, &self.replay, seed, n, batch, minibatch)?;
-            self.interval.add_update(&stats);
+    /// Refits the ensemble on all real data every `model.train_every` env steps after the
+    /// random ones (PE-SAC, ReW-PE-SAC); returns the fit's report when one ran.
+    ///
+    /// # Errors
+    /// If the metrics row cannot be written.
+    pub fn fit_model(&mut self) -> anyhow::Result<Option<FitReport>> {
+        let since_random = self.env_steps.saturating_sub(self.config.sac.random_steps);
+        let Some(mb) = self.model_based.as_mut() else { return Ok(None) };
+        if !since_random.is_multiple_of(self.config.model.train_every) {
+            return Ok(None);
+        }
+        let report = mb.refit(&self.config, &self.replay);
+        self.writers[MODEL].write(&mb.row(self.env_steps, &report))?;
+        Ok(Some(report))
+    }
+
+    /// ReW-PE-SAC: imagines the `N_e` sets of the meta step along real action sequences,
+    /// when a meta step is due (every `reweight.meta_every` env steps).
+    ///
+    /// # Errors
+    /// If the replay buffer holds no run of `imagine.horizon` steps yet.
+    pub fn imagine_meta(&mut self) -> anyhow::Result<()> {
+        if !self.meta_due() {
+            return Ok(());
+        }
+        let Some(mb) = self.model_based.as_mut() else { return Ok(()) };
+        mb.imagine_meta(&self.config, self.env_steps, self.task.as_ref(), &self.replay)
+    }
+
+    /// ReW-PE-SAC: the meta step of the weight network on the sets of
+    /// [`Trainer::imagine_meta`], when one is due.
+    ///
+    /// # Errors
+    /// If the replay buffer is empty or the sets are malformed.
+    pub fn meta_step(&mut self) -> anyhow::Result<Option<MetaStats>> {
+        if !self.meta_due() {
+            return Ok(None);
+        }
+        let Some(mb) = self.model_based.as_mut() else { return Ok(None) };
+        self.meta = mb.meta_step(&self.config, self.env_steps, &self.replay, &self.sac)?;
+        Ok(self.meta)
+    }
+
+    fn meta_due(&self) -> bool {
+        let since_random = self.env_steps.saturating_sub(self.config.sac.random_steps);
+        since_random.is_multiple_of(self.config.reweight.meta_every)
+    }
+
+    /// PE-SAC, ReW-PE-SAC: `N_t` explore rollouts into the imaginary pool (reweighted with the
+    /// newest `θ_w`); writes ReW-PE-SAC's weights row, and its probes when due.
+    ///
+    /// # Errors
+    /// From the replay buffer, the weight network's input or the metrics streams.
+    pub fn imagine_train(&mut self) -> anyhow::Result<()> {
+        let Some(mb) = self.model_based.as_mut() else { return Ok(()) };
+        let (config, step, task) = (&self.config, self.env_steps, self.task.as_ref());
+        mb.imagine(config, step, task, &self.replay, &mut self.sac)?;
+        if let Some(row) = mb.weights_row(step, self.meta.take()) {
+            self.writers[WEIGHTS].write(&row)?;
+        }
+        let probe: Option<ProbeRow> = mb.probe(config, step, task, &self.replay, &mut self.sac)?;
+        if let Some(row) = probe {
+            self.writers[PROBES].write(&row)?;
         }
         Ok(())
     }
 
-    fn fresh(config: &Config, root: &Path) -> anyhow::Result<Self> {
+    /// PE-SAC, ReW-PE-SAC: the `K = imagine.updates_per_step` SAC updates on imaginary
+    /// minibatches, each transition weighted by its set.
+    pub fn imaginary_updates(&mut self) {
+        let Some(mb) = self.model_based.as_mut() else { return };
+        for _ in 0..self.config.imagine.updates_per_step {
+            if let Some(stats) = mb.update(&self.config, &mut self.sac) {
+                self.interval.add_update(&stats);
+            }
+        }
+    }
+
+    /// The SAC updates on real minibatches: `sac.updates_per_step` for SAC,
+    /// `imagine.real_updates_per_step` for the model-based algorithms.
+    ///
+    /// # Errors
+    /// If the replay buffer is empty.
+    pub fn real_updates(&mut self) -> anyhow::Result<()> {
+        let config = &self.config;
+        let updates = match self.model_based {
+            None => config.sac.updates_per_step,
+            Some(_) => config.imagine.real_updates_per_step,
+        };
+        let (seed, n) = (config.run.seed, config.sac.batch_size);
+        let b = &mut self.buffers;
+        for _ in 0..updates {
+            let stats =
+                real_update(&mut self.sac, &self.replay, seed, n, &mut b.batch, &mut b.minibatch)?;
+            self.interval.add_update(&stats);
+            self.episode_real_critic.0 += stats.critic_loss;
+            self.episode_real_critic.1 += 1;
+        }
+        Ok(())
+    }
+
+    /// A fresh run of `config` in the new run directory `root`.
+    ///
+    /// # Errors
+    /// If the directory cannot be made or the task cannot be built.
+    pub fn new(config: &Config, root: &Path) -> anyhow::Result<Self> {
         let dir = RunDir::create(root, config)?;
         let mut task = make_task(&config.run.task)?;
         task.reset(&mut stream(config.run.seed, Role::Reset, 0));
@@ -305,7 +436,11 @@ impl Run {
         Self::assemble(config, dir, task, sac, replay, writers)
     }
 
-    fn resume(config: &Config, root: &Path) -> anyhow::Result<Self> {
+    /// The run in `root`, continued from its latest checkpoint.
+    ///
+    /// # Errors
+    /// If the checkpoint cannot be read or does not match `config`.
+    pub fn resume(config: &Config, root: &Path) -> anyhow::Result<Self> {
         let dir = RunDir::at(root);
         let ck = Checkpoint::load(&dir.latest_checkpoint())?;
         if ck.task != config.run.task
@@ -341,12 +476,13 @@ impl Run {
         run.evals = ck.evals;
         run.episode_return = ck.episode_return;
         run.episode_length = ck.episode_length;
+        run.episode_real_critic = ck.episode_real_critic;
         run.interval = ck.interval;
         run.last_eval = ck.last_eval;
         run.best_eval_mean = ck.best_eval_mean;
         run.wall_before = ck.wall_s;
         match (run.model_based.as_mut(), ck.model_based) {
-            (Some(mb), Some(state)) => mb.restore(state)?,
+            (Some(mb), Some(state)) => mb.restore(config, state)?,
             (None, None) => {}
             _ => anyhow::bail!("the checkpoint's model-based state does not match --algo"),
         }
@@ -365,8 +501,9 @@ impl Run {
     ) -> anyhow::Result<Self> {
         let eval_task = make_task(&config.run.task)?;
         let spec = task.spec();
-        let model_based = (config.run.algo == Algo::PeSac)
+        let model_based = matches!(config.run.algo, Algo::PeSac | Algo::RewPeSac)
             .then(|| ModelBased::new(config, spec.obs_dim, spec.act_dim));
+        let buffers = StepBuffers::new(spec.obs_dim, spec.act_dim);
         Ok(Self {
             config: config.clone(),
             dir,
@@ -381,6 +518,8 @@ impl Run {
             evals: 0,
             episode_return: 0.0,
             episode_length: 0,
+            episode_real_critic: (0.0, 0),
+            meta: None,
             interval: IntervalStats::default(),
             last_eval: None,
             best_eval_mean: f64::NEG_INFINITY,
@@ -389,6 +528,7 @@ impl Run {
             interval_started: Instant::now(),
             interval_first_update: 0,
             interval_first_step: 0,
+            buffers,
         })
     }
 
@@ -412,8 +552,13 @@ impl Run {
             episode: self.episodes,
             episode_return: self.episode_return,
             length: self.episode_length,
+            real_critic_loss: {
+                let (sum, count) = self.episode_real_critic;
+                (count > 0).then(|| sum / count as f64)
+            },
         };
-        self.writers[1].write(&row)?;
+        self.writers[EPISODES].write(&row)?;
+        self.episode_real_critic = (0.0, 0);
         let i = &mut self.interval;
         i.episodes += 1;
         i.return_sum += self.episode_return;
@@ -448,7 +593,7 @@ impl Run {
             env_steps_per_s: (self.env_steps - self.interval_first_step) as f64 / secs,
             wall_s: self.wall_s(),
         };
-        self.writers[0].write(&row)?;
+        self.writers[TRAIN].write(&row)?;
         self.interval =
             IntervalStats { last_return: self.interval.last_return, ..Default::default() };
         self.interval_started = Instant::now();
@@ -468,14 +613,18 @@ impl Run {
             self.env_steps,
             Some(self.config.sac.gamma),
         )?;
-        self.writers[2].write(&EvalRow { result: &result, critic })?;
+        self.writers[EVAL].write(&EvalRow { result: &result, critic })?;
         self.evals += 1;
         self.best_eval_mean = self.best_eval_mean.max(result.return_mean);
         self.last_eval = Some(result);
         Ok(())
     }
 
-    fn checkpoint(&mut self) -> anyhow::Result<()> {
+    /// Writes a checkpoint (and a policy snapshot) of the run as it stands.
+    ///
+    /// # Errors
+    /// If a metrics stream cannot be flushed or a file cannot be written.
+    pub fn checkpoint(&mut self) -> anyhow::Result<()> {
         let mut metrics_bytes = Vec::with_capacity(STREAMS.len());
         for (name, w) in STREAMS.iter().zip(&mut self.writers) {
             metrics_bytes.push((name.to_string(), w.flush()?));
@@ -492,6 +641,7 @@ impl Run {
             task_state: self.task.save_state(),
             episode_return: self.episode_return,
             episode_length: self.episode_length,
+            episode_real_critic: self.episode_real_critic,
             interval: self.interval.clone(),
             last_eval: self.last_eval.clone(),
             best_eval_mean: self.best_eval_mean,
@@ -504,7 +654,8 @@ impl Run {
         ck.save(&self.dir.latest_checkpoint())
     }
 
-    fn summary(&self, build: &str) -> Summary {
+    /// The run's `summary.json` as it stands.
+    pub fn summary(&self, build: &str) -> Summary {
         let last = self.last_eval.as_ref();
         Summary {
             algo: self.config.run.algo.name().to_string(),

@@ -246,6 +246,16 @@ impl DynamicsModel {
         Ok(())
     }
 
+    /// State width.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Action width.
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
     /// Width of `[s, a]`.
     pub fn in_dim(&self) -> usize {
         self.obs_dim + self.act_dim
