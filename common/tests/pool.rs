@@ -78,3 +78,68 @@ fn samples_are_transitions_of_their_sets_with_their_weights() {
     pool.sample(2000, &mut StdRng::seed_from_u64(2), &mut again, &mut w2);
     assert_eq!((batch, w), (again, w2), "the same seed draws the same transitions");
 }
+
+/// Generation `g` as rollouts of depth 3, 1 and 2 in the imaginer's depth-major order, with
+/// distinct feature rows.
+fn rollouts(g: usize, rng: &mut StdRng) -> TransitionSets {
+    use rand::RngExt;
+    let mut t = generation(g, 6);
+    t.rollout = vec![0, 1, 2, 0, 2, 0];
+    t.depth = vec![0, 0, 0, 1, 1, 2];
+    let dim = 2 * OBS + ACT + 1;
+    t.features = (0..6 * dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+    t
+}
+
+/// Lazily rescored draws carry exactly the weights the newest weight network gives their
+/// whole iteration, before and after the network changes; the draws are `sample`'s.
+#[test]
+fn scored_draws_carry_the_newest_weights() {
+    use rewsac_common::algo::pool::SetScorer;
+    use rewsac_common::algo::reweight::Reweighter;
+    use rewsac_common::config::{Overrides, Preset, resolve};
+
+    let mut rng = StdRng::seed_from_u64(8);
+    let config = resolve(Preset::Smoke, &Overrides::default()).map_err(|e| e.to_string());
+    let config = config.unwrap_or_else(|e| panic!("{e}"));
+    let mut reweighter = Reweighter::new(OBS, ACT, &config.reweight, &mut rng);
+    let generations: Vec<TransitionSets> = (0..3).map(|g| rollouts(g, &mut rng)).collect();
+    let (mut pool, mut plain) = (ImaginaryPool::new(5), ImaginaryPool::new(5));
+    for g in &generations {
+        pool.push(g.clone());
+        plain.push(g.clone());
+        reweighter.observe(g);
+    }
+    for round in 0..2 {
+        let (mut batch, mut w, mut plain_batch, mut ones) =
+            (Batch::default(), Vec::new(), Batch::default(), Vec::new());
+        pool.sample_scored(
+            200,
+            &mut StdRng::seed_from_u64(round),
+            &mut reweighter,
+            &mut batch,
+            &mut w,
+        )
+        .map_err(|e| e.to_string())
+        .unwrap();
+        plain.sample(200, &mut StdRng::seed_from_u64(round), &mut plain_batch, &mut ones);
+        assert_eq!(batch, plain_batch, "scoring does not change the draws");
+        let whole: Vec<Vec<f32>> = generations
+            .iter()
+            .map(|g| {
+                let mut out = Vec::new();
+                SetScorer::score(&mut reweighter, &g.features, &g.rollout, &g.depth, &mut out)
+                    .map_err(|e| e.to_string())
+                    .unwrap();
+                out
+            })
+            .collect();
+        for (r, &at) in batch.indices.iter().enumerate() {
+            let (g, transition) = (at / (6 * K), at % (6 * K));
+            assert_eq!(w[r], whole[g][transition / K], "round {round}, draw {r}");
+        }
+        assert!(w.iter().any(|&x| x != w[0]), "weights differ between sets");
+        // New statistics change every weight: the next round must rescore.
+        reweighter.observe(&rollouts(9, &mut rng));
+    }
+}

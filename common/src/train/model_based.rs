@@ -188,8 +188,8 @@ impl ModelBased {
     }
 
     /// `N_t` explore rollouts from real start states into the pool; when reweighting, their
-    /// features join the statistics and every set of the pool is weighed with the newest
-    /// `θ_w`.
+    /// features join the statistics and they are weighed with the newest `θ_w` (older sets
+    /// are reweighed when a minibatch draws them).
     pub(super) fn imagine(
         &mut self,
         config: &Config,
@@ -223,7 +223,7 @@ impl ModelBased {
             self.sets = dropped;
         }
         if let Some(reweighter) = self.reweighter.as_mut() {
-            self.pool.rescore(|sets, weights| reweighter.score(sets, weights))?;
+            self.pool.score_newest(reweighter)?;
         }
         Ok(())
     }
@@ -286,17 +286,28 @@ impl ModelBased {
         Ok(Some(row))
     }
 
-    /// One SAC update on an imaginary minibatch (each sample weighted by its set).
-    pub(super) fn update(&mut self, config: &Config, sac: &mut Sac<f32>) -> Option<SacStats> {
+    /// One SAC update on an imaginary minibatch, each sample weighted by its set (with the
+    /// newest `θ_w` when reweighting).
+    pub(super) fn update(
+        &mut self,
+        config: &Config,
+        sac: &mut Sac<f32>,
+    ) -> anyhow::Result<Option<SacStats>> {
         let mut rng = stream(config.run.seed, Role::Learner, sac.state.updates);
-        self.pool.sample(config.sac.batch_size, &mut rng, &mut self.batch, &mut self.weights);
+        let n = config.sac.batch_size;
+        match self.reweighter.as_mut() {
+            Some(r) => {
+                self.pool.sample_scored(n, &mut rng, r, &mut self.batch, &mut self.weights)?
+            }
+            None => self.pool.sample(n, &mut rng, &mut self.batch, &mut self.weights),
+        }
         if self.batch.n == 0 {
-            return None;
+            return Ok(None);
         }
         let view = SacBatch::from(&self.batch);
         // PE-SAC: every weight is 1, so the plain update is the weighted one.
         let weights = self.weights.iter().any(|&w| w != 1.0).then_some(&self.weights[..]);
-        Some(sac.update(&view, weights, &mut rng))
+        Ok(Some(sac.update(&view, weights, &mut rng)))
     }
 }
 

@@ -265,7 +265,7 @@ impl Trainer {
             self.imagine_meta()?;
             self.meta_step()?;
             self.imagine_train()?;
-            self.imaginary_updates();
+            self.imaginary_updates()?;
             self.real_updates()?;
         }
         let (total, log) = (self.config.run.steps, &self.config.log);
@@ -384,13 +384,17 @@ impl Trainer {
 
     /// PE-SAC, ReW-PE-SAC: the `K = imagine.updates_per_step` SAC updates on imaginary
     /// minibatches, each transition weighted by its set.
-    pub fn imaginary_updates(&mut self) {
-        let Some(mb) = self.model_based.as_mut() else { return };
+    ///
+    /// # Errors
+    /// If a drawn set's rollout is malformed (the weight network cannot read it).
+    pub fn imaginary_updates(&mut self) -> anyhow::Result<()> {
+        let Some(mb) = self.model_based.as_mut() else { return Ok(()) };
         for _ in 0..self.config.imagine.updates_per_step {
-            if let Some(stats) = mb.update(&self.config, &mut self.sac) {
+            if let Some(stats) = mb.update(&self.config, &mut self.sac)? {
                 self.interval.add_update(&stats);
             }
         }
+        Ok(())
     }
 
     /// The SAC updates on real minibatches: `sac.updates_per_step` for SAC,

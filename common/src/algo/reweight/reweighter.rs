@@ -9,6 +9,7 @@ use super::features::RunningStandardizer;
 use super::meta::{MetaNoise, MetaObjective, MetaParams, MetaSets, MetaWorkspace, meta_gradient};
 use super::weight_net::{SetGrid, SetGridError, WeightCache, WeightNet};
 use crate::algo::imagine::TransitionSets;
+use crate::algo::pool::SetScorer;
 use crate::algo::sac::{Sac, SacBatch, SacNets, normal_noise};
 use crate::config::ReweightConfig;
 use crate::nn::{Adam, AdamConfig, Real};
@@ -77,6 +78,9 @@ pub struct ReweightState {
     pub features: RunningStandardizer,
     /// Meta steps taken.
     pub meta_steps: u64,
+    /// Bumped by every change of `θ_w` or the statistics: weights computed at an older
+    /// version are stale ([`SetScorer::version`]).
+    pub version: u64,
 }
 
 /// What one meta step measured.
@@ -121,8 +125,13 @@ impl Reweighter {
         let mut theta_w = vec![0.0; net.num_params()];
         net.init(&mut theta_w, config.last_bias, rng);
         let adam = Adam::new(AdamConfig { lr: config.lr, ..AdamConfig::default() }, theta_w.len());
-        let state =
-            ReweightState { theta_w, adam, features: RunningStandardizer::new(dim), meta_steps: 0 };
+        let state = ReweightState {
+            theta_w,
+            adam,
+            features: RunningStandardizer::new(dim),
+            meta_steps: 0,
+            version: 0,
+        };
         Self::from_state(net, state, config)
     }
 
@@ -170,13 +179,19 @@ impl Reweighter {
     /// Merges the features of `sets` into the running statistics.
     pub fn observe(&mut self, sets: &TransitionSets) {
         self.state.features.update(&sets.features);
+        self.state.version += 1;
     }
 
-    /// Standardises the features of `sets` and places them on the grid.
-    fn prepare(&mut self, sets: &TransitionSets) -> Result<(), SetGridError> {
-        self.grid.place(&sets.rollout, &sets.depth)?;
-        self.x.resize(sets.features.len(), 0.0);
-        self.state.features.apply(&sets.features, &mut self.x);
+    /// Standardises the feature rows and places their sets on the grid.
+    fn prepare(
+        &mut self,
+        features: &[f32],
+        rollout: &[u32],
+        depth: &[u32],
+    ) -> Result<(), SetGridError> {
+        self.grid.place(rollout, depth)?;
+        self.x.resize(features.len(), 0.0);
+        self.state.features.apply(features, &mut self.x);
         Ok(())
     }
 
@@ -189,10 +204,7 @@ impl Reweighter {
         sets: &TransitionSets,
         weights: &mut Vec<f32>,
     ) -> Result<(), SetGridError> {
-        self.prepare(sets)?;
-        weights.resize(sets.len(), 0.0);
-        self.net.forward(&self.state.theta_w, &self.x, &self.grid, &mut self.cache, weights);
-        Ok(())
+        SetScorer::score(self, &sets.features, &sets.rollout, &sets.depth, weights)
     }
 
     /// One meta step (Algorithm 1, "training the weight function"): `sets` are imaginary
@@ -210,7 +222,7 @@ impl Reweighter {
         rng: &mut dyn Rng,
     ) -> Result<MetaStats, SetGridError> {
         self.observe(sets);
-        self.prepare(sets)?;
+        self.prepare(&sets.features, &sets.rollout, &sets.depth)?;
         let (n, s, obs, act) = (sets.len(), sets.samples, sets.obs_dim, sets.act_dim);
         // Each transition reads its set's ŝ and a.
         self.obs.clear();
@@ -261,6 +273,7 @@ impl Reweighter {
         );
         self.state.adam.step(&mut self.state.theta_w, &self.g);
         self.state.meta_steps += 1;
+        self.state.version += 1;
         Ok(MetaStats {
             objective: objective.total.f64(),
             critic: objective.critic.f64(),
@@ -273,5 +286,26 @@ impl Reweighter {
     /// The weights the last meta step used (before its update of `θ_w`).
     pub fn last_weights(&self) -> &[f32] {
         &self.chain.weights
+    }
+}
+
+impl SetScorer for Reweighter {
+    type Error = SetGridError;
+
+    fn version(&self) -> u64 {
+        self.state.version
+    }
+
+    fn score(
+        &mut self,
+        features: &[f32],
+        rollout: &[u32],
+        depth: &[u32],
+        weights: &mut Vec<f32>,
+    ) -> Result<(), SetGridError> {
+        self.prepare(features, rollout, depth)?;
+        weights.resize(rollout.len(), 0.0);
+        self.net.forward(&self.state.theta_w, &self.x, &self.grid, &mut self.cache, weights);
+        Ok(())
     }
 }
