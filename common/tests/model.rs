@@ -197,3 +197,22 @@ fn fitting_no_data_leaves_the_model_as_it_is() {
     assert_eq!((report.epochs, report.train_size), (0, 0));
     assert_eq!(model.params, before);
 }
+
+/// The model's depth is a config switch (the paper's robustness experiment, 4 against 2 hidden
+/// layers): `deploy/configs/model-2-layers.toml` over the paper preset gives members with two
+/// hidden layers of 200, the paper preset itself four.
+#[test]
+fn the_model_depth_follows_the_config() {
+    use rewsac_common::config::{Overrides, Preset, resolve};
+    let file = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy/configs/model-2-layers.toml");
+    let shallow = Overrides { file: Some(file), ..Overrides::default() };
+    for (overrides, hidden_layers) in [(Overrides::default(), 4), (shallow, 2)] {
+        let config = resolve(Preset::Paper, &overrides).map_err(|e| e.to_string());
+        let config = config.unwrap_or_else(|e| panic!("{e}"));
+        let model = DynamicsModel::new(11, 3, &config.model, &mut StdRng::seed_from_u64(1));
+        let layers = model.ensemble.member().mlp().layers();
+        assert_eq!(layers.len(), hidden_layers + 1, "hidden layers and the output layer");
+        assert!(layers[..hidden_layers].iter().all(|l| l.out_dim == 200));
+    }
+}
