@@ -144,28 +144,27 @@ impl ModelBased {
         task: &dyn Task,
         replay: &ReplayBuffer,
     ) -> anyhow::Result<()> {
-        let (c, r) = (&config.imagine, &config.reweight);
+        let (h, r) = (config.imagine.horizon, &config.reweight);
         let mut rng = stream(config.run.seed, Role::MetaImagine, env_step);
-        replay.sample_subsequences(c.horizon, r.meta_rollouts, &mut rng, &mut self.sequences)?;
-        let (obs, h) = (self.model.obs_dim(), c.horizon);
+        replay.sample_subsequences(h, r.meta_rollouts, &mut rng, &mut self.sequences)?;
+        let (obs, h) = (self.model.obs_dim(), config.imagine.horizon);
         self.starts.obs.clear();
         for k in 0..self.sequences.n {
             let first = k * h * obs;
             self.starts.obs.extend_from_slice(&self.sequences.obs[first..first + obs]);
         }
         let actions = Actions::Replayed(&self.sequences.actions);
-        with_gemm_threads(config.model.threads, || {
-            self.imaginer.rollout(
-                &self.model,
-                task,
-                &self.starts.obs,
-                h,
-                c.samples_per_member,
-                actions,
-                &mut rng,
-                &mut self.meta_sets,
-            )
-        });
+        let (model, starts) = (&self.model, &self.starts.obs);
+        roll(
+            &mut self.imaginer,
+            model,
+            task,
+            config,
+            starts,
+            actions,
+            &mut rng,
+            &mut self.meta_sets,
+        );
         Ok(())
     }
 
@@ -202,19 +201,8 @@ impl ModelBased {
         let mut rng = stream(config.run.seed, Role::Imagine, env_step);
         replay.sample(c.rollouts, &mut rng, &mut self.starts)?;
         let actions = Actions::Explore { sac, temperature: c.explore_temperature as f32 };
-        // The members' and the explore policy's products split over `model.threads`.
-        with_gemm_threads(config.model.threads, || {
-            self.imaginer.rollout(
-                &self.model,
-                task,
-                &self.starts.obs,
-                c.horizon,
-                c.samples_per_member,
-                actions,
-                &mut rng,
-                &mut self.sets,
-            )
-        });
+        let (model, starts) = (&self.model, &self.starts.obs);
+        roll(&mut self.imaginer, model, task, config, starts, actions, &mut rng, &mut self.sets);
         if let Some(reweighter) = self.reweighter.as_mut() {
             reweighter.observe(&self.sets);
         }
@@ -264,19 +252,8 @@ impl ModelBased {
         for &temperature in &r.probe_temperatures {
             replay.sample(r.probe_rollouts, &mut rng, &mut self.starts)?;
             let actions = Actions::Explore { sac, temperature: temperature as f32 };
-            let c = &config.imagine;
-            with_gemm_threads(config.model.threads, || {
-                self.imaginer.rollout(
-                    &self.model,
-                    task,
-                    &self.starts.obs,
-                    c.horizon,
-                    c.samples_per_member,
-                    actions,
-                    &mut rng,
-                    &mut self.probe_sets,
-                )
-            });
+            let (model, starts, out) = (&self.model, &self.starts.obs, &mut self.probe_sets);
+            roll(&mut self.imaginer, model, task, config, starts, actions, &mut rng, out);
             reweighter.score(&self.probe_sets, &mut self.weights)?;
             self.scratch.clear();
             self.scratch.extend(self.weights.iter().map(|&w| f64::from(w)));
@@ -309,6 +286,25 @@ impl ModelBased {
         let weights = self.weights.iter().any(|&w| w != 1.0).then_some(&self.weights[..]);
         Ok(Some(sac.update(&view, weights, &mut rng)))
     }
+}
+
+/// Rollouts of `imagine.horizon` steps with `imagine.samples_per_member` draws per member
+/// from every start state, on `model.threads` (the members' and the policy's products split).
+#[allow(clippy::too_many_arguments)]
+fn roll(
+    imaginer: &mut Imaginer,
+    model: &DynamicsModel,
+    task: &dyn Task,
+    config: &Config,
+    starts: &[f32],
+    actions: Actions<'_>,
+    rng: &mut dyn rand::Rng,
+    out: &mut TransitionSets,
+) {
+    let c = &config.imagine;
+    with_gemm_threads(config.model.threads, || {
+        imaginer.rollout(model, task, starts, c.horizon, c.samples_per_member, actions, rng, out)
+    });
 }
 
 /// Whether the run learns weights: ReW-PE-SAC with `reweight.learn`.
