@@ -36,8 +36,7 @@ struct Case {
     q_target: Vec<f64>,
     policy: Vec<f64>,
     set_states: Vec<f64>,
-    obs: Vec<f64>,
-    actions: Vec<f64>,
+    set_actions: Vec<f64>,
     rewards: Vec<f64>,
     next_obs: Vec<f64>,
     terminated: Vec<f64>,
@@ -59,13 +58,6 @@ impl Case {
         nets.policy.init(&mut policy, Init::TorchDefault, None, &mut rng);
         let set_states = uniform(&mut rng, OBS * N, -1.0, 1.0);
         let set_actions = uniform(&mut rng, ACT * N, -0.9, 0.9);
-        let (mut obs, mut actions) = (Vec::new(), Vec::new());
-        for i in 0..N {
-            for _ in 0..S {
-                obs.extend_from_slice(&set_states[i * OBS..(i + 1) * OBS]);
-                actions.extend_from_slice(&set_actions[i * ACT..(i + 1) * ACT]);
-            }
-        }
         let mut terminated = vec![0.0; N * S];
         terminated[6] = 1.0;
         let mut real_done = vec![0.0; NV];
@@ -76,8 +68,7 @@ impl Case {
             q_target,
             policy,
             set_states,
-            obs,
-            actions,
+            set_actions,
             rewards: uniform(&mut rng, N * S, -1.0, 1.0),
             next_obs: uniform(&mut rng, OBS * N * S, -1.0, 1.0),
             terminated,
@@ -109,15 +100,15 @@ impl Case {
     }
 
     fn sets(&self) -> MetaSets<'_, f64> {
-        let transitions = SacBatch {
-            n: N * S,
-            obs: &self.obs,
-            actions: &self.actions,
+        MetaSets {
+            n: N,
+            samples: S,
+            states: &self.set_states,
+            actions: &self.set_actions,
             rewards: &self.rewards,
-            next_obs: &self.next_obs,
-            terminated: &self.terminated,
-        };
-        MetaSets { transitions, samples: S, states: &self.set_states }
+            next_states: &self.next_obs,
+            terminals: &self.terminated,
+        }
     }
 
     fn real(&self) -> SacBatch<'_, f64> {
@@ -233,4 +224,95 @@ fn weight_network_chain_matches_finite_differences() {
         1e-6,
     );
     println!("chain relative error {err:.2e}");
+}
+
+/// `J_meta` is Eq. 3–5 as written: θ' from the weighted losses of all `N·S` transitions (each
+/// transition its own row, `J(tr_i)` a sum over the set), then SAC's losses on the real batch
+/// at θ'. The meta step's set-level shortcut (`∇J_Q(tr_i) = S (Q − ȳ_i) ∇Q`) must agree.
+#[test]
+fn the_objective_is_eq_3_to_5_computed_transition_by_transition() {
+    use rewsac_common::algo::sac::SacWorkspace;
+    let case = Case::new(3);
+    let w = uniform(&mut StdRng::seed_from_u64(4), N, 0.2, 0.97);
+    let (from_meta, _) = case.meta(&w);
+
+    let (nets, p) = (&case.nets, case.params());
+    let (mut ws, mut y) = (SacWorkspace::new(false), Vec::new());
+    let (mut obs, mut actions, mut c) = (Vec::new(), Vec::new(), Vec::new());
+    let rows = case.set_states.chunks(OBS).zip(case.set_actions.chunks(ACT));
+    for ((state, action), &w_i) in rows.zip(&w) {
+        for _ in 0..S {
+            obs.extend_from_slice(state);
+            actions.extend_from_slice(action);
+            // (1/(N·S)) Σ_r c_r ℓ_r = (1/N) Σ_i w_i Σ_k ℓ_ik.
+            c.push(w_i * S as f64);
+        }
+    }
+    let transitions = SacBatch {
+        n: N * S,
+        obs: &obs,
+        actions: &actions,
+        rewards: &case.rewards,
+        next_obs: &case.next_obs,
+        terminated: &case.terminated,
+    };
+    let [eps_next, eps, real_next, real_eps] = &case.noise;
+    nets.critic_targets(
+        p.policy,
+        p.q_target,
+        p.alpha,
+        p.gamma,
+        &transitions,
+        eps_next,
+        &mut ws,
+        &mut y,
+    );
+    let mut g_q = vec![0.0; p.q.len()];
+    nets.critic_loss(p.q, &transitions, &y, Some(&c), &mut ws, &mut g_q);
+    let q_inner: Vec<f64> = p.q.iter().zip(&g_q).map(|(t, g)| t - MU * g).collect();
+    let set_weights: Vec<f64> = w.iter().map(|w| w * S as f64).collect();
+    let mut g_pi = vec![0.0; p.policy.len()];
+    nets.actor_loss(
+        p.policy,
+        p.q,
+        p.alpha,
+        &case.set_states,
+        N,
+        eps,
+        Some(&set_weights),
+        &mut ws,
+        &mut g_pi,
+    );
+    let pi_inner: Vec<f64> = p.policy.iter().zip(&g_pi).map(|(t, g)| t - MU * g).collect();
+
+    let real = case.real();
+    let mut y_real = Vec::new();
+    nets.critic_targets(
+        p.policy,
+        p.q_target,
+        p.alpha,
+        p.gamma,
+        &real,
+        real_next,
+        &mut ws,
+        &mut y_real,
+    );
+    let mut scratch = vec![0.0; p.q.len().max(p.policy.len())];
+    let jq = nets.critic_loss(&q_inner, &real, &y_real, None, &mut ws, &mut scratch[..p.q.len()]);
+    let jpi = nets.actor_loss(
+        &pi_inner,
+        p.q,
+        p.alpha,
+        real.obs,
+        NV,
+        real_eps,
+        None,
+        &mut ws,
+        &mut scratch[..p.policy.len()],
+    );
+    let direct = jq.loss + jpi.loss;
+    assert!(
+        (from_meta - direct).abs() <= 1e-12 * direct.abs(),
+        "meta step {from_meta}, Eq. 3–5 directly {direct}"
+    );
 }

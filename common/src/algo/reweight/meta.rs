@@ -9,6 +9,11 @@
 //! - Eq. 6: `θ'` is linear in `w`, so
 //!   `∂J_meta/∂w_i = −(μ/N) [∇J_Q(tr_i; θ_q)·∇J_Q(real; θ_q') + ∇J_π(tr_i; θ_π)·∇J_π(real; θ_π')]`.
 //!
+//! A set's `S` transitions share `(ŝ, a)`, so `∇J_Q(tr_i) = Σ_k (Q(ŝ, a) − y_k) ∇Q(ŝ, a) =
+//! S (Q − ȳ_i) ∇Q`: the critics run on the `N` sets against the mean target `ȳ_i`, and only
+//! the targets read all `N·S` next states. Likewise the actor loss of a set is `S` times the
+//! loss of one reparameterised action at `ŝ_i`.
+//!
 //! The per-set dot products come from the imaginary passes' own backward deltas
 //! ([`Mlp::sample_dots`](crate::nn::Mlp::sample_dots)): no per-set gradient is formed. Those
 //! deltas carry each set's weight, so the product they give without a division is
@@ -40,21 +45,31 @@ pub struct MetaParams<'a, T> {
     pub inner_lr: T,
 }
 
-/// The imaginary sets of one meta step: transitions `i·S..(i+1)·S` belong to set `i`.
+/// The imaginary sets of one meta step, laid out as
+/// [`TransitionSets`](crate::algo::imagine::TransitionSets): set `i` is `(ŝ_i, a_i)` with the
+/// `S` samples `(r̂_ik, ŝ'_ik, d_ik)`, `k = 0..S`.
 #[derive(Debug, Clone, Copy)]
 pub struct MetaSets<'a, T> {
-    /// All `N·S` transitions (`obs` is each set's `ŝ`, repeated for its samples).
-    pub transitions: SacBatch<'a, T>,
-    /// Transitions per set, `S = M·B`.
+    /// Number of sets `N`.
+    pub n: usize,
+    /// Samples per set, `S = M·B`.
     pub samples: usize,
-    /// `ŝ` of every set (`obs × N`), where the actor loss reads the policy.
+    /// `ŝ` of every set (`obs × N`).
     pub states: &'a [T],
+    /// `a` of every set, in `[−1, 1]` (`A × N`).
+    pub actions: &'a [T],
+    /// `r̂` (`S × N`).
+    pub rewards: &'a [T],
+    /// `ŝ'` (`obs × S × N`).
+    pub next_states: &'a [T],
+    /// `d` as 1 / 0 (`S × N`).
+    pub terminals: &'a [T],
 }
 
 /// The reparameterisation noise of one meta step (each `A ×` its batch).
 #[derive(Debug, Clone, Copy)]
 pub struct MetaNoise<'a, T> {
-    /// `a'` of the imaginary critic targets (`A × N·S`).
+    /// `a'` of the imaginary critic targets, one per sample (`A × N·S`).
     pub imagined_next: &'a [T],
     /// `â` of the imaginary actor loss, one per set (`A × N`).
     pub imagined: &'a [T],
@@ -82,8 +97,8 @@ pub struct MetaWorkspace<T> {
     imagined_actor: SacWorkspace<T>,
     real: SacWorkspace<T>,
     y_imagined: Vec<T>,
+    y_mean: Vec<T>,
     y_real: Vec<T>,
-    transition_weights: Vec<T>,
     set_weights: Vec<T>,
     grad_q: Vec<T>,
     grad_policy: Vec<T>,
@@ -91,8 +106,8 @@ pub struct MetaWorkspace<T> {
     policy_inner: Vec<T>,
     v_q: Vec<T>,
     v_policy: Vec<T>,
-    transition_dots: Vec<T>,
-    set_dots: Vec<T>,
+    critic_dots: Vec<T>,
+    actor_dots: Vec<T>,
     scratch: Vec<T>,
 }
 
@@ -119,16 +134,24 @@ pub fn meta_gradient<T: Real>(
     log_weight_grad: &mut [T],
 ) -> MetaObjective<T> {
     let (s, n_sets) = (sets.samples, weights.len());
-    assert_eq!(sets.transitions.n, n_sets * s, "meta step: {n_sets} sets of {s} transitions");
+    assert_eq!(sets.n, n_sets, "meta step: {} sets but {n_sets} weights", sets.n);
     let p = *params;
     let mu = p.inner_lr;
-    // Targets at θ with the fixed noise: constants of J_meta(w).
+    // Targets at θ with the fixed noise: constants of J_meta(w). They read only r, s', d.
+    let samples = SacBatch {
+        n: n_sets * s,
+        obs: &[],
+        actions: &[],
+        rewards: sets.rewards,
+        next_obs: sets.next_states,
+        terminated: sets.terminals,
+    };
     nets.critic_targets(
         p.policy,
         p.q_target,
         p.alpha,
         p.gamma,
-        &sets.transitions,
+        &samples,
         noise.imagined_next,
         &mut ws.imagined_critic,
         &mut ws.y_imagined,
@@ -143,29 +166,36 @@ pub fn meta_gradient<T: Real>(
         &mut ws.real,
         &mut ws.y_real,
     );
-
-    // Eq. 3 for θ_q: critic_loss's (1/(N·S)) Σ_r c_r ℓ_r with c_r = S·w_i is
-    // (1/N) Σ_i w_i J_Q(tr_i).
     let scale = T::of(s as f64);
-    ws.transition_weights.clear();
-    for &w in weights {
-        ws.transition_weights.extend(std::iter::repeat_n(w * scale, s));
-    }
+    ws.y_mean.clear();
+    ws.y_mean.extend(
+        ws.y_imagined.chunks_exact(s).map(|y| y.iter().fold(T::zero(), |a, &b| a + b) / scale),
+    );
+
+    // Eq. 3 for θ_q: critic_loss's (1/N) Σ_i c_i ½ (Q_i − ȳ_i)² with c_i = S·w_i has the
+    // gradient of (1/N) Σ_i w_i J_Q(tr_i).
+    let set_batch = SacBatch {
+        n: n_sets,
+        obs: sets.states,
+        actions: sets.actions,
+        rewards: &[],
+        next_obs: &[],
+        terminated: &[],
+    };
+    ws.set_weights.clear();
+    ws.set_weights.extend(weights.iter().map(|&w| w * scale));
     ws.grad_q.resize(p.q.len(), T::zero());
     nets.critic_loss(
         p.q,
-        &sets.transitions,
-        &ws.y_imagined,
-        Some(&ws.transition_weights),
+        &set_batch,
+        &ws.y_mean,
+        Some(&ws.set_weights),
         &mut ws.imagined_critic,
         &mut ws.grad_q,
     );
     inner_step(p.q, &ws.grad_q, mu, &mut ws.q_inner);
 
-    // Eq. 3 for θ_π: a set's S transitions share ŝ, so J_π(tr_i) is S times the loss of one
-    // reparameterised action at ŝ_i.
-    ws.set_weights.clear();
-    ws.set_weights.extend(weights.iter().map(|&w| w * scale));
+    // Eq. 3 for θ_π, with the same c_i.
     ws.grad_policy.resize(p.policy.len(), T::zero());
     nets.actor_loss(
         p.policy,
@@ -196,32 +226,31 @@ pub fn meta_gradient<T: Real>(
         &mut ws.v_policy,
     );
 
-    // Eq. 6: the imaginary passes' deltas are (w_i/N)·(per-transition delta) for the critics
-    // and (S·w_i/N)·(per-set delta) for the policy, so the dots they give, summed per set
-    // and times −μ, are w_i ∂J_meta/∂w_i.
-    ws.transition_dots.clear();
-    ws.transition_dots.resize(n_sets * s, T::zero());
+    // Eq. 6: both imaginary passes' deltas are (S·w_i/N)·(the set's delta), so the dots they
+    // give, times −μ, are w_i ∂J_meta/∂w_i.
+    ws.critic_dots.clear();
+    ws.critic_dots.resize(n_sets, T::zero());
     let per = nets.critic.num_params();
     for twin in 0..2 {
         nets.critic.sample_dots(
             &ws.v_q[twin * per..(twin + 1) * per],
             ws.imagined_critic.critic_cache(twin),
             &mut ws.scratch,
-            &mut ws.transition_dots,
+            &mut ws.critic_dots,
         );
     }
-    ws.set_dots.clear();
-    ws.set_dots.resize(n_sets, T::zero());
+    ws.actor_dots.clear();
+    ws.actor_dots.resize(n_sets, T::zero());
     nets.policy.sample_dots(
         &ws.v_policy,
         ws.imagined_actor.policy_cache(),
         &mut ws.scratch,
-        &mut ws.set_dots,
+        &mut ws.actor_dots,
     );
-    for (i, out) in log_weight_grad[..n_sets].iter_mut().enumerate() {
-        let critic_dot =
-            ws.transition_dots[i * s..(i + 1) * s].iter().fold(T::zero(), |a, &d| a + d);
-        *out = -mu * (critic_dot + ws.set_dots[i]);
+    for ((out, &c), &a) in
+        log_weight_grad[..n_sets].iter_mut().zip(&ws.critic_dots).zip(&ws.actor_dots)
+    {
+        *out = -mu * (c + a);
     }
     MetaObjective { total: critic.loss + actor.loss, critic: critic.loss, actor: actor.loss }
 }

@@ -111,8 +111,6 @@ pub struct Reweighter {
     cache: WeightCache<f32>,
     chain: ChainWorkspace<f32>,
     g: Vec<f32>,
-    obs: Vec<f32>,
-    actions: Vec<f32>,
     noise: [Vec<f32>; 4],
 }
 
@@ -170,8 +168,6 @@ impl Reweighter {
             cache: WeightCache::default(),
             chain: ChainWorkspace::default(),
             g: Vec::new(),
-            obs: Vec::new(),
-            actions: Vec::new(),
             noise: Default::default(),
         }
     }
@@ -223,29 +219,20 @@ impl Reweighter {
     ) -> Result<MetaStats, SetGridError> {
         self.observe(sets);
         self.prepare(&sets.features, &sets.rollout, &sets.depth)?;
-        let (n, s, obs, act) = (sets.len(), sets.samples, sets.obs_dim, sets.act_dim);
-        // Each transition reads its set's ŝ and a.
-        self.obs.clear();
-        self.actions.clear();
-        for i in 0..n {
-            for _ in 0..s {
-                self.obs.extend_from_slice(&sets.states[i * obs..(i + 1) * obs]);
-                self.actions.extend_from_slice(&sets.actions[i * act..(i + 1) * act]);
-            }
-        }
+        let (n, s, act) = (sets.len(), sets.samples, sets.act_dim);
         for (buf, len) in self.noise.iter_mut().zip([n * s, n, real.n, real.n]) {
             buf.resize(act * len, 0.0);
             normal_noise(rng, buf);
         }
-        let transitions = SacBatch {
-            n: n * s,
-            obs: &self.obs,
-            actions: &self.actions,
+        let meta_sets = MetaSets {
+            n,
+            samples: s,
+            states: &sets.states,
+            actions: &sets.actions,
             rewards: &sets.rewards,
-            next_obs: &sets.next_states,
-            terminated: &sets.terminals,
+            next_states: &sets.next_states,
+            terminals: &sets.terminals,
         };
-        let meta_sets = MetaSets { transitions, samples: s, states: &sets.states };
         let [imagined_next, imagined, real_next, real_noise] = &self.noise;
         let noise = MetaNoise { imagined_next, imagined, real_next, real: real_noise };
         let st = &sac.state;
