@@ -375,6 +375,15 @@ fn out_of_range_values_name_the_key_the_value_and_the_range() {
         ("log.train_every=0", "`log.train_every` = 0", "> 0"),
         ("run.steps=0", "`run.steps` = 0", "> 0"),
         ("sac.batch_size=20000", "`sac.batch_size` = 20000", "≤ `replay.capacity` (10000)"),
+        ("reweight.gru_hidden=0", "`reweight.gru_hidden` = 0", "> 0"),
+        ("reweight.last_bias=inf", "`reweight.last_bias` = inf", "finite"),
+        ("reweight.lr=nan", "`reweight.lr` = NaN", "finite and ≥ 0"),
+        ("reweight.inner_lr=0", "`reweight.inner_lr` = 0", "finite and > 0"),
+        ("reweight.meta_rollouts=0", "`reweight.meta_rollouts` = 0", "> 0"),
+        ("reweight.meta_batch=0", "`reweight.meta_batch` = 0", "> 0"),
+        ("reweight.meta_every=0", "`reweight.meta_every` = 0", "> 0"),
+        ("reweight.probe_temperatures=[1.0, -2.0]", "`reweight.probe_temperatures[1]` = -2", "> 0"),
+        ("reweight.probe_every=0", "`reweight.probe_every` = 0", "> 0"),
     ];
     for &(set, key_and_value, allowed) in cases {
         let err = set_error(&[set]);
