@@ -136,7 +136,7 @@ impl ModelBased {
     }
 
     /// `N_e` rollouts from real start states along their real action sequences (Algorithm
-    /// 1's first imagination): the sets of the meta step.
+    /// 1's first imagination): the sets of the meta step (nothing without a weight network).
     pub(super) fn imagine_meta(
         &mut self,
         config: &Config,
@@ -144,6 +144,9 @@ impl ModelBased {
         task: &dyn Task,
         replay: &ReplayBuffer,
     ) -> anyhow::Result<()> {
+        if self.reweighter.is_none() {
+            return Ok(());
+        }
         let (h, r) = (config.imagine.horizon, &config.reweight);
         let mut rng = stream(config.run.seed, Role::MetaImagine, env_step);
         replay.sample_subsequences(h, r.meta_rollouts, &mut rng, &mut self.sequences)?;
