@@ -88,6 +88,10 @@ pub struct MetaObjective<T> {
     pub critic: T,
     /// `J_π(real; θ_π')`.
     pub actor: T,
+    /// Root mean square of the inner step `θ_q' − θ_q` per parameter.
+    pub critic_step_rms: T,
+    /// Root mean square of the inner step `θ_π' − θ_π` per parameter.
+    pub actor_step_rms: T,
 }
 
 /// Buffers of [`meta_gradient`], sized on first use and reused.
@@ -109,6 +113,12 @@ pub struct MetaWorkspace<T> {
     critic_dots: Vec<T>,
     actor_dots: Vec<T>,
     scratch: Vec<T>,
+}
+
+/// `sqrt(mean(x²))`.
+fn rms<T: Real>(x: &[T]) -> T {
+    let n = T::of(x.len().max(1) as f64);
+    (x.iter().fold(T::zero(), |a, &v| a + v * v) / n).sqrt()
 }
 
 /// `θ − μ g` into `out`.
@@ -252,5 +262,11 @@ pub fn meta_gradient<T: Real>(
     {
         *out = -mu * (c + a);
     }
-    MetaObjective { total: critic.loss + actor.loss, critic: critic.loss, actor: actor.loss }
+    MetaObjective {
+        total: critic.loss + actor.loss,
+        critic: critic.loss,
+        actor: actor.loss,
+        critic_step_rms: mu * rms(&ws.grad_q),
+        actor_step_rms: mu * rms(&ws.grad_policy),
+    }
 }

@@ -96,6 +96,10 @@ pub struct MetaStats {
     pub sets: usize,
     /// `‖∂J_meta/∂θ_w‖`.
     pub grad_norm: f64,
+    /// Root mean square per parameter of the inner step `θ_q' − θ_q`.
+    pub critic_step_rms: f64,
+    /// Root mean square per parameter of the inner step `θ_π' − θ_π`.
+    pub actor_step_rms: f64,
 }
 
 /// The weight network, its state and the meta step's buffers.
@@ -267,6 +271,8 @@ impl Reweighter {
             actor: objective.actor.f64(),
             sets: n,
             grad_norm: self.g.iter().map(|&g| f64::from(g).powi(2)).sum::<f64>().sqrt(),
+            critic_step_rms: objective.critic_step_rms.f64(),
+            actor_step_rms: objective.actor_step_rms.f64(),
         })
     }
 
