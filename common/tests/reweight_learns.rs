@@ -182,3 +182,16 @@ fn a_meta_step_repeats_exactly() {
     assert_eq!(a.1, b.1);
     assert!(a.0.grad_norm > 0.0);
 }
+
+/// Feature rows that do not fit the sets are an error naming both sizes, not a panic.
+#[test]
+fn mismatched_features_are_a_clear_error() {
+    use rewsac_common::algo::pool::SetScorer;
+    let mut rng = StdRng::seed_from_u64(2);
+    let (_, reweight) = configs();
+    let mut reweighter = Reweighter::new(OBS, ACT, &reweight, &mut rng);
+    let mut weights = Vec::new();
+    let err = SetScorer::score(&mut reweighter, &[0.0; 5], &[0, 0], &[0, 1], &mut weights);
+    let message = err.err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(message.contains("5 feature values for 2 sets of 6 features"), "{message}");
+}

@@ -182,7 +182,7 @@ impl Reweighter {
         self.state.version += 1;
     }
 
-    /// Standardises the feature rows and places their sets on the grid.
+    /// Places the sets on the grid and standardises their feature rows.
     fn prepare(
         &mut self,
         features: &[f32],
@@ -190,6 +190,10 @@ impl Reweighter {
         depth: &[u32],
     ) -> Result<(), SetGridError> {
         self.grid.place(rollout, depth)?;
+        let dim = self.net.feature_dim();
+        if features.len() != dim * rollout.len() {
+            return Err(SetGridError::Features { found: features.len(), sets: rollout.len(), dim });
+        }
         self.x.resize(features.len(), 0.0);
         self.state.features.apply(features, &mut self.x);
         Ok(())

@@ -52,6 +52,16 @@ pub enum SetGridError {
         /// The depth.
         depth: u32,
     },
+    /// The feature rows do not fit the sets.
+    #[error("{found} feature values for {sets} sets of {dim} features each")]
+    Features {
+        /// Values given.
+        found: usize,
+        /// Sets placed.
+        sets: usize,
+        /// Features per set.
+        dim: usize,
+    },
     /// A rollout has a set at `depth` but none at `depth − 1`.
     #[error("rollout {rollout} has a set at depth {depth} but none at depth {}", depth - 1)]
     Gap {
