@@ -64,14 +64,14 @@ for task in TASKS:
                                        if r["median_weight_by_depth"][h] is not None] or [float("nan")])
                     for h in range(depth)]
             q = [statistics.median(r[k] for r in rs) for k in ("weight_q25", "weight_q50", "weight_q75")]
-            print(f"  {b * 2.5:>5.1f}k–: by depth " + " ".join(f"{x:.3f}" for x in by_h)
-                  + "   q25/50/75 " + " ".join(f"{x:.3f}" for x in q))
+            print(f"  {b * 2.5:>5.1f}k–: by depth " + " ".join(f"{x:.3g}" for x in by_h)
+                  + "   q25/50/75 " + " ".join(f"{x:.3g}" for x in q))
         probes = rows(runs / f"rew-pe-sac-{task}-{seed}", "probes")
         if probes:
             temps = probes[0]["temperatures"]
             print("  probes, median weight by λ_e " + " ".join(f"{t:g}" for t in temps))
             for p in probes[:: max(1, len(probes) // 8)]:
-                print(f"    {p['env_step']:>6}: " + " ".join(f"{x:.3f}" for x in p["median_weight"]))
+                print(f"    {p['env_step']:>6}: " + " ".join(f"{x:.3g}" for x in p["median_weight"]))
 
     print(f"\n## {task}: real-sample critic loss, mean over training episodes after the random steps")
     for seed in SEEDS:
