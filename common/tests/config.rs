@@ -177,6 +177,7 @@ fn smoke_preset_values_are_what_the_file_says() {
             meta_rollouts: 4,
             meta_batch: 32,
             meta_every: 1,
+            normalize_weights: false,
             probe_temperatures: vec![1.0, 10.0],
             probe_rollouts: 4,
             probe_every: 50,

@@ -143,3 +143,17 @@ fn scored_draws_carry_the_newest_weights() {
         reweighter.observe(&rollouts(9, &mut rng));
     }
 }
+
+/// Normalised weights average 1 and keep their ratios; zero weights stay zero.
+#[test]
+fn normalized_weights_average_one() {
+    use rewsac_common::algo::pool::normalize_mean;
+    let mut w = [1e-6f32, 3e-6, 2e-6, 2e-6];
+    normalize_mean(&mut w);
+    let mean = w.iter().sum::<f32>() / 4.0;
+    assert!((mean - 1.0).abs() < 1e-6, "{w:?}");
+    assert!((w[1] / w[0] - 3.0).abs() < 1e-5, "{w:?}");
+    let mut zeros = [0.0f32; 3];
+    normalize_mean(&mut zeros);
+    assert_eq!(zeros, [0.0; 3]);
+}

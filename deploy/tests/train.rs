@@ -335,6 +335,16 @@ fn rew_pe_sac_repeats_resumes_and_without_learning_is_pe_sac() {
     assert_eq!(final_policy(&a, 600), final_policy(&b, 600));
     assert_eq!(final_policy(&a, 600), final_policy(&split, 600));
     assert_ne!(rows(&a, "train"), rows(&run_pe(), "train"), "learned weights change the run");
+    let normalized = run_path("rew-normalized");
+    let out =
+        smoke(&normalized, &[&rew[..], &["--set", "reweight.normalize_weights=true"]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(rows(&normalized, "weights")[0], weights[0], "the first meta step is the same");
+    assert_ne!(
+        rows(&normalized, "train"),
+        rows(&a, "train"),
+        "normalised weights change the updates"
+    );
 
     let fixed = run_path("rew-fixed");
     let out = smoke(&fixed, &[&rew[..], &["--set", "reweight.learn=false"]].concat());

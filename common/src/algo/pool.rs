@@ -316,3 +316,13 @@ impl ImaginaryPool {
         batch.n = self.rescore.draws.len();
     }
 }
+
+/// Divides `weights` by their mean, so that they average 1 (`reweight.normalize_weights`); all
+/// zero (or empty) weights are left as they are.
+pub fn normalize_mean(weights: &mut [f32]) {
+    let sum: f64 = weights.iter().map(|&w| f64::from(w)).sum();
+    if sum > 0.0 {
+        let scale = weights.len() as f64 / sum;
+        weights.iter_mut().for_each(|w| *w = (f64::from(*w) * scale) as f32);
+    }
+}

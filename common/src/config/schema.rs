@@ -171,6 +171,11 @@ pub struct ReweightConfig {
     pub meta_batch: usize,
     /// Env steps between meta steps.
     pub meta_every: u64,
+    /// Divide each imaginary minibatch's weights by their mean before the SAC update (not in
+    /// the meta step). DESIGN.md §3's loss is `(1/n) Σ w J` (`false`); with `true` only the
+    /// relative weights act, and the balance of imaginary and real updates in the shared Adam
+    /// stays PE-SAC's however low the weights fall.
+    pub normalize_weights: bool,
     /// `λ_e` of the probe sets whose median weights `metrics/probes.jsonl` records (the
     /// paper's Figure 4: 0.1, 1, 3, 10, 30, 100); empty: no probes.
     pub probe_temperatures: Vec<f64>,

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::diagnostics::{ProbeRow, WeightsRow, median, weights_row};
 use crate::algo::imagine::{Actions, Imaginer, TransitionSets};
 use crate::algo::model::{DynamicsModel, FitReport, ModelData, ModelState};
-use crate::algo::pool::ImaginaryPool;
+use crate::algo::pool::{ImaginaryPool, normalize_mean};
 use crate::algo::reweight::{MetaStats, ReweightState, Reweighter};
 use crate::algo::sac::{Sac, SacBatch, SacStats};
 use crate::config::Config;
@@ -283,6 +283,9 @@ impl ModelBased {
         }
         if self.batch.n == 0 {
             return Ok(None);
+        }
+        if self.reweighter.is_some() && config.reweight.normalize_weights {
+            normalize_mean(&mut self.weights);
         }
         let view = SacBatch::from(&self.batch);
         // PE-SAC: every weight is 1, so the plain update is the weighted one.
