@@ -226,6 +226,10 @@ impl ImaginaryPool {
             }
         }
         if let Err(e) = self.rescore_stale(scorer) {
+            // Not rescored after all: the next draw must try again.
+            for &(gi, k) in &self.rescore.stale {
+                self.generations[gi].scored[k] = None;
+            }
             self.rescore.draws.clear();
             self.fill(batch, weights);
             return Err(e);
