@@ -249,7 +249,7 @@ impl ImaginaryPool {
         r.depth.clear();
         for (local, &(gi, k)) in r.stale.iter().enumerate() {
             let g = &self.generations[gi];
-            let dim = g.sets.features.len() / g.sets.len().max(1);
+            let dim = TransitionSets::feature_dim(g.sets.obs_dim, g.sets.act_dim);
             for &set in g.rollout_sets(k) {
                 let set = set as usize;
                 r.features.extend_from_slice(&g.sets.features[set * dim..(set + 1) * dim]);
@@ -262,10 +262,9 @@ impl ImaginaryPool {
         let mut at = 0;
         for &(gi, k) in &r.stale {
             let g = &mut self.generations[gi];
-            let (first, last) = (g.first[k] as usize, g.first[k + 1] as usize);
-            for slot in first..last {
-                let set = g.members[slot] as usize;
-                g.weights[set] = r.weights[at];
+            let members = &g.members[g.first[k] as usize..g.first[k + 1] as usize];
+            for &set in members {
+                g.weights[set as usize] = r.weights[at];
                 at += 1;
             }
             g.scored[k] = Some(version);

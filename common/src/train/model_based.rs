@@ -150,7 +150,7 @@ impl ModelBased {
         let (h, r) = (config.imagine.horizon, &config.reweight);
         let mut rng = stream(config.run.seed, Role::MetaImagine, env_step);
         replay.sample_subsequences(h, r.meta_rollouts, &mut rng, &mut self.sequences)?;
-        let (obs, h) = (self.model.obs_dim(), config.imagine.horizon);
+        let obs = self.model.obs_dim();
         self.starts.obs.clear();
         for k in 0..self.sequences.n {
             let first = k * h * obs;

@@ -214,7 +214,7 @@ impl Reweighter {
     /// One meta step (Algorithm 1, "training the weight function"): `sets` are imaginary
     /// sets from real start states along real action sequences, `real` the `N_v` real
     /// transitions of `J_meta`; the features of `sets` join the statistics first. Noise is
-    /// drawn from `rng`. Leaves the weights it used in [`Reweighter::last_weights`].
+    /// drawn from `rng`.
     ///
     /// # Errors
     /// If the sets' rollout ids and depths do not describe whole rollouts.
@@ -278,11 +278,6 @@ impl Reweighter {
             critic_step_rms: objective.critic_step_rms.f64(),
             actor_step_rms: objective.actor_step_rms.f64(),
         })
-    }
-
-    /// The weights the last meta step used (before its update of `θ_w`).
-    pub fn last_weights(&self) -> &[f32] {
-        &self.chain.weights
     }
 }
 

@@ -77,9 +77,9 @@ impl Trainer {
     /// # Errors
     /// If the metrics row cannot be written.
     pub fn fit_model(&mut self) -> anyhow::Result<Option<FitReport>> {
-        let since_random = self.env_steps.saturating_sub(self.config.sac.random_steps);
+        let due = self.every_since_random(self.config.model.train_every);
         let Some(mb) = self.model_based.as_mut() else { return Ok(None) };
-        if !since_random.is_multiple_of(self.config.model.train_every) {
+        if !due {
             return Ok(None);
         }
         let report = mb.refit(&self.config, &self.replay);
@@ -115,8 +115,13 @@ impl Trainer {
     }
 
     fn meta_due(&self) -> bool {
+        self.every_since_random(self.config.reweight.meta_every)
+    }
+
+    /// Whether the env steps after the random ones are a multiple of `period`.
+    fn every_since_random(&self, period: u64) -> bool {
         let since_random = self.env_steps.saturating_sub(self.config.sac.random_steps);
-        since_random.is_multiple_of(self.config.reweight.meta_every)
+        since_random.is_multiple_of(period)
     }
 
     /// PE-SAC, ReW-PE-SAC: `N_t` explore rollouts into the imaginary pool (reweighted with the
