@@ -461,6 +461,15 @@ fn load_resolved_is_strict() {
     assert!(matches!(err, ConfigError::MissingKey { .. }), "{err:?}");
     assert_contains(&err, &["`sac.tau`", &path.display().to_string(), "every key"]);
 
+    // A key added after runs were written without it is the one exception: such a run
+    // resumes with the value that reproduces what it did before the key existed.
+    let older = full.replace("normalize_weights = false\n", "");
+    assert_ne!(older, full);
+    let config = load_resolved(&temp_file("older-run", &older)).unwrap();
+    assert!(!config.reweight.normalize_weights);
+    let newer = full.replace("normalize_weights = false", "normalize_weights = true");
+    assert!(load_resolved(&temp_file("newer-run", &newer)).unwrap().reweight.normalize_weights);
+
     let path = temp_file("strict-unknown", &format!("{full}\n[planner]\nhorizon = 7\n"));
     let err = load_resolved(&path).unwrap_err();
     assert_contains(&err, &["unknown key `planner`", "sections:"]);

@@ -15,9 +15,16 @@ run() {
   [ -f $dir/summary.json ] && return
   if [ -f $dir/checkpoints/latest.bin ]; then $bin train --resume $dir >> $dir.log 2>&1
   else rm -rf $dir; $bin train --algo $algo --task $task --seed $seed --steps 20000 --config deploy/configs/model-based.toml \
-    --set sac.threads=1 --set model.threads=1 --set eval.every=2500 --set checkpoint.every=500 --run-dir $dir > $dir.log 2>&1; fi
+    --set sac.threads=1 --set model.threads=1 --set eval.every=2500 --set checkpoint.every=500 --run-dir $dir > $dir.log 2>&1; fi \
+    || { echo "$dir failed: the end of $dir.log says why" >&2; return 1; }
+}
+# Two runs side by side; a failed one stops the script rather than leaving a hole in the table.
+pair() {
+  run "$@" & local first=$!
+  shift 3; run "$@"; local second=$?
+  wait $first && [ $second = 0 ] || exit 1
 }
 for seed in 1 2 3; do for task in Hopper Swimmer; do
-  run rew-pe-sac $task $seed & run pe-sac $task $seed; wait
+  pair rew-pe-sac $task $seed pe-sac $task $seed
 done; done
-for seed in 1 2 3; do run sac Hopper $seed & run sac Swimmer $seed; wait; done
+for seed in 1 2 3; do pair sac Hopper $seed sac Swimmer $seed; done

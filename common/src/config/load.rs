@@ -45,12 +45,14 @@ fn layer(
 /// Reads a full config, as [`Config::to_toml`] writes it to `RUN_DIR/config.toml`.
 ///
 /// # Errors
-/// As [`resolve`], and [`ConfigError::MissingKey`] for any key the file lacks.
+/// As [`resolve`], and [`ConfigError::MissingKey`] for any key the file lacks, except a key
+/// added since runs were written without it, which gets its old behaviour (`ADDED_KEYS`).
 pub fn load_resolved(path: &Path) -> Result<Config, ConfigError> {
     // All presets share one shape, so any of them is the schema.
     let schema = Preset::default().table()?;
-    let (table, origin) = read_file(path)?;
+    let (mut table, origin) = read_file(path)?;
     check_table(&schema, &table, "", &origin)?;
+    fill_added_keys(&mut table, &origin);
     check_complete(&schema, &table, "", &origin)?;
     let config = to_config(table, &origin)?;
     config.validate()?;
@@ -148,6 +150,26 @@ fn check_value(
             found: describe(value),
             origin: origin.to_string(),
         })
+    }
+}
+
+/// Keys added to the schema after runs had been written without them, each with the value that
+/// reproduces what those runs did before the key existed. A resolved config lacking one of
+/// these was written by an older rewsac; it resumes with this value. Any other missing key is
+/// still an error: only a key listed here has a value that is known to be the old behaviour.
+const ADDED_KEYS: &[(&str, &str, bool)] = &[("reweight", "normalize_weights", false)];
+
+/// Fills the [`ADDED_KEYS`] an older run's `config.toml` lacks, with a warning naming each.
+fn fill_added_keys(table: &mut Table, origin: &str) {
+    for &(section, key, old_behaviour) in ADDED_KEYS {
+        let Some(Value::Table(section_table)) = table.get_mut(section) else { continue };
+        if !section_table.contains_key(key) {
+            tracing::warn!(
+                "{origin} predates `{section}.{key}`; resuming with `{key} = {old_behaviour}`, \
+                 the behaviour it was written with"
+            );
+            section_table.insert(key.to_string(), Value::Boolean(old_behaviour));
+        }
     }
 }
 
