@@ -5,7 +5,8 @@ usage: python3 deploy/acceptance/issue6-table.py [RUNS]   (default runs/issue6)
 Prints, per task: each algorithm's evaluation return at 20k env steps per seed (a run not yet
 finished: its last evaluation, marked) with mean ± std over finished seeds; then ReW-PE-SAC's
 weights against the paper's three findings: median weight by depth h, median weight of the
-probe sets by λ_e, and the real-sample critic loss per episode against PE-SAC's.
+probe sets by λ_e, and the real-sample critic loss per episode against PE-SAC's; and a summary
+of each finding per seed (how often it holds), so that the closing note can quote one line.
 """
 import json
 import pathlib
@@ -21,6 +22,22 @@ SEEDS = [1, 2, 3]
 def rows(d, stream):
     path = d / "metrics" / f"{stream}.jsonl"
     return [json.loads(l) for l in path.read_text().splitlines()] if path.exists() else []
+
+
+def spearman(xs, ys):
+    """Rank correlation (no ties expected in λ_e; tied weights get their first rank)."""
+    def ranks(v):
+        order = sorted(range(len(v)), key=lambda i: v[i])
+        r = [0] * len(v)
+        for rank, i in enumerate(order):
+            r[i] = rank
+        return r
+    rx, ry = ranks(xs), ranks(ys)
+    n = len(xs)
+    return 1 - 6 * sum((a - b) ** 2 for a, b in zip(rx, ry)) / (n * (n * n - 1))
+
+
+findings = {}
 
 
 def mean_std(xs):
@@ -73,11 +90,44 @@ for task in TASKS:
             for p in probes[:: max(1, len(probes) // 8)]:
                 print(f"    {p['env_step']:>6}: " + " ".join(f"{x:.3g}" for x in p["median_weight"]))
 
-    print(f"\n## {task}: real-sample critic loss, mean over training episodes after the random steps")
+    print(f"\n## {task}: real-sample critic loss per episode (mean per 2.5k env steps)")
     for seed in SEEDS:
-        line = []
-        for algo in ("rew-pe-sac", "pe-sac"):
-            eps = [e["real_critic_loss"] for e in rows(runs / f"{algo}-{task}-{seed}", "episodes")
-                   if e.get("real_critic_loss") is not None]
-            line.append(f"{algo} {statistics.mean(eps):.3g} over {len(eps)}" if eps else f"{algo} –")
-        print(f"seed {seed}: " + ", ".join(line))
+        losses = {algo: {e["env_step"]: e["real_critic_loss"]
+                         for e in rows(runs / f"{algo}-{task}-{seed}", "episodes")
+                         if e.get("real_critic_loss") is not None}
+                  for algo in ("rew-pe-sac", "pe-sac")}
+        if not any(losses.values()):
+            continue
+        print(f"seed {seed}:")
+        for algo, by_step in losses.items():
+            bins = {}
+            for step, loss in by_step.items():
+                bins.setdefault((step - 1) // 2500, []).append(loss)
+            cells = " ".join(f"{b * 2.5:g}k–: {statistics.mean(v):.3g}" for b, v in sorted(bins.items()))
+            overall = f"mean {statistics.mean(by_step.values()):.3g} over {len(by_step)}" if by_step else "–"
+            print(f"  {algo:<10} {overall}; {cells}")
+        common = sorted(set(losses["rew-pe-sac"]) & set(losses["pe-sac"]))
+        if common:
+            below = sum(losses["rew-pe-sac"][s] < losses["pe-sac"][s] for s in common)
+            findings.setdefault((task, "critic"), []).append((seed, below, len(common)))
+
+    print(f"\n## {task}: the paper's findings, per seed")
+    for seed in SEEDS:
+        w = [r for r in rows(runs / f"rew-pe-sac-{task}-{seed}", "weights")
+             if None not in r["median_weight_by_depth"]]
+        if w:
+            # A finding on ratios, as the weights span decades: deepest against shallowest.
+            lower = sum(r["median_weight_by_depth"][-1] < r["median_weight_by_depth"][0] for r in w)
+            findings.setdefault((task, "depth"), []).append((seed, lower, len(w)))
+        probes = rows(runs / f"rew-pe-sac-{task}-{seed}", "probes")[1:]  # the first is at init
+        if probes:
+            rhos = [spearman(p["temperatures"], p["median_weight"]) for p in probes]
+            negative = sum(rho < 0 for rho in rhos)
+            findings.setdefault((task, "probe"), []).append((seed, negative, len(rhos),
+                                                            statistics.mean(rhos)))
+    for seed, k, n in findings.get((task, "depth"), []):
+        print(f"seed {seed}: median weight at depth H−1 below depth 0 in {k} of {n} iterations")
+    for seed, k, n, rho in findings.get((task, "probe"), []):
+        print(f"seed {seed}: weights fall with λ_e (Spearman ρ < 0) in {k} of {n} probes, mean ρ {rho:+.2f}")
+    for seed, k, n in findings.get((task, "critic"), []):
+        print(f"seed {seed}: ReW-PE-SAC's real-sample critic loss below PE-SAC's in {k} of {n} episodes")
