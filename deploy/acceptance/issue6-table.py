@@ -3,7 +3,8 @@
 usage: python3 deploy/acceptance/issue6-table.py [RUNS]   (default runs/issue6)
 
 Prints, per task: each algorithm's evaluation return at 20k env steps per seed (a run not yet
-finished: its last evaluation, marked) with mean ± std over finished seeds; then ReW-PE-SAC's
+finished: its last evaluation, marked) with mean ± std over finished seeds, and the same
+averaged over the last 5000 env steps as the paper's Table 1 does; then ReW-PE-SAC's
 weights against the paper's three findings: median weight by depth h, median weight of the
 probe sets by λ_e, and the real-sample critic loss per episode against PE-SAC's; and a summary
 of each finding per seed (how often it holds), so that the closing note can quote one line.
@@ -64,6 +65,23 @@ for task in TASKS:
                 finished.append(ev[-1]["return_mean"])
             else:
                 cells.append(f"({ev[-1]['return_mean']:.0f} at {ev[-1]['env_step'] // 1000}k)")
+        print(f"| {algo} | " + " | ".join(cells) + f" | {mean_std(finished)} |")
+
+    # The paper's Table 1 averages each run over its last 5000 env steps: here the evaluations
+    # at 15k, 17.5k and 20k.
+    print(f"\n## {task}: evaluation return averaged over the last 5000 env steps (evaluations ≥ 15k)")
+    print("| algorithm | seed 1 | seed 2 | seed 3 | mean ± std |")
+    print("|---|---|---|---|---|")
+    for algo in ALGOS:
+        cells, finished = [], []
+        for seed in SEEDS:
+            d = runs / f"{algo}-{task}-{seed}"
+            window = [e["return_mean"] for e in rows(d, "eval") if e["env_step"] >= 15000]
+            if not (d / "summary.json").exists() or not window:
+                cells.append("–")
+                continue
+            cells.append(f"{statistics.mean(window):.0f}")
+            finished.append(statistics.mean(window))
         print(f"| {algo} | " + " | ".join(cells) + f" | {mean_std(finished)} |")
 
     print(f"\n## {task}: ReW-PE-SAC's weights (per seed; steps binned by 2.5k)")
