@@ -49,40 +49,40 @@ def mean_std(xs):
     return f"{statistics.mean(xs):.0f} ± {statistics.stdev(xs):.0f} (n = {len(xs)})"
 
 
-for task in TASKS:
-    print(f"\n## {task}: evaluation return at 20k env steps")
-    print("| algorithm | seed 1 | seed 2 | seed 3 | mean ± std |")
-    print("|---|---|---|---|---|")
-    for algo in ALGOS:
-        cells, finished = [], []
-        for seed in SEEDS:
-            d = runs / f"{algo}-{task}-{seed}"
-            ev = rows(d, "eval")
-            if not ev:
-                cells.append("–")
-            elif (d / "summary.json").exists():
-                cells.append(f"{ev[-1]['return_mean']:.0f}")
-                finished.append(ev[-1]["return_mean"])
-            else:
-                cells.append(f"({ev[-1]['return_mean']:.0f} at {ev[-1]['env_step'] // 1000}k)")
-        print(f"| {algo} | " + " | ".join(cells) + f" | {mean_std(finished)} |")
+def at_20k(d):
+    """The last evaluation, and its value if the run has finished (else the cell says when)."""
+    ev = rows(d, "eval")
+    if not ev:
+        return "–", None
+    last = ev[-1]["return_mean"]
+    if (d / "summary.json").exists():
+        return f"{last:.0f}", last
+    return f"({last:.0f} at {ev[-1]['env_step'] // 1000}k)", None
 
-    # The paper's Table 1 averages each run over its last 5000 env steps: here the evaluations
-    # at 15k, 17.5k and 20k.
-    print(f"\n## {task}: evaluation return averaged over the last 5000 env steps (evaluations ≥ 15k)")
+
+def last_5000(d):
+    """The paper's Table 1 averages each run over its last 5000 env steps: here the
+    evaluations at 15k, 17.5k and 20k, of a finished run."""
+    window = [e["return_mean"] for e in rows(d, "eval") if e["env_step"] >= 15000]
+    if not (d / "summary.json").exists() or not window:
+        return "–", None
+    return f"{statistics.mean(window):.0f}", statistics.mean(window)
+
+
+def returns_table(task, title, cell):
+    print(f"\n## {task}: {title}")
     print("| algorithm | seed 1 | seed 2 | seed 3 | mean ± std |")
     print("|---|---|---|---|---|")
     for algo in ALGOS:
-        cells, finished = [], []
-        for seed in SEEDS:
-            d = runs / f"{algo}-{task}-{seed}"
-            window = [e["return_mean"] for e in rows(d, "eval") if e["env_step"] >= 15000]
-            if not (d / "summary.json").exists() or not window:
-                cells.append("–")
-                continue
-            cells.append(f"{statistics.mean(window):.0f}")
-            finished.append(statistics.mean(window))
-        print(f"| {algo} | " + " | ".join(cells) + f" | {mean_std(finished)} |")
+        cells = [cell(runs / f"{algo}-{task}-{seed}") for seed in SEEDS]
+        finished = [value for _, value in cells if value is not None]
+        print(f"| {algo} | " + " | ".join(text for text, _ in cells) + f" | {mean_std(finished)} |")
+
+
+for task in TASKS:
+    returns_table(task, "evaluation return at 20k env steps", at_20k)
+    returns_table(task, "evaluation return averaged over the last 5000 env steps (evaluations ≥ 15k)",
+                  last_5000)
 
     print(f"\n## {task}: ReW-PE-SAC's weights (per seed; steps binned by 2.5k)")
     for seed in SEEDS:
