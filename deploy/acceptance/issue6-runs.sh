@@ -12,23 +12,27 @@ if [ -z "${BIN:-}" ]; then deploy/setup.sh && cargo build --release --quiet -p r
 export bin=${BIN:-target/release/rewsac} runs=${RUNS:-runs/issue6}
 mkdir -p "$runs"
 
+# run NAME ALGO TASK SEED [KEY=VALUE...]: the run directory is $runs/NAME-TASK-SEED.
 run() {
-  local algo=$1 task=$2 seed=$3 dir=$runs/$1-$2-$3
+  local algo=$2 task=$3 seed=$4 dir=$runs/$1-$3-$4 sets=()
+  for kv in "${@:5}"; do sets+=(--set "$kv"); done
   exec {lock}>"$dir.lock"
   flock -n $lock || { echo "$dir: running elsewhere, left alone"; return 0; }
   [ -f $dir/summary.json ] && return 0
   if [ -f $dir/checkpoints/latest.bin ]; then $bin train --resume $dir >> $dir.log 2>&1
   else rm -rf $dir; $bin train --algo $algo --task $task --seed $seed --steps 20000 --config deploy/configs/model-based.toml \
-    --set sac.threads=1 --set model.threads=1 --set eval.every=2500 --set checkpoint.every=500 --run-dir $dir > $dir.log 2>&1; fi \
+    --set sac.threads=1 --set model.threads=1 --set eval.every=2500 --set checkpoint.every=500 "${sets[@]}" --run-dir $dir > $dir.log 2>&1; fi \
     && return 0
   echo "$dir failed: the end of $dir.log says why" >&2
   return 255 # xargs starts nothing more
 }
 export -f run
 
-# Model-based pairs first (the long ones), then SAC.
+# Model-based pairs first (the long ones), then one ablation for the critic-loss finding
+# (README, ReW-PE-SAC: each minibatch's weights divided by their mean), then SAC.
 for seed in 1 2 3; do for task in Hopper Swimmer; do
-  echo "rew-pe-sac $task $seed"; echo "pe-sac $task $seed"
+  echo "rew-pe-sac rew-pe-sac $task $seed"; echo "pe-sac pe-sac $task $seed"
 done; done > "$runs/.queue"
-for seed in 1 2 3; do echo "sac Hopper $seed"; echo "sac Swimmer $seed"; done >> "$runs/.queue"
+echo "rew-pe-sac-normalized rew-pe-sac Hopper 1 reweight.normalize_weights=true" >> "$runs/.queue"
+for seed in 1 2 3; do echo "sac sac Hopper $seed"; echo "sac sac Swimmer $seed"; done >> "$runs/.queue"
 xargs -P 2 -L 1 bash -c 'run "$@"' _ < "$runs/.queue"

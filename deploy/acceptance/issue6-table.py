@@ -15,7 +15,8 @@ import statistics
 import sys
 
 runs = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "runs/issue6")
-ALGOS = ["rew-pe-sac", "pe-sac", "sac"]
+# rew-pe-sac-normalized: the one ablation (Hopper, seed 1) of issue6-runs.sh.
+ALGOS = ["rew-pe-sac", "pe-sac", "sac", "rew-pe-sac-normalized"]
 TASKS = ["Hopper", "Swimmer"]
 SEEDS = [1, 2, 3]
 
@@ -113,7 +114,7 @@ for task in TASKS:
         losses = {algo: {e["env_step"]: e["real_critic_loss"]
                          for e in rows(runs / f"{algo}-{task}-{seed}", "episodes")
                          if e.get("real_critic_loss") is not None}
-                  for algo in ("rew-pe-sac", "pe-sac")}
+                  for algo in ("rew-pe-sac", "pe-sac", "rew-pe-sac-normalized")}
         if not any(losses.values()):
             continue
         print(f"seed {seed}:")
@@ -123,7 +124,8 @@ for task in TASKS:
                 bins.setdefault((step - 1) // 2500, []).append(loss)
             cells = " ".join(f"{b * 2.5:g}k–: {statistics.mean(v):.3g}" for b, v in sorted(bins.items()))
             overall = f"mean {statistics.mean(by_step.values()):.3g} over {len(by_step)}" if by_step else "–"
-            print(f"  {algo:<10} {overall}; {cells}")
+            if by_step:
+                print(f"  {algo:<10} {overall}; {cells}")
         common = sorted(set(losses["rew-pe-sac"]) & set(losses["pe-sac"]))
         if common:
             below = sum(losses["rew-pe-sac"][s] < losses["pe-sac"][s] for s in common)
