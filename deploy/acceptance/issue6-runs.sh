@@ -29,10 +29,13 @@ run() {
 export -f run
 
 # Model-based pairs first (the long ones), then one ablation for the critic-loss finding
-# (README, ReW-PE-SAC: each minibatch's weights divided by their mean), then SAC.
-for seed in 1 2 3; do for task in Hopper Swimmer; do
-  echo "rew-pe-sac rew-pe-sac $task $seed"; echo "pe-sac pe-sac $task $seed"
-done; done > "$runs/.queue"
-echo "rew-pe-sac-normalized rew-pe-sac Hopper 1 reweight.normalize_weights=true" >> "$runs/.queue"
-for seed in 1 2 3; do echo "sac sac Hopper $seed"; echo "sac sac Swimmer $seed"; done >> "$runs/.queue"
-xargs -P 2 -L 1 bash -c 'run "$@"' _ < "$runs/.queue"
+# (README, ReW-PE-SAC: each minibatch's weights divided by their mean), then SAC. A pipe, not
+# a file: a second invocation must not rewrite the queue the first one's xargs is reading.
+queue() {
+  for seed in 1 2 3; do for task in Hopper Swimmer; do
+    echo "rew-pe-sac rew-pe-sac $task $seed"; echo "pe-sac pe-sac $task $seed"
+  done; done
+  echo "rew-pe-sac-normalized rew-pe-sac Hopper 1 reweight.normalize_weights=true"
+  for seed in 1 2 3; do echo "sac sac Hopper $seed"; echo "sac sac Swimmer $seed"; done
+}
+queue | xargs -P 2 -L 1 bash -c 'run "$@"' _

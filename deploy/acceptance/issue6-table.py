@@ -39,9 +39,6 @@ def spearman(xs, ys):
     return 1 - 6 * sum((a - b) ** 2 for a, b in zip(rx, ry)) / (n * (n * n - 1))
 
 
-findings = {}
-
-
 def mean_std(xs):
     if not xs:
         return "–"
@@ -81,6 +78,7 @@ def returns_table(task, title, cell):
 
 
 for task in TASKS:
+    findings = []  # one line per seed and finding, printed at the end of the task
     returns_table(task, "evaluation return at 20k env steps", at_20k)
     returns_table(task, "evaluation return averaged over the last 5000 env steps (evaluations ≥ 15k)",
                   last_5000)
@@ -119,35 +117,35 @@ for task in TASKS:
             continue
         print(f"seed {seed}:")
         for algo, by_step in losses.items():
+            if not by_step:
+                continue
             bins = {}
             for step, loss in by_step.items():
                 bins.setdefault((step - 1) // 2500, []).append(loss)
             cells = " ".join(f"{b * 2.5:g}k–: {statistics.mean(v):.3g}" for b, v in sorted(bins.items()))
-            overall = f"mean {statistics.mean(by_step.values()):.3g} over {len(by_step)}" if by_step else "–"
-            if by_step:
-                print(f"  {algo:<10} {overall}; {cells}")
+            overall = f"mean {statistics.mean(by_step.values()):.3g} over {len(by_step)}"
+            print(f"  {algo:<10} {overall}; {cells}")
         common = sorted(set(losses["rew-pe-sac"]) & set(losses["pe-sac"]))
         if common:
             below = sum(losses["rew-pe-sac"][s] < losses["pe-sac"][s] for s in common)
-            findings.setdefault((task, "critic"), []).append((seed, below, len(common)))
+            findings.append((2, seed, f"ReW-PE-SAC's real-sample critic loss below PE-SAC's in "
+                                      f"{below} of {len(common)} episodes"))
 
     print(f"\n## {task}: the paper's findings, per seed")
     for seed in SEEDS:
         w = [r for r in rows(runs / f"rew-pe-sac-{task}-{seed}", "weights")
              if None not in r["median_weight_by_depth"]]
         if w:
-            # A finding on ratios, as the weights span decades: deepest against shallowest.
+            # Compared, not differenced, as the weights span decades: deepest against shallowest.
             lower = sum(r["median_weight_by_depth"][-1] < r["median_weight_by_depth"][0] for r in w)
-            findings.setdefault((task, "depth"), []).append((seed, lower, len(w)))
+            findings.append((0, seed, f"median weight at depth H−1 below depth 0 in {lower} of "
+                                      f"{len(w)} iterations"))
         probes = rows(runs / f"rew-pe-sac-{task}-{seed}", "probes")[1:]  # the first is at init
         if probes:
             rhos = [spearman(p["temperatures"], p["median_weight"]) for p in probes]
             negative = sum(rho < 0 for rho in rhos)
-            findings.setdefault((task, "probe"), []).append((seed, negative, len(rhos),
-                                                            statistics.mean(rhos)))
-    for seed, k, n in findings.get((task, "depth"), []):
-        print(f"seed {seed}: median weight at depth H−1 below depth 0 in {k} of {n} iterations")
-    for seed, k, n, rho in findings.get((task, "probe"), []):
-        print(f"seed {seed}: weights fall with λ_e (Spearman ρ < 0) in {k} of {n} probes, mean ρ {rho:+.2f}")
-    for seed, k, n in findings.get((task, "critic"), []):
-        print(f"seed {seed}: ReW-PE-SAC's real-sample critic loss below PE-SAC's in {k} of {n} episodes")
+            findings.append((1, seed, f"weights fall with λ_e (Spearman ρ < 0) in {negative} of "
+                                      f"{len(rhos)} probes, mean ρ {statistics.mean(rhos):+.2f}"))
+    # By finding (depth, λ_e, critic loss), then by seed.
+    for _, seed, text in sorted(findings):
+        print(f"seed {seed}: {text}")
