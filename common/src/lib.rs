@@ -3,6 +3,7 @@
 //! - [`algo`]: SAC, the dynamics ensemble, imaginary transition sets and their pool.
 //! - [`config`]: run configs: presets, overrides, validation with errors that name the key.
 //! - [`env`](mod@env): MuJoCo tasks (the paper's six, Gymnasium v5) behind the [`env::Task`] trait.
+//! - [`ipc`]: the pipeline's iceoryx2 services, checked frames, deadlines.
 //! - [`nn`]: networks on flat parameter vectors with hand-written gradients, optimisers, snapshots.
 //! - [`par`]: a second thread that spins for work, for hand-offs within one update.
 //! - [`process`]: what the pipeline process binaries share.
@@ -15,6 +16,7 @@
 pub mod algo;
 pub mod config;
 pub mod env;
+pub mod ipc;
 pub mod nn;
 pub mod par;
 pub mod process;

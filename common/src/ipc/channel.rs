@@ -1,0 +1,154 @@
+//! The pipeline's services (DESIGN.md §2, §6) and their settings. Every process opens a
+//! service through [`Channel::qos`], so all of them ask iceoryx2 for the same settings: the
+//! first opener's settings are minimums for the others (toolchain.md §2.3, gotcha 3).
+
+use super::frame::Kind;
+
+/// One publish–subscribe service of a run, with its event service of the same name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Channel {
+    /// Actors → model-trainer, weight-meta, learner: real transitions.
+    Real,
+    /// Learner → actors, model-trainer, weight-meta: policy snapshots.
+    Policy,
+    /// Learner → weight-meta: critic snapshots.
+    Critic,
+    /// Model-trainer → weight-meta: the meta step's sets.
+    ImaginedMeta,
+    /// Model-trainer → learner: the iteration's training rollouts.
+    ImaginedTrain,
+    /// Weight-meta → learner: weight-network snapshots.
+    Weights,
+    /// Every process → supervisor: liveness and progress.
+    Heartbeat,
+    /// Supervisor → every process: commands.
+    Control,
+}
+
+/// The settings of a channel's service, fixed by the run's topology.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Samples a late subscriber receives (the newest ones).
+    pub history: usize,
+    /// Samples a subscriber holds before the publisher waits (or overwrites).
+    pub buffer: usize,
+    /// Whether a full buffer loses its oldest sample (snapshots: only the newest matters)
+    /// instead of making the publisher wait (data: nothing may be lost).
+    pub overwrite_oldest: bool,
+    /// Publishers at most.
+    pub publishers: usize,
+    /// Subscribers at most.
+    pub subscribers: usize,
+}
+
+impl Channel {
+    /// Every channel.
+    pub const ALL: [Channel; 8] = [
+        Channel::Real,
+        Channel::Policy,
+        Channel::Critic,
+        Channel::ImaginedMeta,
+        Channel::ImaginedTrain,
+        Channel::Weights,
+        Channel::Heartbeat,
+        Channel::Control,
+    ];
+
+    /// The last part of the service name `rewsac/<run-id>/<name>`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Channel::Real => "real",
+            Channel::Policy => "policy",
+            Channel::Critic => "critic",
+            Channel::ImaginedMeta => "imagined/meta",
+            Channel::ImaginedTrain => "imagined/train",
+            Channel::Weights => "weights",
+            Channel::Heartbeat => "heartbeat",
+            Channel::Control => "control",
+        }
+    }
+
+    /// The frame kind the channel carries.
+    pub fn kind(self) -> Kind {
+        match self {
+            Channel::Real => Kind::Real,
+            Channel::Policy => Kind::Policy,
+            Channel::Critic => Kind::Critic,
+            Channel::ImaginedMeta => Kind::ImaginedMeta,
+            Channel::ImaginedTrain => Kind::ImaginedTrain,
+            Channel::Weights => Kind::Weights,
+            Channel::Heartbeat => Kind::Heartbeat,
+            Channel::Control => Kind::Control,
+        }
+    }
+
+    /// The full service name of the channel in run `run_id`.
+    pub fn service_name(self, run_id: &str) -> String {
+        format!("rewsac/{run_id}/{}", self.name())
+    }
+
+    /// The channel's settings in a run with `actors` actors whose consumers may lag
+    /// `max_staleness` iterations behind their producers.
+    pub fn qos(self, actors: usize, max_staleness: usize) -> Qos {
+        // Every process may subscribe (the supervisor included) and one spare, for a
+        // diagnostic reader; the ports cost a few bytes of shared memory each.
+        let everyone = actors + 4;
+        // A data consumer may fall `max_staleness` iterations behind and then drain; actors
+        // publish without waiting, so `real` holds many of their small batches.
+        let lag = max_staleness + 2;
+        let snapshot = Qos {
+            history: 1,
+            buffer: 2,
+            overwrite_oldest: true,
+            publishers: 1,
+            subscribers: everyone,
+        };
+        match self {
+            Channel::Real => Qos {
+                history: 0,
+                buffer: 64 * lag,
+                overwrite_oldest: false,
+                publishers: actors,
+                subscribers: everyone,
+            },
+            Channel::Policy | Channel::Critic | Channel::Weights => snapshot,
+            Channel::ImaginedMeta | Channel::ImaginedTrain => {
+                Qos { history: 0, buffer: lag, overwrite_oldest: false, ..snapshot }
+            }
+            Channel::Heartbeat => {
+                Qos { history: 0, buffer: 16 * everyone, publishers: everyone, ..snapshot }
+            }
+            Channel::Control => Qos { history: 1, buffer: 8, overwrite_oldest: false, ..snapshot },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_distinct_and_carry_the_run_id() {
+        let names: std::collections::HashSet<String> =
+            Channel::ALL.iter().map(|c| c.service_name("run-7")).collect();
+        assert_eq!(names.len(), Channel::ALL.len());
+        assert!(names.iter().all(|n| n.starts_with("rewsac/run-7/")));
+        assert_eq!(Channel::ImaginedMeta.service_name("x"), "rewsac/x/imagined/meta");
+    }
+
+    #[test]
+    fn kinds_match_channels_one_to_one() {
+        let kinds: std::collections::HashSet<u32> =
+            Channel::ALL.iter().map(|c| c.kind() as u32).collect();
+        assert_eq!(kinds.len(), Channel::ALL.len());
+    }
+
+    #[test]
+    fn data_is_never_overwritten_and_every_actor_may_publish_real() {
+        for channel in [Channel::Real, Channel::ImaginedMeta, Channel::ImaginedTrain] {
+            assert!(!channel.qos(2, 0).overwrite_oldest, "{channel:?} would lose data");
+        }
+        assert_eq!(Channel::Real.qos(5, 0).publishers, 5);
+        assert!(Channel::ImaginedTrain.qos(2, 3).buffer > 3, "a lag of 3 must fit the buffer");
+    }
+}
