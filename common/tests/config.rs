@@ -5,7 +5,8 @@ use std::path::PathBuf;
 
 use rewsac_common::config::{
     Algo, CheckpointConfig, Config, ConfigError, EvalConfig, ImagineConfig, LogConfig, ModelConfig,
-    Overrides, Preset, ReplayConfig, ReweightConfig, RunConfig, SacConfig, load_resolved, resolve,
+    Overrides, PipelineConfig, PipelineMode, Preset, ReplayConfig, ReweightConfig, RunConfig,
+    SacConfig, load_resolved, resolve,
 };
 
 fn with_sets(sets: &[&str]) -> Overrides {
@@ -185,6 +186,13 @@ fn smoke_preset_values_are_what_the_file_says() {
         eval: EvalConfig { every: 300, episodes: 2 },
         checkpoint: CheckpointConfig { every: 200 },
         log: LogConfig { train_every: 100 },
+        pipeline: PipelineConfig {
+            actors: 1,
+            steps_per_actor: 1,
+            mode: PipelineMode::Sync,
+            max_staleness: 0,
+            deadline_s: 60.0,
+        },
     };
     assert_eq!(resolve(Preset::Smoke, &Overrides::default()).unwrap(), expected);
 }
@@ -385,6 +393,12 @@ fn out_of_range_values_name_the_key_the_value_and_the_range() {
         ("reweight.meta_every=0", "`reweight.meta_every` = 0", "> 0"),
         ("reweight.probe_temperatures=[1.0, -2.0]", "`reweight.probe_temperatures[1]` = -2", "> 0"),
         ("reweight.probe_every=0", "`reweight.probe_every` = 0", "> 0"),
+        ("pipeline.actors=0", "`pipeline.actors` = 0", "1 to 64"),
+        ("pipeline.actors=65", "`pipeline.actors` = 65", "1 to 64"),
+        ("pipeline.steps_per_actor=0", "`pipeline.steps_per_actor` = 0", "> 0"),
+        ("pipeline.max_staleness=2", "`pipeline.max_staleness` = 2", "0 in `sync` mode"),
+        ("pipeline.deadline_s=0", "`pipeline.deadline_s` = 0", "> 0"),
+        ("pipeline.deadline_s=inf", "`pipeline.deadline_s` = inf", "finite"),
     ];
     for &(set, key_and_value, allowed) in cases {
         let err = set_error(&[set]);

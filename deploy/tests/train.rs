@@ -357,6 +357,60 @@ fn rew_pe_sac_repeats_resumes_and_without_learning_is_pe_sac() {
     assert!(rows(&fixed, "weights").is_empty());
 }
 
+/// Two actors of two env steps an iteration (the layout a `sync` pipeline run shares): each
+/// actor runs its own episodes, the run repeats by seed and resumes bit-exactly, and a
+/// checkpoint refuses another actor count.
+#[test]
+fn several_actors_repeat_and_resume_bit_exactly() {
+    let two = [
+        "--algo",
+        "rew-pe-sac",
+        "--task",
+        "InvertedPendulum-v5",
+        "--set",
+        "pipeline.actors=2",
+        "--set",
+        "pipeline.steps_per_actor=2",
+    ];
+    let (a, b, split) = (run_path("actors-a"), run_path("actors-b"), run_path("actors-split"));
+    assert!(smoke(&a, &two).status.success());
+    assert!(smoke(&b, &two).status.success());
+    let first = smoke(&split, &[&two[..], &["--steps", "300"]].concat());
+    assert!(first.status.success(), "{}", stderr(&first));
+    // The same checkpoint under a config with three actors.
+    let wrong = run_path("actors-wrong");
+    std::fs::create_dir_all(wrong.join("checkpoints")).unwrap();
+    let config = std::fs::read_to_string(split.join("config.toml")).unwrap();
+    assert!(config.contains("actors = 2"), "{config}");
+    std::fs::write(wrong.join("config.toml"), config.replace("actors = 2", "actors = 3")).unwrap();
+    let latest = "checkpoints/latest.bin";
+    std::fs::copy(split.join(latest), wrong.join(latest)).unwrap();
+    let refused = rewsac(&["train", "--resume", wrong.to_str().unwrap()]);
+    let message = stderr(&refused);
+    assert!(message.contains("2 actors") && message.contains("pipeline.actors = 3"), "{message}");
+    let rest = rewsac(&["train", "--resume", split.to_str().unwrap(), "--steps", "600"]);
+    assert!(rest.status.success(), "{}", stderr(&rest));
+    let episodes = rows(&a, "episodes");
+    for actor in [0, 1] {
+        let lengths: u64 = episodes
+            .iter()
+            .filter(|e| e["actor"] == actor)
+            .map(|e| e["length"].as_u64().unwrap())
+            .sum();
+        assert!(
+            lengths > 100 && lengths <= 300,
+            "actor {actor} took {lengths} steps of 600 in finished episodes"
+        );
+    }
+    assert_eq!(rows(&a, "train").last().unwrap()["replay_size"], 600);
+    for stream in ["train", "episodes", "eval", "model", "weights", "probes"] {
+        assert_eq!(rows(&a, stream), rows(&b, stream), "{stream}: same seed, same run");
+        assert_eq!(rows(&a, stream), rows(&split, stream), "{stream}: resumed run differs");
+    }
+    assert_eq!(final_policy(&a, 600), final_policy(&b, 600));
+    assert_eq!(final_policy(&a, 600), final_policy(&split, 600));
+}
+
 /// A PE-SAC smoke run on the paper's Hopper (made once per test binary).
 fn run_pe() -> PathBuf {
     static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();

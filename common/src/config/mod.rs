@@ -180,7 +180,8 @@ impl Config {
     /// [`ConfigError::OutOfRange`] naming the key, the value and the allowed range;
     /// [`ConfigError::UnknownTask`] listing the tasks.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let Config { run, sac, replay, model, imagine, reweight, eval, checkpoint, log } = self;
+        let Config { run, sac, replay, model, imagine, reweight, eval, checkpoint, log, pipeline } =
+            self;
         let tasks = crate::env::task_names();
         if !tasks.contains(&run.task.as_str()) {
             return Err(ConfigError::UnknownTask { task: run.task.clone(), valid: tasks });
@@ -214,12 +215,30 @@ impl Config {
         validate_model(model)?;
         validate_imagine(imagine)?;
         validate_reweight(reweight)?;
+        validate_pipeline(pipeline)?;
         if sac.batch_size > replay.capacity {
             let allowed = format!("≤ `replay.capacity` ({})", replay.capacity);
             return Err(out_of_range("sac.batch_size", sac.batch_size, &allowed));
         }
         Ok(())
     }
+}
+
+fn validate_pipeline(pipeline: &PipelineConfig) -> Result<(), ConfigError> {
+    if !(1..=64).contains(&pipeline.actors) {
+        return Err(out_of_range("pipeline.actors", pipeline.actors, "1 to 64"));
+    }
+    positive("pipeline.steps_per_actor", pipeline.steps_per_actor)?;
+    fits_toml("pipeline.max_staleness", pipeline.max_staleness)?;
+    if pipeline.mode == PipelineMode::Sync && pipeline.max_staleness != 0 {
+        return Err(out_of_range(
+            "pipeline.max_staleness",
+            pipeline.max_staleness,
+            "0 in `sync` mode (set `pipeline.mode = \"async\"` for stale inputs)",
+        ));
+    }
+    let deadline = pipeline.deadline_s;
+    float_in("pipeline.deadline_s", deadline, "finite and > 0", |x| x.is_finite() && x > 0.0)
 }
 
 fn validate_model(model: &ModelConfig) -> Result<(), ConfigError> {

@@ -25,6 +25,8 @@ pub struct Config {
     pub checkpoint: CheckpointConfig,
     /// Metrics rows and the progress line.
     pub log: LogConfig,
+    /// Actors, and how the pipeline's processes keep in step.
+    pub pipeline: PipelineConfig,
 }
 
 /// Which algorithm.
@@ -217,4 +219,42 @@ pub struct CheckpointConfig {
 pub struct LogConfig {
     /// Env steps between rows of `metrics/train.jsonl`.
     pub train_every: u64,
+}
+
+/// How the pipeline's processes keep in step with each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PipelineMode {
+    /// Lockstep Algorithm 1: bit-identical to the single-process trainer.
+    Sync,
+    /// Every process goes on with the newest inputs no older than `max_staleness` iterations;
+    /// actors never wait for the learner.
+    Async,
+}
+
+/// `[pipeline]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// Actors, each with its own task instance (the single-process trainer steps as many, in
+    /// id order, so that a `sync` pipeline run is the same run).
+    pub actors: usize,
+    /// Env steps each actor takes per iteration. Every per-step quantity (`K` updates, `N_t`
+    /// rollouts, SAC's updates) is per env step, so an iteration of `actors · steps_per_actor`
+    /// env steps runs that many times as many.
+    pub steps_per_actor: u64,
+    /// `sync` or `async`.
+    pub mode: PipelineMode,
+    /// In `async` mode: how many iterations old an input may be (0 in `sync` mode).
+    pub max_staleness: u64,
+    /// Seconds a process waits for a peer before declaring it dead (a model refit of the
+    /// paper preset can take minutes).
+    pub deadline_s: f64,
+}
+
+impl PipelineConfig {
+    /// Env steps of one iteration: `actors · steps_per_actor`.
+    pub fn steps_per_iteration(&self) -> u64 {
+        self.actors as u64 * self.steps_per_actor
+    }
 }

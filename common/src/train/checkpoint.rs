@@ -9,18 +9,18 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::actor::ActorState;
 use super::evaluate::EvalResult;
 use super::model_based::ModelBasedState;
 use super::run_dir::write_atomically;
 use super::trainer::IntervalStats;
 use crate::algo::sac::SacState;
-use crate::env::TaskState;
 use crate::nn::snapshot::fnv1a;
 use crate::replay::ReplayBuffer;
 
 const MAGIC: &[u8; 8] = b"RWSCKPT\0";
 /// The checkpoint format this build writes and reads.
-pub const CHECKPOINT_VERSION: u32 = 2;
+pub const CHECKPOINT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 8 + 8;
 
 /// Everything a run needs to continue exactly where it stopped.
@@ -42,14 +42,10 @@ pub struct Checkpoint {
     pub sac: SacState<f32>,
     /// The real transitions.
     pub replay: ReplayBuffer,
-    /// The training episode in flight.
-    pub task_state: TaskState,
-    /// Return of the episode in flight so far.
-    pub episode_return: f64,
-    /// Length of the episode in flight so far.
-    pub episode_length: u64,
-    /// Sum and count of the real updates' `J_Q` in the episode in flight.
-    pub episode_real_critic: (f64, u64),
+    /// The actors' episodes in flight, in id order.
+    pub actors: Vec<ActorState>,
+    /// Per actor: sum and count of the real updates' `J_Q` in its episode in flight.
+    pub real_critic: Vec<(f64, u64)>,
     /// Metric sums since the last `train.jsonl` row.
     pub interval: IntervalStats,
     /// The newest evaluation.

@@ -13,11 +13,13 @@
 //! for actions, the episode for resets, the update for minibatches and noise — so a resumed
 //! run draws exactly what the uninterrupted run would have, without storing generator state.
 
+pub mod actor;
 mod checkpoint;
 pub mod diagnostics;
 mod evaluate;
 mod metrics;
 mod model_based;
+pub mod real_batch;
 mod run_dir;
 mod sac_step;
 pub mod trace;

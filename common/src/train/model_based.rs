@@ -189,7 +189,8 @@ impl ModelBased {
         Ok(Some(stats))
     }
 
-    /// `N_t` explore rollouts from real start states into the pool; when reweighting, their
+    /// `N_t` explore rollouts per env step of the iteration from real start states into the
+    /// pool; when reweighting, their
     /// features join the statistics and they are weighed with the newest `θ_w` (older sets
     /// are reweighed when a minibatch draws them).
     pub(super) fn imagine(
@@ -202,7 +203,8 @@ impl ModelBased {
     ) -> anyhow::Result<()> {
         let c = &config.imagine;
         let mut rng = stream(config.run.seed, Role::Imagine, env_step);
-        replay.sample(c.rollouts, &mut rng, &mut self.starts)?;
+        let rollouts = c.rollouts * config.pipeline.steps_per_iteration() as usize;
+        replay.sample(rollouts, &mut rng, &mut self.starts)?;
         let actions = Actions::Explore { sac, temperature: c.explore_temperature as f32 };
         let (model, starts) = (&self.model, &self.starts.obs);
         roll(&mut self.imaginer, model, task, config, starts, actions, &mut rng, &mut self.sets);

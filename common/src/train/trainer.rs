@@ -8,10 +8,12 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use super::actor::{Actor, EpisodeEnd};
 use super::checkpoint::Checkpoint;
 use super::evaluate::{CriticCheck, EvalResult, evaluate};
 use super::metrics::MetricsWriter;
 use super::model_based::ModelBased;
+use super::real_batch::RealBatch;
 use super::run_dir::{RunDir, Summary};
 use super::sac_step::Minibatch;
 use crate::algo::reweight::MetaStats;
@@ -118,6 +120,7 @@ struct TrainRow {
 struct EpisodeRow {
     env_step: u64,
     episode: u64,
+    actor: usize,
     #[serde(rename = "return")]
     episode_return: f64,
     length: u64,
@@ -157,7 +160,9 @@ const PROBES: usize = 5;
 pub struct Trainer {
     config: Config,
     dir: RunDir,
-    task: Box<dyn Task>,
+    /// The actors, in id order.
+    actors: Vec<Actor>,
+    /// Evaluation episodes; also the reward and termination functions of imagination.
     eval_task: Box<dyn Task>,
     sac: Sac<f32>,
     replay: ReplayBuffer,
@@ -167,10 +172,8 @@ pub struct Trainer {
     env_steps: u64,
     episodes: u64,
     evals: u64,
-    episode_return: f64,
-    episode_length: u64,
-    /// Sum and count of the real updates' `J_Q` in the episode in flight.
-    episode_real_critic: (f64, u64),
+    /// Per actor: sum and count of the real updates' `J_Q` in its episode in flight.
+    real_critic: Vec<(f64, u64)>,
     /// The meta step of the iteration in flight, for its weights row.
     meta: Option<MetaStats>,
     interval: IntervalStats,
@@ -213,12 +216,10 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
     Ok(Outcome::Completed(summary))
 }
 
-/// The per-step buffers of the loop, allocated once.
+/// The per-iteration buffers of the loop, allocated once.
 struct StepBuffers {
-    obs: Vec<f32>,
-    next_obs: Vec<f32>,
-    unit: Vec<f32>,
-    action: Vec<f64>,
+    real: RealBatch,
+    ends: Vec<EpisodeEnd>,
     batch: Batch,
     minibatch: Minibatch<f32>,
 }
@@ -226,10 +227,8 @@ struct StepBuffers {
 impl StepBuffers {
     fn new(obs_dim: usize, act_dim: usize) -> Self {
         Self {
-            obs: vec![0.0; obs_dim],
-            next_obs: vec![0.0; obs_dim],
-            unit: vec![0.0; act_dim],
-            action: vec![0.0; act_dim],
+            real: RealBatch::new(obs_dim, act_dim),
+            ends: Vec::new(),
             batch: Batch::default(),
             minibatch: Minibatch::default(),
         }
@@ -259,9 +258,10 @@ impl Trainer {
     /// If the directory cannot be made or the task cannot be built.
     pub fn new(config: &Config, root: &Path) -> anyhow::Result<Self> {
         let dir = RunDir::create(root, config)?;
-        let mut task = make_task(&config.run.task)?;
-        task.reset(&mut stream(config.run.seed, Role::Reset, 0));
-        let spec = task.spec().clone();
+        let actors = (0..config.pipeline.actors)
+            .map(|id| Actor::new(config, id))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let spec = actors[0].spec().clone();
         let sac = Sac::new(
             spec.obs_dim,
             spec.act_dim,
@@ -270,7 +270,7 @@ impl Trainer {
         );
         let replay = ReplayBuffer::new(spec.obs_dim, spec.act_dim, config.replay.capacity)?;
         let writers = Self::open_writers(&dir, &[])?;
-        Self::assemble(config, dir, task, sac, replay, writers)
+        Self::assemble(config, dir, actors, sac, replay, writers)
     }
 
     /// The run in `root`, continued from its latest checkpoint.
@@ -295,9 +295,18 @@ impl Trainer {
                 config.run.seed
             );
         }
-        let mut task = make_task(&config.run.task)?;
-        task.restore_state(&ck.task_state)?;
-        let spec = task.spec().clone();
+        if ck.actors.len() != config.pipeline.actors {
+            anyhow::bail!(
+                "the checkpoint in {} has {} actors, but the config asks for pipeline.actors = {}",
+                root.display(),
+                ck.actors.len(),
+                config.pipeline.actors
+            );
+        }
+        let actors = (ck.actors.iter().enumerate())
+            .map(|(id, state)| Actor::restore(config, id, state))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let spec = actors[0].spec().clone();
         let nets = crate::algo::sac::SacNets::for_config(spec.obs_dim, spec.act_dim, &config.sac);
         if nets.twin_len() != ck.sac.q.len() || nets.policy.num_params() != ck.sac.policy.len() {
             anyhow::bail!(
@@ -307,13 +316,11 @@ impl Trainer {
         }
         let sac = Sac::from_state(nets, ck.sac, &config.sac);
         let writers = Self::open_writers(&dir, &ck.metrics_bytes)?;
-        let mut run = Self::assemble(config, dir, task, sac, ck.replay, writers)?;
+        let mut run = Self::assemble(config, dir, actors, sac, ck.replay, writers)?;
         run.env_steps = ck.env_steps;
         run.episodes = ck.episodes;
         run.evals = ck.evals;
-        run.episode_return = ck.episode_return;
-        run.episode_length = ck.episode_length;
-        run.episode_real_critic = ck.episode_real_critic;
+        run.real_critic = ck.real_critic;
         run.interval = ck.interval;
         run.last_eval = ck.last_eval;
         run.best_eval_mean = ck.best_eval_mean;
@@ -331,20 +338,21 @@ impl Trainer {
     fn assemble(
         config: &Config,
         dir: RunDir,
-        task: Box<dyn Task>,
+        actors: Vec<Actor>,
         sac: Sac<f32>,
         replay: ReplayBuffer,
         writers: Vec<MetricsWriter>,
     ) -> anyhow::Result<Self> {
         let eval_task = make_task(&config.run.task)?;
-        let spec = task.spec();
+        let spec = eval_task.spec();
         let model_based = matches!(config.run.algo, Algo::PeSac | Algo::RewPeSac)
             .then(|| ModelBased::new(config, spec.obs_dim, spec.act_dim));
         let buffers = StepBuffers::new(spec.obs_dim, spec.act_dim);
         Ok(Self {
             config: config.clone(),
             dir,
-            task,
+            real_critic: vec![(0.0, 0); actors.len()],
+            actors,
             eval_task,
             sac,
             replay,
@@ -353,9 +361,6 @@ impl Trainer {
             env_steps: 0,
             episodes: 0,
             evals: 0,
-            episode_return: 0.0,
-            episode_length: 0,
-            episode_real_critic: (0.0, 0),
             meta: None,
             interval: IntervalStats::default(),
             last_eval: None,
@@ -383,28 +388,23 @@ impl Trainer {
         self.wall_before + self.started.elapsed().as_secs_f64()
     }
 
-    fn end_episode(&mut self) -> anyhow::Result<()> {
+    fn end_episode(&mut self, end: EpisodeEnd) -> anyhow::Result<()> {
+        let (sum, count) = std::mem::take(&mut self.real_critic[end.actor]);
         let row = EpisodeRow {
-            env_step: self.env_steps,
+            env_step: end.env_step,
             episode: self.episodes,
-            episode_return: self.episode_return,
-            length: self.episode_length,
-            real_critic_loss: {
-                let (sum, count) = self.episode_real_critic;
-                (count > 0).then(|| sum / count as f64)
-            },
+            actor: end.actor,
+            episode_return: end.episode_return,
+            length: end.length,
+            real_critic_loss: (count > 0).then(|| sum / count as f64),
         };
         self.writers[EPISODES].write(&row)?;
-        self.episode_real_critic = (0.0, 0);
         let i = &mut self.interval;
         i.episodes += 1;
-        i.return_sum += self.episode_return;
-        i.length_sum += self.episode_length;
-        i.last_return = Some(self.episode_return);
+        i.return_sum += end.episode_return;
+        i.length_sum += end.length;
+        i.last_return = Some(end.episode_return);
         self.episodes += 1;
-        self.episode_return = 0.0;
-        self.episode_length = 0;
-        self.task.reset(&mut stream(self.config.run.seed, Role::Reset, self.episodes));
         Ok(())
     }
 
@@ -475,10 +475,8 @@ impl Trainer {
             evals: self.evals,
             sac: self.sac.state.clone(),
             replay: self.replay.clone(),
-            task_state: self.task.save_state(),
-            episode_return: self.episode_return,
-            episode_length: self.episode_length,
-            episode_real_critic: self.episode_real_critic,
+            actors: self.actors.iter().map(Actor::state).collect(),
+            real_critic: self.real_critic.clone(),
             interval: self.interval.clone(),
             last_eval: self.last_eval.clone(),
             best_eval_mean: self.best_eval_mean,

@@ -4,9 +4,8 @@
 use super::{MODEL, PROBES, Trainer, WEIGHTS};
 use crate::algo::model::FitReport;
 use crate::algo::reweight::MetaStats;
-use crate::replay::Transition;
 use crate::train::diagnostics::ProbeRow;
-use crate::train::sac_step::{explore, real_update};
+use crate::train::sac_step::real_update;
 
 impl Trainer {
     /// One iteration of Algorithm 1, then its metrics rows, evaluation and checkpoint when
@@ -25,7 +24,7 @@ impl Trainer {
             self.real_updates()?;
         }
         let (total, log) = (self.config.run.steps, &self.config.log);
-        let at = |every: u64| self.env_steps.is_multiple_of(every) || self.env_steps == total;
+        let at = |every: u64| self.crossed(0, every) || self.env_steps == total;
         let (log_now, eval_now, checkpoint_now) =
             (at(log.train_every), at(self.config.eval.every), at(self.config.checkpoint.every));
         if log_now {
@@ -40,35 +39,31 @@ impl Trainer {
         Ok(())
     }
 
-    /// One env step: uniform random actions during `sac.random_steps`, then the policy's
-    /// samples; the transition goes to the replay buffer, a finished episode is logged.
+    /// Every actor's `pipeline.steps_per_actor` env steps, in id order: uniform random
+    /// actions during `sac.random_steps`, then the policy's samples. The iteration's real
+    /// batch goes to the replay buffer, finished episodes are logged.
     ///
     /// # Errors
-    /// From the task's step or the replay buffer.
+    /// From a task's step or the replay buffer.
     pub fn interact(&mut self) -> anyhow::Result<()> {
         let b = &mut self.buffers;
-        let spec = self.task.spec();
-        self.task.observation_f32(&mut b.obs);
-        let (seed, random_steps) = (self.config.run.seed, self.config.sac.random_steps);
-        explore(&mut self.sac, &b.obs, seed, self.env_steps, random_steps, &mut b.unit);
-        spec.action_from_unit(&b.unit, &mut b.action);
-        let step = self.task.step(&b.action)?;
-        self.task.observation_f32(&mut b.next_obs);
-        self.replay.push(Transition {
-            obs: &b.obs,
-            action: &b.unit,
-            reward: step.reward as f32,
-            next_obs: &b.next_obs,
-            terminated: step.terminated,
-            truncated: step.truncated,
-        })?;
-        self.env_steps += 1;
-        self.episode_return += step.reward;
-        self.episode_length += 1;
-        if step.terminated || step.truncated {
-            self.end_episode()?;
+        b.real.clear();
+        b.ends.clear();
+        let steps = self.config.pipeline.steps_per_actor;
+        for (a, actor) in self.actors.iter_mut().enumerate() {
+            let first = self.env_steps + a as u64 * steps;
+            actor.collect(&mut self.sac, &self.config, first, steps, &mut b.real, &mut b.ends)?;
+        }
+        b.real.push_into(&mut self.replay)?;
+        self.env_steps += self.steps_per_iteration();
+        for i in 0..self.buffers.ends.len() {
+            self.end_episode(self.buffers.ends[i])?;
         }
         Ok(())
+    }
+
+    fn steps_per_iteration(&self) -> u64 {
+        self.config.pipeline.steps_per_iteration()
     }
 
     /// Refits the ensemble on all real data every `model.train_every` env steps after the
@@ -97,7 +92,7 @@ impl Trainer {
             return Ok(());
         }
         let Some(mb) = self.model_based.as_mut() else { return Ok(()) };
-        mb.imagine_meta(&self.config, self.env_steps, self.task.as_ref(), &self.replay)
+        mb.imagine_meta(&self.config, self.env_steps, self.eval_task.as_ref(), &self.replay)
     }
 
     /// ReW-PE-SAC: the meta step of the weight network on the sets of
@@ -118,10 +113,19 @@ impl Trainer {
         self.every_since_random(self.config.reweight.meta_every)
     }
 
-    /// Whether the env steps after the random ones are a multiple of `period`.
+    /// Whether the env steps after the random ones reached a multiple of `period` (zero
+    /// included) in the iteration just taken.
     fn every_since_random(&self, period: u64) -> bool {
-        let since_random = self.env_steps.saturating_sub(self.config.sac.random_steps);
-        since_random.is_multiple_of(period)
+        self.crossed(self.config.sac.random_steps, period)
+    }
+
+    /// Whether `env_steps − offset` passed a multiple of `period` in the last iteration:
+    /// some `m·period` in `(before, after]`.
+    fn crossed(&self, offset: u64, period: u64) -> bool {
+        let after = self.env_steps as i128 - offset as i128;
+        let before = after - self.steps_per_iteration() as i128;
+        let period = period as i128;
+        after.div_euclid(period) > before.div_euclid(period)
     }
 
     /// PE-SAC, ReW-PE-SAC: `N_t` explore rollouts into the imaginary pool (reweighted with the
@@ -131,7 +135,7 @@ impl Trainer {
     /// From the replay buffer, the weight network's input or the metrics streams.
     pub fn imagine_train(&mut self) -> anyhow::Result<()> {
         let Some(mb) = self.model_based.as_mut() else { return Ok(()) };
-        let (config, step, task) = (&self.config, self.env_steps, self.task.as_ref());
+        let (config, step, task) = (&self.config, self.env_steps, self.eval_task.as_ref());
         mb.imagine(config, step, task, &self.replay, &mut self.sac)?;
         if let Some(row) = mb.weights_row(step, self.meta.take()) {
             self.writers[WEIGHTS].write(&row)?;
@@ -149,8 +153,9 @@ impl Trainer {
     /// # Errors
     /// If a drawn set's rollout is malformed (the weight network cannot read it).
     pub fn imaginary_updates(&mut self) -> anyhow::Result<()> {
+        let updates = self.config.imagine.updates_per_step as u64 * self.steps_per_iteration();
         let Some(mb) = self.model_based.as_mut() else { return Ok(()) };
-        for _ in 0..self.config.imagine.updates_per_step {
+        for _ in 0..updates {
             if let Some(stats) = mb.update(&self.config, &mut self.sac)? {
                 self.interval.add_update(&stats);
             }
@@ -165,18 +170,21 @@ impl Trainer {
     /// If the replay buffer is empty.
     pub fn real_updates(&mut self) -> anyhow::Result<()> {
         let config = &self.config;
-        let updates = match self.model_based {
+        let per_step = match self.model_based {
             None => config.sac.updates_per_step,
             Some(_) => config.imagine.real_updates_per_step,
         };
+        let updates = per_step as u64 * self.steps_per_iteration();
         let (seed, n) = (config.run.seed, config.sac.batch_size);
         let b = &mut self.buffers;
         for _ in 0..updates {
             let stats =
                 real_update(&mut self.sac, &self.replay, seed, n, &mut b.batch, &mut b.minibatch)?;
             self.interval.add_update(&stats);
-            self.episode_real_critic.0 += stats.critic_loss;
-            self.episode_real_critic.1 += 1;
+            for (sum, count) in &mut self.real_critic {
+                *sum += stats.critic_loss;
+                *count += 1;
+            }
         }
         Ok(())
     }
