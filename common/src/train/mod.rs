@@ -17,6 +17,8 @@ pub mod actor;
 mod checkpoint;
 pub mod diagnostics;
 mod evaluate;
+pub mod imaginary_learner;
+pub mod imagination;
 mod metrics;
 mod model_based;
 pub mod real_batch;
@@ -24,6 +26,7 @@ mod run_dir;
 mod sac_step;
 pub mod trace;
 mod trainer;
+pub mod weight_meta;
 
 pub use checkpoint::{CHECKPOINT_VERSION, Checkpoint, CheckpointError};
 pub use evaluate::{CriticCheck, EvalResult, evaluate};

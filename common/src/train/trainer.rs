@@ -326,7 +326,7 @@ impl Trainer {
         run.best_eval_mean = ck.best_eval_mean;
         run.wall_before = ck.wall_s;
         match (run.model_based.as_mut(), ck.model_based) {
-            (Some(mb), Some(state)) => mb.restore(config, state)?,
+            (Some(mb), Some(state)) => mb.restore(config, (spec.obs_dim, spec.act_dim), state)?,
             (None, None) => {}
             _ => anyhow::bail!("the checkpoint's model-based state does not match --algo"),
         }
@@ -417,8 +417,8 @@ impl Trainer {
             episodes: self.episodes,
             updates: self.sac.state.updates,
             replay_size: self.replay.len(),
-            imaginary_pool_size: self.model_based.as_ref().map(|m| m.pool.len()),
-            model_fits: self.model_based.as_ref().map(|m| m.fits),
+            imaginary_pool_size: self.model_based.as_ref().map(|m| m.learner.pool.len()),
+            model_fits: self.model_based.as_ref().map(|m| m.imagination.fits()),
             episode_return_mean: episodes.map(|e| i.return_sum / e),
             episode_length_mean: episodes.map(|e| i.length_sum as f64 / e),
             critic_loss: i.mean(i.critic_loss),
