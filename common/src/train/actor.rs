@@ -19,20 +19,6 @@ use crate::env::{Task, TaskState, make_task};
 use crate::replay::Transition;
 use crate::rng::{Role, stream};
 
-/// A training episode that ended.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EpisodeEnd {
-    /// The actor whose episode it was.
-    pub actor: usize,
-    /// Env steps of the run up to and including the episode's last (its transition's number
-    /// plus one).
-    pub env_step: u64,
-    /// The undiscounted return.
-    pub episode_return: f64,
-    /// Steps.
-    pub length: u64,
-}
-
 /// What a checkpoint holds of an actor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ActorState {
@@ -40,10 +26,6 @@ pub struct ActorState {
     pub task: TaskState,
     /// Resets so far, the first one included.
     pub resets: u64,
-    /// Return of the episode in flight so far.
-    pub episode_return: f64,
-    /// Length of the episode in flight so far.
-    pub episode_length: u64,
 }
 
 /// An actor: a task instance and its episode in flight.
@@ -52,8 +34,6 @@ pub struct Actor {
     actors: usize,
     task: Box<dyn Task>,
     resets: u64,
-    episode_return: f64,
-    episode_length: u64,
     obs: Vec<f32>,
     next_obs: Vec<f32>,
     unit: Vec<f32>,
@@ -80,8 +60,6 @@ impl Actor {
         task.restore_state(&state.task)?;
         let mut actor = Self::build(config, id, task);
         actor.resets = state.resets;
-        actor.episode_return = state.episode_return;
-        actor.episode_length = state.episode_length;
         Ok(actor)
     }
 
@@ -92,8 +70,6 @@ impl Actor {
             actors: config.pipeline.actors,
             task,
             resets: 0,
-            episode_return: 0.0,
-            episode_length: 0,
             obs: vec![0.0; obs],
             next_obs: vec![0.0; obs],
             unit: vec![0.0; act],
@@ -103,12 +79,7 @@ impl Actor {
 
     /// The actor's state for a checkpoint.
     pub fn state(&self) -> ActorState {
-        ActorState {
-            task: self.task.save_state(),
-            resets: self.resets,
-            episode_return: self.episode_return,
-            episode_length: self.episode_length,
-        }
+        ActorState { task: self.task.save_state(), resets: self.resets }
     }
 
     /// The actor's id.
@@ -122,8 +93,8 @@ impl Actor {
     }
 
     /// Takes `steps` env steps with `sac`'s policy (uniform random actions before
-    /// `sac.random_steps`), numbered from `first`; appends the transitions to `out` and the
-    /// episodes that end to `ends`. A finished episode is reset at once.
+    /// `sac.random_steps`), numbered from `first`; appends the transitions to `out`. A
+    /// finished episode is reset at once.
     ///
     /// # Errors
     /// From the task's step.
@@ -134,7 +105,6 @@ impl Actor {
         first: u64,
         steps: u64,
         out: &mut RealBatch,
-        ends: &mut Vec<EpisodeEnd>,
     ) -> anyhow::Result<()> {
         let (seed, random_steps) = (config.run.seed, config.sac.random_steps);
         for index in first..first + steps {
@@ -143,25 +113,16 @@ impl Actor {
             self.task.spec().action_from_unit(&self.unit, &mut self.action);
             let step = self.task.step(&self.action)?;
             self.task.observation_f32(&mut self.next_obs);
-            out.push(&Transition {
+            let t = Transition {
                 obs: &self.obs,
                 action: &self.unit,
                 reward: step.reward as f32,
                 next_obs: &self.next_obs,
                 terminated: step.terminated,
                 truncated: step.truncated,
-            });
-            self.episode_return += step.reward;
-            self.episode_length += 1;
+            };
+            out.push(&t, step.reward);
             if step.terminated || step.truncated {
-                ends.push(EpisodeEnd {
-                    actor: self.id,
-                    env_step: index + 1,
-                    episode_return: self.episode_return,
-                    length: self.episode_length,
-                });
-                self.episode_return = 0.0;
-                self.episode_length = 0;
                 self.reset(seed);
             }
         }

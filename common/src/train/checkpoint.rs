@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::actor::ActorState;
+use super::episodes::Episodes;
 use super::evaluate::EvalResult;
 use super::model_based::ModelBasedState;
 use super::run_dir::write_atomically;
@@ -44,8 +45,8 @@ pub struct Checkpoint {
     pub replay: ReplayBuffer,
     /// The actors' episodes in flight, in id order.
     pub actors: Vec<ActorState>,
-    /// Per actor: sum and count of the real updates' `J_Q` in its episode in flight.
-    pub real_critic: Vec<(f64, u64)>,
+    /// Every actor's episode in flight.
+    pub episodes_in_flight: Episodes,
     /// Metric sums since the last `train.jsonl` row.
     pub interval: IntervalStats,
     /// The newest evaluation.

@@ -16,6 +16,7 @@
 pub mod actor;
 mod checkpoint;
 pub mod diagnostics;
+pub mod episodes;
 mod evaluate;
 pub mod imaginary_learner;
 pub mod imagination;

@@ -1,13 +1,15 @@
 //! An iteration's real transitions as one flat `[f32]` table: what an actor publishes on the
 //! `real` channel, and what every consumer appends to its replica of the replay buffer.
 //!
-//! Row layout: `s` (obs_dim), `a` in `[−1, 1]^A` (act_dim), `r`, `s'` (obs_dim),
-//! `terminated`, `truncated` (0 or 1).
+//! Row layout: `s` (obs_dim), `a` in `[−1, 1]^A` (act_dim), `r` as an f64 in two words (its
+//! low and high 32 bits), `s'` (obs_dim), `terminated`, `truncated` (0 or 1). The reward is
+//! exact so that every consumer sums the same episode returns as the actor; the replay
+//! buffer takes it rounded to f32.
 
 use crate::replay::{ReplayBuffer, ReplayError, Transition};
 
 /// Real transitions of one iteration, row after row.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct RealBatch {
     obs_dim: usize,
     act_dim: usize,
@@ -22,7 +24,7 @@ pub enum RealBatchError {
     Width {
         /// The table's row width.
         found: usize,
-        /// `2·obs_dim + act_dim + 3`.
+        /// `2·obs_dim + act_dim + 4`.
         expected: usize,
     },
     /// A flag that is neither 0 nor 1.
@@ -43,7 +45,12 @@ impl RealBatch {
 
     /// Floats per row.
     pub fn width(&self) -> usize {
-        2 * self.obs_dim + self.act_dim + 3
+        Self::width_of(self.obs_dim, self.act_dim)
+    }
+
+    /// Floats per row of a task with these dimensions.
+    pub fn width_of(obs_dim: usize, act_dim: usize) -> usize {
+        2 * obs_dim + act_dim + 4
     }
 
     /// Rows.
@@ -66,11 +73,13 @@ impl RealBatch {
         self.rows.clear();
     }
 
-    /// Appends one transition.
-    pub fn push(&mut self, t: &Transition<'_>) {
+    /// Appends one transition with its exact `reward` (`t.reward` is not read).
+    pub fn push(&mut self, t: &Transition<'_>, reward: f64) {
+        let bits = reward.to_bits();
         self.rows.extend_from_slice(t.obs);
         self.rows.extend_from_slice(t.action);
-        self.rows.push(t.reward);
+        self.rows.push(f32::from_bits(bits as u32));
+        self.rows.push(f32::from_bits((bits >> 32) as u32));
         self.rows.extend_from_slice(t.next_obs);
         self.rows.push(f32::from(u8::from(t.terminated)));
         self.rows.push(f32::from(u8::from(t.truncated)));
@@ -96,18 +105,21 @@ impl RealBatch {
         Ok(())
     }
 
-    /// Transition `i`.
-    pub fn get(&self, i: usize) -> Transition<'_> {
+    /// Transition `i` (its reward rounded to f32) and its exact reward.
+    pub fn get(&self, i: usize) -> (Transition<'_>, f64) {
         let (o, a) = (self.obs_dim, self.act_dim);
         let r = &self.rows[i * self.width()..(i + 1) * self.width()];
-        Transition {
+        let bits = u64::from(r[o + a].to_bits()) | (u64::from(r[o + a + 1].to_bits()) << 32);
+        let reward = f64::from_bits(bits);
+        let t = Transition {
             obs: &r[..o],
             action: &r[o..o + a],
-            reward: r[o + a],
-            next_obs: &r[o + a + 1..2 * o + a + 1],
-            terminated: r[2 * o + a + 1] == 1.0,
-            truncated: r[2 * o + a + 2] == 1.0,
-        }
+            reward: reward as f32,
+            next_obs: &r[o + a + 2..2 * o + a + 2],
+            terminated: r[2 * o + a + 2] == 1.0,
+            truncated: r[2 * o + a + 3] == 1.0,
+        };
+        (t, reward)
     }
 
     /// Appends every row to `replay`, in order.
@@ -115,7 +127,7 @@ impl RealBatch {
     /// # Errors
     /// If the replay buffer refuses a transition (other dimensions, non-finite values).
     pub fn push_into(&self, replay: &mut ReplayBuffer) -> Result<(), ReplayError> {
-        (0..self.len()).try_for_each(|i| replay.push(self.get(i)))
+        (0..self.len()).try_for_each(|i| replay.push(self.get(i).0))
     }
 }
 
@@ -129,24 +141,38 @@ mod tests {
         next: &'a [f32],
         done: bool,
     ) -> Transition<'a> {
-        Transition { obs, action, reward: -0.5, next_obs: next, terminated: done, truncated: !done }
+        Transition {
+            obs,
+            action,
+            reward: f32::NAN,
+            next_obs: next,
+            terminated: done,
+            truncated: !done,
+        }
     }
 
     #[test]
     fn rows_round_trip_and_reach_the_replay_buffer_in_order() {
         let mut batch = RealBatch::new(2, 1);
-        batch.push(&transition(&[1.0, 2.0], &[0.5], &[3.0, 4.0], true));
-        batch.push(&transition(&[5.0, 6.0], &[-0.5], &[7.0, 8.0], false));
-        assert_eq!((batch.len(), batch.width()), (2, 8));
-        let second = batch.get(1);
+        let exact = 0.1f64 + 1e-12;
+        batch.push(&transition(&[1.0, 2.0], &[0.5], &[3.0, 4.0], true), -0.5);
+        batch.push(&transition(&[5.0, 6.0], &[-0.5], &[7.0, 8.0], false), exact);
+        assert_eq!((batch.len(), batch.width()), (2, 9));
+        let (second, reward) = batch.get(1);
+        assert_eq!(
+            (reward, second.reward),
+            (exact, exact as f32),
+            "exact, and rounded for the replay"
+        );
         assert_eq!(
             (second.obs, second.action, second.next_obs),
             (&[5.0, 6.0][..], &[-0.5][..], &[7.0, 8.0][..])
         );
-        assert!(!second.terminated && second.truncated && batch.get(0).terminated);
+        assert!(!second.terminated && second.truncated && batch.get(0).0.terminated);
         let mut copy = RealBatch::new(2, 1);
         copy.extend_from_table(batch.as_slice(), batch.width()).unwrap();
-        assert_eq!(copy, batch);
+        let bits = |b: &RealBatch| b.as_slice().iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&copy), bits(&batch));
         let mut replay = ReplayBuffer::new(2, 1, 10).unwrap();
         copy.push_into(&mut replay).unwrap();
         assert_eq!(replay.len(), 2);
@@ -156,13 +182,13 @@ mod tests {
     fn tables_of_another_task_or_with_bad_flags_are_refused() {
         let mut batch = RealBatch::new(2, 1);
         assert_eq!(
-            batch.extend_from_table(&[0.0; 9], 9),
-            Err(RealBatchError::Width { found: 9, expected: 8 })
+            batch.extend_from_table(&[0.0; 8], 8),
+            Err(RealBatchError::Width { found: 8, expected: 9 })
         );
-        let mut row = [0.0f32; 8];
-        row[6] = 0.5;
+        let mut row = [0.0f32; 9];
+        row[7] = 0.5;
         assert_eq!(
-            batch.extend_from_table(&row, 8),
+            batch.extend_from_table(&row, 9),
             Err(RealBatchError::Flag { row: 0, value: 0.5 })
         );
         assert!(batch.is_empty());

@@ -8,8 +8,9 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::actor::{Actor, EpisodeEnd};
+use super::actor::Actor;
 use super::checkpoint::Checkpoint;
+use super::episodes::{EpisodeEnd, Episodes};
 use super::evaluate::{CriticCheck, EvalResult, evaluate};
 use super::metrics::MetricsWriter;
 use super::model_based::ModelBased;
@@ -172,8 +173,8 @@ pub struct Trainer {
     env_steps: u64,
     episodes: u64,
     evals: u64,
-    /// Per actor: sum and count of the real updates' `J_Q` in its episode in flight.
-    real_critic: Vec<(f64, u64)>,
+    /// Every actor's episode in flight.
+    episodes_in_flight: Episodes,
     /// The meta step of the iteration in flight, for its weights row.
     meta: Option<MetaStats>,
     interval: IntervalStats,
@@ -320,7 +321,7 @@ impl Trainer {
         run.env_steps = ck.env_steps;
         run.episodes = ck.episodes;
         run.evals = ck.evals;
-        run.real_critic = ck.real_critic;
+        run.episodes_in_flight = ck.episodes_in_flight;
         run.interval = ck.interval;
         run.last_eval = ck.last_eval;
         run.best_eval_mean = ck.best_eval_mean;
@@ -351,7 +352,7 @@ impl Trainer {
         Ok(Self {
             config: config.clone(),
             dir,
-            real_critic: vec![(0.0, 0); actors.len()],
+            episodes_in_flight: Episodes::new(actors.len()),
             actors,
             eval_task,
             sac,
@@ -389,14 +390,13 @@ impl Trainer {
     }
 
     fn end_episode(&mut self, end: EpisodeEnd) -> anyhow::Result<()> {
-        let (sum, count) = std::mem::take(&mut self.real_critic[end.actor]);
         let row = EpisodeRow {
             env_step: end.env_step,
             episode: self.episodes,
             actor: end.actor,
             episode_return: end.episode_return,
             length: end.length,
-            real_critic_loss: (count > 0).then(|| sum / count as f64),
+            real_critic_loss: end.real_critic_loss,
         };
         self.writers[EPISODES].write(&row)?;
         let i = &mut self.interval;
@@ -476,7 +476,7 @@ impl Trainer {
             sac: self.sac.state.clone(),
             replay: self.replay.clone(),
             actors: self.actors.iter().map(Actor::state).collect(),
-            real_critic: self.real_critic.clone(),
+            episodes_in_flight: self.episodes_in_flight.clone(),
             interval: self.interval.clone(),
             last_eval: self.last_eval.clone(),
             best_eval_mean: self.best_eval_mean,

@@ -52,7 +52,9 @@ impl Trainer {
         let steps = self.config.pipeline.steps_per_actor;
         for (a, actor) in self.actors.iter_mut().enumerate() {
             let first = self.env_steps + a as u64 * steps;
-            actor.collect(&mut self.sac, &self.config, first, steps, &mut b.real, &mut b.ends)?;
+            actor.collect(&mut self.sac, &self.config, first, steps, &mut b.real)?;
+            let rows = a * steps as usize..(a + 1) * steps as usize;
+            self.episodes_in_flight.follow(a, first, &b.real, rows, &mut b.ends);
         }
         b.real.push_into(&mut self.replay)?;
         self.env_steps += self.steps_per_iteration();
@@ -181,10 +183,7 @@ impl Trainer {
             let stats =
                 real_update(&mut self.sac, &self.replay, seed, n, &mut b.batch, &mut b.minibatch)?;
             self.interval.add_update(&stats);
-            for (sum, count) in &mut self.real_critic {
-                *sum += stats.critic_loss;
-                *count += 1;
-            }
+            self.episodes_in_flight.add_real_critic(stats.critic_loss);
         }
         Ok(())
     }
