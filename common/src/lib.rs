@@ -6,6 +6,7 @@
 //! - [`ipc`]: the pipeline's iceoryx2 services, checked frames, deadlines.
 //! - [`nn`]: networks on flat parameter vectors with hand-written gradients, optimisers, snapshots.
 //! - [`par`]: a second thread that spins for work, for hand-offs within one update.
+//! - [`pipeline`]: the payloads of the pipeline's channels.
 //! - [`process`]: what the pipeline process binaries share.
 //! - [`replay`]: the ring buffer of real transitions, with minibatch and subsequence sampling.
 //! - [`rng`]: seeded random streams per role.
@@ -19,6 +20,7 @@ pub mod env;
 pub mod ipc;
 pub mod nn;
 pub mod par;
+pub mod pipeline;
 pub mod process;
 pub mod replay;
 pub mod rng;

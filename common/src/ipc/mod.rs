@@ -8,6 +8,7 @@
 //! - [`Endpoint`]: a process's node in a run; makes every publisher and subscriber.
 //! - [`FramePublisher`] / [`FrameSubscriber`]: send and receive checked frames; every wait
 //!   has a deadline, so a dead peer is noticed.
+//! - [`WordWriter`] / [`WordReader`]: integers and f64 values bit-exactly in `[f32]` payloads.
 
 mod channel;
 mod endpoint;
@@ -15,6 +16,7 @@ mod error;
 mod frame;
 mod publisher;
 mod subscriber;
+mod words;
 
 pub use channel::{Channel, Qos};
 pub use endpoint::{Element, Endpoint, Topology};
@@ -22,3 +24,4 @@ pub use error::IpcError;
 pub use frame::{FrameHeader, Kind, checksum, run_tag};
 pub use publisher::{FramePublisher, Stamp};
 pub use subscriber::{Frame, FrameSubscriber};
+pub use words::{DecodeError, WordReader, WordWriter};

@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::ipc::{DecodeError, WordReader, WordWriter};
 use crate::nn::Real;
 
 /// A dimension whose standard deviation is below this passes through shifted, not scaled
@@ -74,6 +75,27 @@ impl RunningStandardizer {
     /// `MIN_STD` (and before any row is seen).
     pub fn scale(&self, j: usize) -> f64 {
         self.scale[j]
+    }
+
+    /// The statistics, bit-exactly (for the `weights` channel): the count, then the means,
+    /// sums of squares and scales of every dimension.
+    pub fn write_words(&self, w: &mut WordWriter<'_>) {
+        w.u64(self.count);
+        w.f64s(&self.mean);
+        w.f64s(&self.m2);
+        w.f64s(&self.scale);
+    }
+
+    /// Replaces the statistics with those [`RunningStandardizer::write_words`] wrote.
+    ///
+    /// # Errors
+    /// If the payload is short (another feature width).
+    pub fn read_words(&mut self, r: &mut WordReader<'_>) -> Result<(), DecodeError> {
+        let dim = self.dim();
+        self.count = r.u64()?;
+        r.f64s_into(dim, &mut self.mean)?;
+        r.f64s_into(dim, &mut self.m2)?;
+        r.f64s_into(dim, &mut self.scale)
     }
 
     /// Writes `clip((x − μ) / σ, ±CLIP)` of the rows `x` into `out` (same layout).

@@ -1,0 +1,159 @@
+//! The payloads of the pipeline's channels: how each message of Algorithm 1 is laid out in a
+//! frame's `[f32]` payload, and read back with every length checked against this run's
+//! networks and sets.
+//!
+//! | channel | payload |
+//! |---|---|
+//! | `real` | [`RealBatch`](crate::train::real_batch::RealBatch) rows |
+//! | `policy` | `θ_π` |
+//! | `critic` | `θ_q`, `θ̄_q`, `log α` |
+//! | `imagined/*` | one row per transition set (see [`sets_width`]) |
+//! | `weights` | `θ_w`, the feature statistics, meta steps, version |
+
+use crate::algo::imagine::TransitionSets;
+use crate::algo::reweight::ReweightState;
+use crate::algo::sac::SacState;
+use crate::ipc::{DecodeError, WordReader, WordWriter};
+
+/// `θ_π` into `out` (replacing its contents).
+pub fn encode_policy(sac: &SacState<f32>, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend_from_slice(&sac.policy);
+}
+
+/// Replaces `sac`'s `θ_π` with the payload's.
+///
+/// # Errors
+/// If the payload is not a policy of this network's size.
+pub fn decode_policy(payload: &[f32], sac: &mut SacState<f32>) -> Result<(), DecodeError> {
+    let mut r = WordReader::new(payload, "policy snapshot");
+    let policy = r.f32s(sac.policy.len())?;
+    r.finish()?;
+    sac.policy.copy_from_slice(policy);
+    Ok(())
+}
+
+/// `θ_q`, `θ̄_q` and `log α` into `out` (replacing its contents).
+pub fn encode_critic(sac: &SacState<f32>, out: &mut Vec<f32>) {
+    out.clear();
+    let mut w = WordWriter::new(out);
+    w.f32s(&sac.q);
+    w.f32s(&sac.q_target);
+    w.f32s(&[sac.log_alpha]);
+}
+
+/// Replaces `sac`'s critics, targets and `log α` with the payload's.
+///
+/// # Errors
+/// If the payload is not a critic snapshot of this network's size.
+pub fn decode_critic(payload: &[f32], sac: &mut SacState<f32>) -> Result<(), DecodeError> {
+    let mut r = WordReader::new(payload, "critic snapshot");
+    let (q, target) = (r.f32s(sac.q.len())?, r.f32s(sac.q_target.len())?);
+    let log_alpha = r.f32s(1)?[0];
+    r.finish()?;
+    sac.q.copy_from_slice(q);
+    sac.q_target.copy_from_slice(target);
+    sac.log_alpha = log_alpha;
+    Ok(())
+}
+
+/// Floats per set row: `ŝ`, `a`, the `S` rewards, the `S` next states, the `S` terminal
+/// flags, the rollout id and depth (u32 words), and the feature row.
+pub fn sets_width(obs_dim: usize, act_dim: usize, samples: usize) -> usize {
+    let features = TransitionSets::feature_dim(obs_dim, act_dim);
+    obs_dim + act_dim + samples * (obs_dim + 2) + 2 + features
+}
+
+/// The sets into `out` (replacing its contents), one row each; returns the number of rows.
+pub fn encode_sets(sets: &TransitionSets, out: &mut Vec<f32>) -> usize {
+    let (o, a, s) = (sets.obs_dim, sets.act_dim, sets.samples);
+    let f = TransitionSets::feature_dim(o, a);
+    out.clear();
+    out.reserve(sets.len() * sets_width(o, a, s));
+    let mut w = WordWriter::new(out);
+    for i in 0..sets.len() {
+        w.f32s(&sets.states[i * o..(i + 1) * o]);
+        w.f32s(&sets.actions[i * a..(i + 1) * a]);
+        w.f32s(&sets.rewards[i * s..(i + 1) * s]);
+        w.f32s(&sets.next_states[i * s * o..(i + 1) * s * o]);
+        w.f32s(&sets.terminals[i * s..(i + 1) * s]);
+        w.u32(sets.rollout[i]);
+        w.u32(sets.depth[i]);
+        w.f32s(&sets.features[i * f..(i + 1) * f]);
+    }
+    sets.len()
+}
+
+/// Reads `rows` set rows of `width` floats into `out` (whose buffers are reused), for a task
+/// of `obs_dim`-wide states and `act_dim` actions with `samples` samples a set.
+///
+/// # Errors
+/// If the width is not this run's or the payload does not hold `rows` rows.
+pub fn decode_sets(
+    payload: &[f32],
+    (rows, width): (usize, usize),
+    (obs_dim, act_dim, samples): (usize, usize, usize),
+    out: &mut TransitionSets,
+) -> Result<(), DecodeError> {
+    let mut r = WordReader::new(payload, "transition sets");
+    let expected = sets_width(obs_dim, act_dim, samples);
+    if width != expected {
+        let reason = format!("rows of {width} floats, this run's sets are {expected} wide");
+        return Err(r.mismatch(reason));
+    }
+    let f = TransitionSets::feature_dim(obs_dim, act_dim);
+    out.obs_dim = obs_dim;
+    out.act_dim = act_dim;
+    out.samples = samples;
+    for v in [&mut out.states, &mut out.actions, &mut out.rewards, &mut out.next_states] {
+        v.clear();
+    }
+    out.terminals.clear();
+    out.features.clear();
+    out.rollout.clear();
+    out.depth.clear();
+    for _ in 0..rows {
+        out.states.extend_from_slice(r.f32s(obs_dim)?);
+        out.actions.extend_from_slice(r.f32s(act_dim)?);
+        out.rewards.extend_from_slice(r.f32s(samples)?);
+        out.next_states.extend_from_slice(r.f32s(samples * obs_dim)?);
+        out.terminals.extend_from_slice(r.f32s(samples)?);
+        out.rollout.push(r.u32()?);
+        out.depth.push(r.u32()?);
+        out.features.extend_from_slice(r.f32s(f)?);
+    }
+    r.finish()
+}
+
+/// What the learner needs of the weight network: `θ_w`, the feature statistics, the meta
+/// steps and the version (not the optimiser, which only weight-meta steps), into `out`
+/// (replacing its contents).
+pub fn encode_weights(state: &ReweightState, out: &mut Vec<f32>) {
+    out.clear();
+    let mut w = WordWriter::new(out);
+    w.f32s(&state.theta_w);
+    state.features.write_words(&mut w);
+    w.u64(state.meta_steps);
+    w.u64(state.version);
+}
+
+/// Replaces `state`'s `θ_w`, statistics, meta steps and version with the payload's; leaves
+/// it as it was if the payload does not fit.
+///
+/// # Errors
+/// If the payload is not a weight network of this size.
+pub fn decode_weights(payload: &[f32], state: &mut ReweightState) -> Result<(), DecodeError> {
+    let mut r = WordReader::new(payload, "weights snapshot");
+    // θ_w, the count, three f64 columns of the feature width, meta steps and version.
+    let expected = state.theta_w.len() + 2 + 6 * state.features.dim() + 4;
+    if payload.len() != expected {
+        let reason = format!("{} words, this weight network's snapshot has {expected}", payload.len());
+        return Err(r.mismatch(reason));
+    }
+    let theta_w = r.f32s(state.theta_w.len())?;
+    state.theta_w.copy_from_slice(theta_w);
+    state.features.read_words(&mut r)?;
+    state.meta_steps = r.u64()?;
+    state.version = r.u64()?;
+    r.finish()
+}
