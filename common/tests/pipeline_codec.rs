@@ -3,7 +3,7 @@
 //! ensemble, snapshots of networks made from other seeds.
 
 use rewsac_common::algo::imagine::TransitionSets;
-use rewsac_common::algo::reweight::Reweighter;
+use rewsac_common::algo::reweight::{MetaStats, Reweighter};
 use rewsac_common::algo::sac::Sac;
 use rewsac_common::config::{Algo, Config, Overrides, Preset, resolve};
 use rewsac_common::pipeline::codec::*;
@@ -14,8 +14,11 @@ use rewsac_common::train::imagination::Imagination;
 use rewsac_common::train::real_batch::RealBatch;
 
 fn config() -> Config {
-    let overrides =
-        Overrides { algo: Some(Algo::RewPeSac), task: Some("Hopper".into()), ..Overrides::default() };
+    let overrides = Overrides {
+        algo: Some(Algo::RewPeSac),
+        task: Some("Hopper".into()),
+        ..Overrides::default()
+    };
     resolve(Preset::Smoke, &overrides).unwrap()
 }
 
@@ -89,8 +92,17 @@ fn snapshots_replace_exactly_what_their_consumer_needs() {
     let mut master = Reweighter::new(11, 3, &config.reweight, &mut stream(1, Role::WeightMeta, 0));
     master.observe(&sets);
     let mut copy = Reweighter::new(11, 3, &config.reweight, &mut stream(2, Role::WeightMeta, 0));
-    encode_weights(&master.state, &mut payload);
-    decode_weights(&payload, &mut copy.state).unwrap();
+    let stats = MetaStats {
+        objective: 0.25,
+        critic: 1.5,
+        actor: -2.0,
+        sets: 12,
+        grad_norm: 1e-3,
+        critic_step_rms: 2e-4,
+        actor_step_rms: 3e-4,
+    };
+    encode_weights(&master.state, &stats, &mut payload);
+    assert_eq!(decode_weights(&payload, &mut copy.state).unwrap(), stats);
     assert_eq!(bits(&copy.state.theta_w), bits(&master.state.theta_w));
     assert_eq!(copy.state.features, master.state.features);
     assert_eq!((copy.state.version, copy.state.meta_steps), (master.state.version, 0));

@@ -147,7 +147,8 @@ mod tests {
     #[test]
     fn every_bit_survives_including_nan_payloads() {
         let ints = [0u64, 1, u64::MAX, 0x7FC0_0001_FF80_0001];
-        let floats = [0.1f64, -0.0, f64::NAN, f64::from_bits(0x7FF0_0000_0000_0001), f64::MIN_POSITIVE];
+        let floats =
+            [0.1f64, -0.0, f64::NAN, f64::from_bits(0x7FF0_0000_0000_0001), f64::MIN_POSITIVE];
         let mut payload = Vec::new();
         let mut w = WordWriter::new(&mut payload);
         ints.iter().for_each(|&i| w.u64(i));

@@ -11,7 +11,7 @@
 //! | `weights` | `θ_w`, the feature statistics, meta steps, version |
 
 use crate::algo::imagine::TransitionSets;
-use crate::algo::reweight::ReweightState;
+use crate::algo::reweight::{MetaStats, ReweightState};
 use crate::algo::sac::SacState;
 use crate::ipc::{DecodeError, WordReader, WordWriter};
 
@@ -125,29 +125,38 @@ pub fn decode_sets(
     r.finish()
 }
 
-/// What the learner needs of the weight network: `θ_w`, the feature statistics, the meta
-/// steps and the version (not the optimiser, which only weight-meta steps), into `out`
-/// (replacing its contents).
-pub fn encode_weights(state: &ReweightState, out: &mut Vec<f32>) {
+/// What the learner needs of the weight network after a meta step: `θ_w`, the feature
+/// statistics, the meta steps and the version (not the optimiser, which only weight-meta
+/// steps), and what the step measured (for the weights row), into `out` (replacing its
+/// contents).
+pub fn encode_weights(state: &ReweightState, meta: &MetaStats, out: &mut Vec<f32>) {
     out.clear();
     let mut w = WordWriter::new(out);
     w.f32s(&state.theta_w);
     state.features.write_words(&mut w);
     w.u64(state.meta_steps);
     w.u64(state.version);
+    w.f64s(&[meta.objective, meta.critic, meta.actor]);
+    w.u64(meta.sets as u64);
+    w.f64s(&[meta.grad_norm, meta.critic_step_rms, meta.actor_step_rms]);
 }
 
-/// Replaces `state`'s `θ_w`, statistics, meta steps and version with the payload's; leaves
-/// it as it was if the payload does not fit.
+/// Replaces `state`'s `θ_w`, statistics, meta steps and version with the payload's and
+/// returns the meta step's statistics; leaves `state` as it was if the payload does not fit.
 ///
 /// # Errors
 /// If the payload is not a weight network of this size.
-pub fn decode_weights(payload: &[f32], state: &mut ReweightState) -> Result<(), DecodeError> {
+pub fn decode_weights(
+    payload: &[f32],
+    state: &mut ReweightState,
+) -> Result<MetaStats, DecodeError> {
     let mut r = WordReader::new(payload, "weights snapshot");
-    // θ_w, the count, three f64 columns of the feature width, meta steps and version.
-    let expected = state.theta_w.len() + 2 + 6 * state.features.dim() + 4;
+    // θ_w, the count, three f64 columns of the feature width, meta steps and version, then
+    // six f64 statistics and a count.
+    let expected = state.theta_w.len() + 2 + 6 * state.features.dim() + 4 + 14;
     if payload.len() != expected {
-        let reason = format!("{} words, this weight network's snapshot has {expected}", payload.len());
+        let reason =
+            format!("{} words, this weight network's snapshot has {expected}", payload.len());
         return Err(r.mismatch(reason));
     }
     let theta_w = r.f32s(state.theta_w.len())?;
@@ -155,5 +164,12 @@ pub fn decode_weights(payload: &[f32], state: &mut ReweightState) -> Result<(), 
     state.features.read_words(&mut r)?;
     state.meta_steps = r.u64()?;
     state.version = r.u64()?;
-    r.finish()
+    let mut f = Vec::with_capacity(3);
+    r.f64s_into(3, &mut f)?;
+    let (objective, critic, actor) = (f[0], f[1], f[2]);
+    let sets = r.u64()? as usize;
+    r.f64s_into(3, &mut f)?;
+    r.finish()?;
+    let (grad_norm, critic_step_rms, actor_step_rms) = (f[0], f[1], f[2]);
+    Ok(MetaStats { objective, critic, actor, sets, grad_norm, critic_step_rms, actor_step_rms })
 }

@@ -68,6 +68,11 @@ impl Imagination {
         Ok(())
     }
 
+    /// The ensemble's parameters.
+    pub fn model_params(&self) -> &[f32] {
+        self.model.params()
+    }
+
     /// Fits so far.
     pub fn fits(&self) -> u64 {
         self.fits

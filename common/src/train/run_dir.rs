@@ -48,6 +48,29 @@ pub struct Summary {
     /// bit reproducible on machines with the same kernel (SAC also across `avx512` and `avx2`).
     #[serde(default)]
     pub gemm_kernel: String,
+    /// Checksums of the final parameters (see [`ParamChecksums`]); empty in summaries
+    /// written before they existed.
+    #[serde(default)]
+    pub checksums: ParamChecksums,
+}
+
+/// [`crate::ipc::checksum`]s of a run's final parameters, as hex: what a `sync` pipeline run
+/// and the single-process run of its config must share bit for bit.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ParamChecksums {
+    /// `θ_π`.
+    pub policy: String,
+    /// The critic snapshot: `θ_q`, `θ̄_q`, `log α`.
+    pub critic: String,
+    /// `θ_w` (ReW-PE-SAC).
+    pub weights: Option<String>,
+    /// The ensemble (PE-SAC, ReW-PE-SAC).
+    pub ensemble: Option<String>,
+}
+
+/// A checksum as the summary writes it.
+pub fn checksum_hex(values: &[f32]) -> String {
+    format!("{:016x}", crate::ipc::checksum(values))
 }
 
 /// Paths of one run directory.

@@ -15,7 +15,7 @@ use super::evaluate::{CriticCheck, EvalResult, evaluate};
 use super::metrics::MetricsWriter;
 use super::model_based::ModelBased;
 use super::real_batch::RealBatch;
-use super::run_dir::{RunDir, Summary};
+use super::run_dir::{ParamChecksums, RunDir, Summary, checksum_hex};
 use super::sac_step::Minibatch;
 use crate::algo::reweight::MetaStats;
 use crate::algo::sac::{Sac, SacStats};
@@ -489,6 +489,19 @@ impl Trainer {
         ck.save(&self.dir.latest_checkpoint())
     }
 
+    /// Checksums of the parameters as they stand.
+    pub fn checksums(&self) -> ParamChecksums {
+        let mut critic = Vec::new();
+        crate::pipeline::codec::encode_critic(&self.sac.state, &mut critic);
+        let mb = self.model_based.as_ref();
+        ParamChecksums {
+            policy: checksum_hex(&self.sac.state.policy),
+            critic: checksum_hex(&critic),
+            weights: self.weight_params().map(checksum_hex),
+            ensemble: mb.map(|m| checksum_hex(m.imagination.model_params())),
+        }
+    }
+
     /// The run's `summary.json` as it stands.
     pub fn summary(&self, build: &str) -> Summary {
         let last = self.last_eval.as_ref();
@@ -505,6 +518,7 @@ impl Trainer {
             wall_s: self.wall_s(),
             build: build.to_string(),
             gemm_kernel: crate::nn::gemm_kernel().to_string(),
+            checksums: self.checksums(),
         }
     }
 }

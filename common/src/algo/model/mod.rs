@@ -246,6 +246,11 @@ impl DynamicsModel {
         Ok(())
     }
 
+    /// All members' parameters.
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
     /// State width.
     pub fn obs_dim(&self) -> usize {
         self.obs_dim

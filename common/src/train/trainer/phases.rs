@@ -6,6 +6,7 @@ use crate::algo::model::FitReport;
 use crate::algo::reweight::MetaStats;
 use crate::train::diagnostics::ProbeRow;
 use crate::train::sac_step::real_update;
+use crate::train::schedule::crossed;
 
 impl Trainer {
     /// One iteration of Algorithm 1, then its metrics rows, evaluation and checkpoint when
@@ -121,13 +122,9 @@ impl Trainer {
         self.crossed(self.config.sac.random_steps, period)
     }
 
-    /// Whether `env_steps − offset` passed a multiple of `period` in the last iteration:
-    /// some `m·period` in `(before, after]`.
+    /// Whether `env_steps − offset` reached a multiple of `period` in the last iteration.
     fn crossed(&self, offset: u64, period: u64) -> bool {
-        let after = self.env_steps as i128 - offset as i128;
-        let before = after - self.steps_per_iteration() as i128;
-        let period = period as i128;
-        after.div_euclid(period) > before.div_euclid(period)
+        crossed(self.env_steps, self.steps_per_iteration(), offset, period)
     }
 
     /// PE-SAC, ReW-PE-SAC: `N_t` explore rollouts into the imaginary pool (reweighted with the

@@ -1,0 +1,33 @@
+//! When the periodic phases of Algorithm 1 fall due. An iteration takes
+//! `pipeline.steps_per_iteration()` env steps, so a period counted in env steps is due in the
+//! iteration that reaches one of its multiples; every process of the pipeline asks the same.
+
+/// Whether `env_steps − offset` reached a multiple of `period` (zero included) in the
+/// iteration of `steps_per_iteration` env steps that ended at `env_steps`: some `m·period`
+/// in `(before, after]`. False while `env_steps − offset` is negative.
+pub fn crossed(env_steps: u64, steps_per_iteration: u64, offset: u64, period: u64) -> bool {
+    let after = i128::from(env_steps) - i128::from(offset);
+    let before = after - i128::from(steps_per_iteration);
+    let period = i128::from(period.max(1));
+    after >= 0 && after.div_euclid(period) > before.div_euclid(period)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::crossed;
+
+    #[test]
+    fn one_step_iterations_fire_on_the_multiples() {
+        let due: Vec<u64> = (1..=20).filter(|&s| crossed(s, 1, 5, 4)).collect();
+        assert_eq!(due, [5, 9, 13, 17]);
+    }
+
+    #[test]
+    fn longer_iterations_fire_once_per_multiple_they_pass() {
+        // Iterations of 3 steps end at 3, 6, 9, …: 4 falls in (3, 6], 8 in (6, 9], …
+        let due: Vec<u64> = (1..=8).map(|t| 3 * t).filter(|&s| crossed(s, 3, 0, 4)).collect();
+        assert_eq!(due, [6, 9, 12, 18, 21, 24]);
+        // The first iteration at or past the offset is always due (zero is a multiple).
+        assert!(crossed(104, 4, 102, 250) && !crossed(100, 4, 102, 250));
+    }
+}
