@@ -29,7 +29,7 @@ use crate::rng::{Role, stream};
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
     /// The configured number of steps was reached; `summary.json` is written.
-    Completed(Summary),
+    Completed(Box<Summary>),
     /// The stop flag was raised (Ctrl-C); a checkpoint at `env_steps` is written.
     Interrupted {
         /// Env steps at the checkpoint.
@@ -214,7 +214,7 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
     }
     let summary = trainer.summary(options.build);
     trainer.dir.write_summary(&summary)?;
-    Ok(Outcome::Completed(summary))
+    Ok(Outcome::Completed(Box::new(summary)))
 }
 
 /// The per-iteration buffers of the loop, allocated once.
