@@ -1,23 +1,83 @@
-//! `rewsac-actor`: the process that steps MuJoCo tasks with the newest policy snapshot and publishes real transitions.
-//!
-//! Not implemented yet: the distributed pipeline is issue 7. Until then this binary parses its
-//! arguments and exits with status 2 and a message saying so.
+//! `rewsac-actor`: one actor of a pipeline run. Each iteration it takes
+//! `pipeline.steps_per_actor` env steps of its own task instance with the newest policy
+//! snapshot and publishes them on `real` (DESIGN.md §2, the interact row). Started by
+//! `rewsac launch`, not by hand.
 
 use clap::Parser;
+use rewsac_common::algo::sac::Sac;
+use rewsac_common::ipc::{Channel, Stamp};
+use rewsac_common::pipeline::codec::decode_policy;
+use rewsac_common::pipeline::context::ProcessContext;
+use rewsac_common::pipeline::intake::recv_at;
+use rewsac_common::process::{ProcessArgs, exit_code};
+use rewsac_common::rng::{Role, stream};
+use rewsac_common::train::actor::Actor;
+use rewsac_common::train::real_batch::RealBatch;
+use rewsac_common::train::schedule::iterations;
 
-/// rewsac-actor — NOT IMPLEMENTED YET (the multi-process pipeline is issue 7).
-///
-/// The process that steps MuJoCo tasks with the newest policy snapshot and publishes real transitions.
-/// Today it only parses its arguments and exits with status 2; use `rewsac rollout`
-/// (and, once they land, `rewsac train` / `rewsac launch`).
+/// One actor of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
-#[command(name = "rewsac-actor", version, verbatim_doc_comment)]
+#[command(name = "rewsac-actor", version)]
 struct Cli {
     #[command(flatten)]
-    args: rewsac_common::process::ProcessArgs,
+    args: ProcessArgs,
+    /// This actor's id, 0 to `pipeline.actors − 1`.
+    #[arg(long)]
+    actor_id: usize,
 }
 
 fn main() -> std::process::ExitCode {
-    let _cli = Cli::parse();
-    rewsac_common::process::not_implemented_yet("rewsac-actor")
+    let cli = Cli::parse();
+    let name = format!("actor-{}", cli.actor_id);
+    exit_code(&name, run(&name, &cli))
+}
+
+fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
+    let mut ctx = ProcessContext::join(name, &cli.args)?;
+    let config = ctx.config.clone();
+    let id = cli.actor_id;
+    if id >= config.pipeline.actors {
+        anyhow::bail!(
+            "--actor-id {id}, but the run has pipeline.actors = {}",
+            config.pipeline.actors
+        );
+    }
+    let mut actor = Actor::new(&config, id)?;
+    let (obs, act) = (actor.spec().obs_dim, actor.spec().act_dim);
+    // The learner's initial policy, drawn from the same stream.
+    let mut sac =
+        Sac::new(obs, act, &config.sac, &mut stream(config.run.seed, Role::Learner, u64::MAX));
+    let steps = config.pipeline.steps_per_actor;
+    let mut rows = RealBatch::new(obs, act);
+    let real =
+        ctx.endpoint.publisher::<f32>(Channel::Real, steps as usize * rows.width(), id as u32)?;
+    let policy = ctx.endpoint.subscriber::<f32>(Channel::Policy)?;
+    ctx.start(|| {
+        real.connect()?;
+        policy.connect()
+    })?;
+    let per_iteration = config.pipeline.steps_per_iteration();
+    for t in 0..iterations(&config) {
+        if ctx.should_stop()? {
+            anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: real.service().into() });
+        }
+        if t > 0 {
+            let frame = recv_at(&policy, t - 1)?;
+            decode_policy(frame.payload(), &mut sac.state)?;
+        }
+        rows.clear();
+        actor.collect(
+            &mut sac,
+            &config,
+            t * per_iteration + id as u64 * steps,
+            steps,
+            &mut rows,
+        )?;
+        real.send(Stamp { version: 0, iteration: t, rows: rows.len() as u64 }, rows.as_slice())?;
+        ctx.progress(|b| {
+            b.iterations = t + 1;
+            b.env_steps = (t + 1) * per_iteration;
+        })?;
+    }
+    ctx.finish()
 }

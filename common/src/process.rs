@@ -1,24 +1,68 @@
-//! What every pipeline process binary shares: its command-line arguments and, until the
-//! pipeline lands (issue 7), the refusal to pretend it runs.
+//! What every process binary of rewsac shares: one tracing set-up, the arguments the
+//! supervisor passes, and the stop flag raised by SIGINT or SIGTERM.
 
-use std::path::PathBuf;
-use std::process::ExitCode;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Arguments every pipeline process takes from the supervisor.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ProcessArgs {
-    /// Run directory (written by the supervisor).
+    /// The run directory; its `config.toml` is the run's resolved configuration.
     #[arg(long)]
-    pub run_dir: Option<PathBuf>,
-    /// Resolved run configuration (TOML).
+    pub run_dir: PathBuf,
+    /// The run id: the services of the run are named `rewsac/<run-id>/…`.
     #[arg(long)]
-    pub config: Option<PathBuf>,
+    pub run_id: String,
 }
 
-/// Says on stderr that `binary` does not run anything yet and returns exit status 2.
-pub fn not_implemented_yet(binary: &str) -> ExitCode {
-    eprintln!(
-        "{binary}: not implemented yet (the multi-process pipeline is issue 7); nothing was run"
-    );
-    ExitCode::from(2)
+/// Logs through `tracing` to `file` (appending), or to stderr; `RUST_LOG` chooses the
+/// level (default `default_level`).
+///
+/// # Errors
+/// If the log file cannot be opened.
+pub fn init_logging(file: Option<&Path>, default_level: &str) -> std::io::Result<()> {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    match file {
+        Some(path) => {
+            let f = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+            builder.with_ansi(false).with_writer(std::sync::Mutex::new(f)).init();
+        }
+        None => builder.with_writer(std::io::stderr).init(),
+    }
+    Ok(())
+}
+
+/// A flag raised by SIGINT or SIGTERM (after which the process should finish cleanly).
+///
+/// # Errors
+/// If a handler is already installed.
+pub fn stop_on_signals() -> Result<Arc<AtomicBool>, ctrlc::Error> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
+    Ok(stop)
+}
+
+/// The exit status of process `name` after `result`, which is also logged: 0 when it
+/// finished, 130 when it was told to stop first, 1 (the error on stderr) when it failed.
+pub fn exit_code(name: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e)
+            if e.chain().any(|c| {
+                matches!(c.downcast_ref(), Some(crate::ipc::IpcError::Stopped { .. }))
+            }) =>
+        {
+            tracing::info!("{name}: stopped before the run's end");
+            std::process::ExitCode::from(130)
+        }
+        Err(e) => {
+            tracing::error!("{name}: {e:#}");
+            eprintln!("{name}: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
 }

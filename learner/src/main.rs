@@ -1,23 +1,122 @@
-//! `rewsac-learner`: the process that runs SAC updates on reweighted imaginary and real data and publishes policy/critic snapshots.
-//!
-//! Not implemented yet: the distributed pipeline is issue 7. Until then this binary parses its
-//! arguments and exits with status 2 and a message saying so.
+//! `rewsac-learner`: the learner of a pipeline run. Each iteration it takes the actors' real
+//! rows, the weight network after weight-meta's meta step and the model-trainer's rollouts,
+//! runs the `K` reweighted SAC updates and the real update, publishes the policy and the
+//! critics, and writes the run's metrics (DESIGN.md §2, the last row). Its loop is the
+//! learner's half of [`rewsac_common::train::Trainer`], so a `sync` run is the single-process
+//! run. Started by `rewsac launch`, not by hand.
 
 use clap::Parser;
+use rewsac_common::algo::imagine::TransitionSets;
+use rewsac_common::config::Algo;
+use rewsac_common::env::make_task;
+use rewsac_common::ipc::{Channel, Stamp};
+use rewsac_common::pipeline::codec::*;
+use rewsac_common::pipeline::context::ProcessContext;
+use rewsac_common::pipeline::intake::{RealIntake, recv_at};
+use rewsac_common::process::{ProcessArgs, exit_code};
+use rewsac_common::train::Trainer;
+use rewsac_common::train::schedule::iterations;
 
-/// rewsac-learner — NOT IMPLEMENTED YET (the multi-process pipeline is issue 7).
-///
-/// The process that runs SAC updates on reweighted imaginary and real data and publishes policy/critic snapshots.
-/// Today it only parses its arguments and exits with status 2; use `rewsac rollout`
-/// (and, once they land, `rewsac train` / `rewsac launch`).
+/// The learner of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
-#[command(name = "rewsac-learner", version, verbatim_doc_comment)]
+#[command(name = "rewsac-learner", version)]
 struct Cli {
     #[command(flatten)]
-    args: rewsac_common::process::ProcessArgs,
+    args: ProcessArgs,
 }
 
 fn main() -> std::process::ExitCode {
-    let _cli = Cli::parse();
-    rewsac_common::process::not_implemented_yet("rewsac-learner")
+    let cli = Cli::parse();
+    exit_code("learner", run(&cli.args))
+}
+
+fn run(args: &ProcessArgs) -> anyhow::Result<()> {
+    let mut ctx = ProcessContext::join("learner", args)?;
+    let config = ctx.config.clone();
+    let spec = make_task(&config.run.task)?.spec().clone();
+    let (obs, act) = (spec.obs_dim, spec.act_dim);
+    let mut trainer = Trainer::pipeline_learner(&config, &args.run_dir)?;
+    let samples = config.model.members * config.imagine.samples_per_member;
+    let dims = (obs, act, samples);
+    let model_based = config.run.algo != Algo::Sac;
+    let e = &ctx.endpoint;
+    let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
+    let [weights, train, probe] =
+        [Channel::Weights, Channel::ImaginedTrain, Channel::ImaginedProbe]
+            .map(|c| e.subscriber::<f32>(c));
+    let (weights, train, probe) = (weights?, train?, probe?);
+    let mut payload = Vec::new();
+    encode_critic(&trainer.sac().state, &mut payload);
+    let policy = e.publisher::<f32>(Channel::Policy, trainer.sac().state.policy.len(), 0)?;
+    let critic = e.publisher::<f32>(Channel::Critic, payload.len(), 0)?;
+    ctx.start(|| {
+        real.subscriber().connect()?;
+        [&weights, &train, &probe].iter().try_for_each(|s| s.connect())?;
+        policy.connect()?;
+        critic.connect()
+    })?;
+    let mut probes = vec![TransitionSets::default(); config.reweight.probe_temperatures.len()];
+    for t in 0..iterations(&config) {
+        trainer.take_real(real.receive(t)?)?;
+        if trainer.learning() {
+            let mut meta = None;
+            if trainer.meta_due() {
+                let frame = recv_at(&weights, t)?;
+                if let Some(state) = trainer.reweight_state_mut() {
+                    meta = Some(decode_weights(frame.payload(), state)?);
+                }
+            }
+            if model_based {
+                let frame = recv_at(&train, t)?;
+                let h = frame.header();
+                if let Some(sets) = trainer.train_sets_mut() {
+                    decode_sets(frame.payload(), (h.rows as usize, h.width as usize), dims, sets)?;
+                }
+                trainer.take_train_sets(meta)?;
+            }
+            if trainer.probes_due() {
+                for (k, sets) in probes.iter_mut().enumerate() {
+                    let frame = recv_at(&probe, t)?;
+                    let h = frame.header();
+                    if h.version != k as u64 {
+                        anyhow::bail!(
+                            "{}: probe {} arrived where probe {k} was due",
+                            probe.service(),
+                            h.version
+                        );
+                    }
+                    decode_sets(frame.payload(), (h.rows as usize, h.width as usize), dims, sets)?;
+                }
+                trainer.take_probes(&probes)?;
+            }
+            trainer.imaginary_updates()?;
+            trainer.real_updates()?;
+        }
+        let state = &trainer.sac().state;
+        let stamp = Stamp { version: state.updates, iteration: t, rows: 1 };
+        encode_policy(state, &mut payload);
+        policy.send(stamp, &payload)?;
+        encode_critic(state, &mut payload);
+        critic.send(stamp, &payload)?;
+        trainer.end_iteration()?;
+        let (env_steps, last_return) = (trainer.env_steps(), trainer.last_return());
+        let updates = trainer.sac().state.updates;
+        ctx.progress(|b| {
+            b.iterations = t + 1;
+            b.env_steps = env_steps;
+            b.updates = updates;
+            b.last_return = last_return;
+        })?;
+        if ctx.should_stop()? {
+            anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: "learner".into() });
+        }
+    }
+    let mut summary = trainer.summary("");
+    // The ensemble is the model-trainer's; the supervisor adds its checksum.
+    summary.checksums.ensemble = None;
+    std::fs::write(
+        ctx.dir.checkpoints_dir().join("learner.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    ctx.finish()
 }

@@ -1,23 +1,126 @@
-//! `rewsac-model-trainer`: the process that trains the bootstrapped ensemble and generates imaginary rollouts.
-//!
-//! Not implemented yet: the distributed pipeline is issue 7. Until then this binary parses its
-//! arguments and exits with status 2 and a message saying so.
+//! `rewsac-model-trainer`: the model-trainer of a pipeline run (PE-SAC, ReW-PE-SAC). Each
+//! iteration it adds the actors' real rows to its replay buffer, refits the ensemble when due,
+//! and imagines the meta step's sets, the training rollouts and the probes (DESIGN.md §2, the
+//! fit and imagine rows). Started by `rewsac launch`, not by hand.
 
 use clap::Parser;
+use rewsac_common::algo::imagine::TransitionSets;
+use rewsac_common::algo::sac::Sac;
+use rewsac_common::config::Config;
+use rewsac_common::env::make_task;
+use rewsac_common::ipc::{Channel, FramePublisher, Stamp};
+use rewsac_common::pipeline::codec::{decode_policy, encode_sets, sets_width};
+use rewsac_common::pipeline::context::ProcessContext;
+use rewsac_common::pipeline::intake::{RealIntake, recv_at};
+use rewsac_common::process::{ProcessArgs, exit_code};
+use rewsac_common::replay::ReplayBuffer;
+use rewsac_common::rng::{Role, stream};
+use rewsac_common::train::imagination::Imagination;
+use rewsac_common::train::schedule::{fit_due, iterations, learning, meta_due};
+use rewsac_common::train::{MetricsWriter, checksum_hex};
 
-/// rewsac-model-trainer — NOT IMPLEMENTED YET (the multi-process pipeline is issue 7).
-///
-/// The process that trains the bootstrapped ensemble and generates imaginary rollouts.
-/// Today it only parses its arguments and exits with status 2; use `rewsac rollout`
-/// (and, once they land, `rewsac train` / `rewsac launch`).
+/// The model-trainer of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
-#[command(name = "rewsac-model-trainer", version, verbatim_doc_comment)]
+#[command(name = "rewsac-model-trainer", version)]
 struct Cli {
     #[command(flatten)]
-    args: rewsac_common::process::ProcessArgs,
+    args: ProcessArgs,
 }
 
 fn main() -> std::process::ExitCode {
-    let _cli = Cli::parse();
-    rewsac_common::process::not_implemented_yet("rewsac-model-trainer")
+    let cli = Cli::parse();
+    exit_code("model-trainer", run(&cli.args))
+}
+
+/// The most sets one frame of each imagination holds: `horizon` per rollout.
+fn max_sets(config: &Config) -> [usize; 3] {
+    let (h, r) = (config.imagine.horizon, &config.reweight);
+    let per_iteration = config.pipeline.steps_per_iteration() as usize;
+    [r.meta_rollouts * h, config.imagine.rollouts * per_iteration * h, r.probe_rollouts * h]
+}
+
+fn run(args: &ProcessArgs) -> anyhow::Result<()> {
+    let mut ctx = ProcessContext::join("model-trainer", args)?;
+    let config = ctx.config.clone();
+    let task = make_task(&config.run.task)?;
+    let (obs, act) = (task.spec().obs_dim, task.spec().act_dim);
+    let mut sac =
+        Sac::new(obs, act, &config.sac, &mut stream(config.run.seed, Role::Learner, u64::MAX));
+    let mut replay = ReplayBuffer::new(obs, act, config.replay.capacity)?;
+    let mut imagination = Imagination::new(&config, obs, act);
+    let mut model_rows = MetricsWriter::open(&ctx.dir.metrics_path("model"), 0)?;
+    let samples = config.model.members * config.imagine.samples_per_member;
+    let width = sets_width(obs, act, samples);
+    let e = &ctx.endpoint;
+    let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
+    let policy = e.subscriber::<f32>(Channel::Policy)?;
+    let [meta_max, train_max, probe_max] = max_sets(&config).map(|n| n * width);
+    let meta = e.publisher::<f32>(Channel::ImaginedMeta, meta_max, 0)?;
+    let train = e.publisher::<f32>(Channel::ImaginedTrain, train_max, 0)?;
+    let probe = e.publisher::<f32>(Channel::ImaginedProbe, probe_max, 0)?;
+    ctx.start(|| {
+        real.subscriber().connect()?;
+        policy.connect()?;
+        [&meta, &train, &probe].iter().try_for_each(|p| p.connect())
+    })?;
+    let (mut sets, mut payload) = (TransitionSets::default(), Vec::new());
+    let send = |publisher: &FramePublisher<f32>,
+                sets: &TransitionSets,
+                version,
+                t,
+                payload: &mut Vec<f32>| {
+        let rows = encode_sets(sets, payload) as u64;
+        publisher.send(Stamp { version, iteration: t, rows }, payload)
+    };
+    let per_iteration = config.pipeline.steps_per_iteration();
+    for t in 0..iterations(&config) {
+        real.receive(t)?.push_into(&mut replay)?;
+        let env_steps = (t + 1) * per_iteration;
+        if t > 0 {
+            decode_policy(recv_at(&policy, t - 1)?.payload(), &mut sac.state)?;
+        }
+        if learning(&config, env_steps) {
+            if fit_due(&config, env_steps) {
+                let report = imagination.refit(&config, &replay);
+                model_rows.write(&imagination.row(env_steps, &report))?;
+            }
+            if meta_due(&config, env_steps) {
+                let task = task.as_ref();
+                if let Some(s) = imagination.imagine_meta(&config, env_steps, task, &replay)? {
+                    send(&meta, s, 0, t, &mut payload)?;
+                }
+            }
+            imagination.imagine_train(
+                &config,
+                env_steps,
+                task.as_ref(),
+                &replay,
+                &mut sac,
+                &mut sets,
+            )?;
+            send(&train, &sets, 0, t, &mut payload)?;
+            let task = task.as_ref();
+            if let Some(probes) =
+                imagination.imagine_probes(&config, env_steps, task, &replay, &mut sac)?
+            {
+                for (k, s) in probes.iter().enumerate() {
+                    send(&probe, s, k as u64, t, &mut payload)?;
+                }
+            }
+        }
+        ctx.progress(|b| {
+            b.iterations = t + 1;
+            b.env_steps = env_steps;
+            b.updates = imagination.fits();
+        })?;
+        if ctx.should_stop()? {
+            anyhow::bail!(rewsac_common::ipc::IpcError::Stopped {
+                service: "model-trainer".into()
+            });
+        }
+    }
+    model_rows.flush()?;
+    let report = serde_json::json!({ "ensemble": checksum_hex(imagination.model_params()) });
+    std::fs::write(ctx.dir.checkpoints_dir().join("model-trainer.json"), report.to_string())?;
+    ctx.finish()
 }

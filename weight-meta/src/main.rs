@@ -1,23 +1,109 @@
-//! `rewsac-weight-meta`: the process that runs the meta-gradient updates of the weight network.
-//!
-//! Not implemented yet: the distributed pipeline is issue 7. Until then this binary parses its
-//! arguments and exits with status 2 and a message saying so.
+//! `rewsac-weight-meta`: the weight-meta process of a ReW-PE-SAC pipeline run. Each iteration
+//! it adds the actors' real rows to its replay buffer, takes the meta step of the weight
+//! network on the model-trainer's meta sets against the learner's newest critics and policy,
+//! publishes the weight network, and merges the features of the training rollouts into its
+//! statistics (DESIGN.md §2, the meta-step row). Started by `rewsac launch`, not by hand.
 
 use clap::Parser;
+use rewsac_common::algo::imagine::TransitionSets;
+use rewsac_common::algo::reweight::Reweighter;
+use rewsac_common::algo::sac::Sac;
+use rewsac_common::env::make_task;
+use rewsac_common::ipc::{Channel, Frame, Stamp};
+use rewsac_common::pipeline::codec::*;
+use rewsac_common::pipeline::context::ProcessContext;
+use rewsac_common::pipeline::intake::{RealIntake, recv_at};
+use rewsac_common::process::{ProcessArgs, exit_code};
+use rewsac_common::replay::{Batch, ReplayBuffer};
+use rewsac_common::rng::{Role, stream};
+use rewsac_common::train::checksum_hex;
+use rewsac_common::train::schedule::{iterations, learning, meta_due};
+use rewsac_common::train::weight_meta::meta_step;
 
-/// rewsac-weight-meta — NOT IMPLEMENTED YET (the multi-process pipeline is issue 7).
-///
-/// The process that runs the meta-gradient updates of the weight network.
-/// Today it only parses its arguments and exits with status 2; use `rewsac rollout`
-/// (and, once they land, `rewsac train` / `rewsac launch`).
+/// The weight-meta process of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
-#[command(name = "rewsac-weight-meta", version, verbatim_doc_comment)]
+#[command(name = "rewsac-weight-meta", version)]
 struct Cli {
     #[command(flatten)]
-    args: rewsac_common::process::ProcessArgs,
+    args: ProcessArgs,
 }
 
 fn main() -> std::process::ExitCode {
-    let _cli = Cli::parse();
-    rewsac_common::process::not_implemented_yet("rewsac-weight-meta")
+    let cli = Cli::parse();
+    exit_code("weight-meta", run(&cli.args))
+}
+
+fn run(args: &ProcessArgs) -> anyhow::Result<()> {
+    let mut ctx = ProcessContext::join("weight-meta", args)?;
+    let config = ctx.config.clone();
+    let spec = make_task(&config.run.task)?.spec().clone();
+    let (obs, act) = (spec.obs_dim, spec.act_dim);
+    let seed = config.run.seed;
+    let mut sac = Sac::new(obs, act, &config.sac, &mut stream(seed, Role::Learner, u64::MAX));
+    let mut replay = ReplayBuffer::new(obs, act, config.replay.capacity)?;
+    let mut rng = stream(seed, Role::WeightMeta, u64::MAX);
+    let mut reweighter = Reweighter::new(obs, act, &config.reweight, &mut rng);
+    let samples = config.model.members * config.imagine.samples_per_member;
+    let dims = (obs, act, samples);
+    let e = &ctx.endpoint;
+    let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
+    let [policy, critic, meta, train] =
+        [Channel::Policy, Channel::Critic, Channel::ImaginedMeta, Channel::ImaginedTrain]
+            .map(|c| e.subscriber::<f32>(c));
+    let (policy, critic, meta, train) = (policy?, critic?, meta?, train?);
+    let mut payload = Vec::new();
+    encode_weights(&reweighter.state, &Default::default(), &mut payload);
+    let weights = e.publisher::<f32>(Channel::Weights, payload.len(), 0)?;
+    ctx.start(|| {
+        real.subscriber().connect()?;
+        [&policy, &critic, &meta, &train].iter().try_for_each(|s| s.connect())?;
+        weights.connect()
+    })?;
+    let (mut sets, mut batch) = (TransitionSets::default(), Batch::default());
+    let decode = |frame: &Frame<f32>, sets: &mut TransitionSets| {
+        let h = frame.header();
+        decode_sets(frame.payload(), (h.rows as usize, h.width as usize), dims, sets)
+    };
+    let per_iteration = config.pipeline.steps_per_iteration();
+    for t in 0..iterations(&config) {
+        real.receive(t)?.push_into(&mut replay)?;
+        let env_steps = (t + 1) * per_iteration;
+        if t > 0 {
+            decode_policy(recv_at(&policy, t - 1)?.payload(), &mut sac.state)?;
+            decode_critic(recv_at(&critic, t - 1)?.payload(), &mut sac.state)?;
+        }
+        if learning(&config, env_steps) {
+            if meta_due(&config, env_steps) {
+                decode(&recv_at(&meta, t)?, &mut sets)?;
+                let stats = meta_step(
+                    &mut reweighter,
+                    &config,
+                    env_steps,
+                    &replay,
+                    &sac,
+                    &sets,
+                    &mut batch,
+                )?;
+                encode_weights(&reweighter.state, &stats, &mut payload);
+                weights.send(
+                    Stamp { version: reweighter.state.version, iteration: t, rows: 1 },
+                    &payload,
+                )?;
+            }
+            // The training rollouts' features join the statistics, as in the learner's replica.
+            decode(&recv_at(&train, t)?, &mut sets)?;
+            reweighter.observe(&sets);
+        }
+        ctx.progress(|b| {
+            b.iterations = t + 1;
+            b.env_steps = env_steps;
+            b.updates = reweighter.state.meta_steps;
+        })?;
+        if ctx.should_stop()? {
+            anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: "weight-meta".into() });
+        }
+    }
+    let report = serde_json::json!({ "weights": checksum_hex(&reweighter.state.theta_w) });
+    std::fs::write(ctx.dir.checkpoints_dir().join("weight-meta.json"), report.to_string())?;
+    ctx.finish()
 }

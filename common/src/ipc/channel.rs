@@ -15,8 +15,10 @@ pub enum Channel {
     Critic,
     /// Model-trainer → weight-meta: the meta step's sets.
     ImaginedMeta,
-    /// Model-trainer → learner: the iteration's training rollouts.
+    /// Model-trainer → learner, weight-meta: the iteration's training rollouts.
     ImaginedTrain,
+    /// Model-trainer → learner: the diagnostic probe sets, one frame per temperature.
+    ImaginedProbe,
     /// Weight-meta → learner: weight-network snapshots.
     Weights,
     /// Every process → supervisor: liveness and progress.
@@ -43,12 +45,13 @@ pub struct Qos {
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Channel; 8] = [
+    pub const ALL: [Channel; 9] = [
         Channel::Real,
         Channel::Policy,
         Channel::Critic,
         Channel::ImaginedMeta,
         Channel::ImaginedTrain,
+        Channel::ImaginedProbe,
         Channel::Weights,
         Channel::Heartbeat,
         Channel::Control,
@@ -62,6 +65,7 @@ impl Channel {
             Channel::Critic => "critic",
             Channel::ImaginedMeta => "imagined/meta",
             Channel::ImaginedTrain => "imagined/train",
+            Channel::ImaginedProbe => "imagined/probe",
             Channel::Weights => "weights",
             Channel::Heartbeat => "heartbeat",
             Channel::Control => "control",
@@ -76,6 +80,7 @@ impl Channel {
             Channel::Critic => Kind::Critic,
             Channel::ImaginedMeta => Kind::ImaginedMeta,
             Channel::ImaginedTrain => Kind::ImaginedTrain,
+            Channel::ImaginedProbe => Kind::ImaginedProbe,
             Channel::Weights => Kind::Weights,
             Channel::Heartbeat => Kind::Heartbeat,
             Channel::Control => Kind::Control,
@@ -114,6 +119,10 @@ impl Channel {
             Channel::Policy | Channel::Critic | Channel::Weights => snapshot,
             Channel::ImaginedMeta | Channel::ImaginedTrain => {
                 Qos { history: 0, buffer: lag, overwrite_oldest: false, ..snapshot }
+            }
+            // All of an iteration's temperatures arrive before the learner reads the first.
+            Channel::ImaginedProbe => {
+                Qos { history: 0, buffer: 16 * lag, overwrite_oldest: false, ..snapshot }
             }
             Channel::Heartbeat => {
                 Qos { history: 0, buffer: 16 * everyone, publishers: everyone, ..snapshot }

@@ -23,11 +23,13 @@ pub enum Kind {
     Heartbeat = 7,
     /// A supervisor's command (bincode).
     Control = 8,
+    /// Diagnostic probe sets of one explore temperature.
+    ImaginedProbe = 9,
 }
 
 impl Kind {
     /// Every kind, in number order.
-    pub const ALL: [Kind; 8] = [
+    pub const ALL: [Kind; 9] = [
         Kind::Real,
         Kind::Policy,
         Kind::Critic,
@@ -36,6 +38,7 @@ impl Kind {
         Kind::Weights,
         Kind::Heartbeat,
         Kind::Control,
+        Kind::ImaginedProbe,
     ];
 
     /// The kind numbered `code`, if any.

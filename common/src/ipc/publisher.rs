@@ -76,6 +76,20 @@ impl<T: Element> FramePublisher<T> {
         &self.service
     }
 
+    /// Connects to every subscriber that exists now (and hands a late one the history).
+    ///
+    /// # Errors
+    /// If a connection cannot be made.
+    pub fn connect(&self) -> Result<(), IpcError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(|e| IpcError::iceoryx(&self.service, "connect", e))?;
+        self.notifier
+            .update_connections()
+            .map_err(|e| IpcError::iceoryx(&self.service, "connect", e))
+    }
+
     /// Publishes `payload` (`stamp.rows` rows of equal width) and wakes the subscribers.
     ///
     /// # Errors

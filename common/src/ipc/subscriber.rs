@@ -77,6 +77,18 @@ impl<T: Element> FrameSubscriber<T> {
         &self.service
     }
 
+    /// Connects to every publisher that exists now: a frame sent before this may be lost
+    /// once the buffer is full.
+    ///
+    /// # Errors
+    /// If a connection cannot be made.
+    pub fn connect(&self) -> Result<(), IpcError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.subscriber
+            .update_connections()
+            .map_err(|e| IpcError::iceoryx(&self.service, "connect", e))
+    }
+
     /// The next frame, if one is waiting.
     ///
     /// # Errors

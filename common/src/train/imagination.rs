@@ -6,10 +6,11 @@
 
 use serde::Serialize;
 
+use super::schedule::{learns_weights, probes_due};
 use crate::algo::imagine::{Actions, Imaginer, TransitionSets};
 use crate::algo::model::{DynamicsModel, FitReport, ModelData, ModelState};
 use crate::algo::sac::Sac;
-use crate::config::{Algo, Config};
+use crate::config::Config;
 use crate::env::Task;
 use crate::nn::with_gemm_threads;
 use crate::replay::{Batch, ReplayBuffer, SequenceBatch};
@@ -170,13 +171,10 @@ impl Imagination {
         replay: &ReplayBuffer,
         sac: &mut Sac<f32>,
     ) -> anyhow::Result<Option<&[TransitionSets]>> {
-        let r = &config.reweight;
-        if !self.reweighting
-            || r.probe_temperatures.is_empty()
-            || !env_step.is_multiple_of(r.probe_every)
-        {
+        if !probes_due(config, env_step) {
             return Ok(None);
         }
+        let r = &config.reweight;
         let mut rng = stream(config.run.seed, Role::Probe, env_step);
         self.probe_sets.resize_with(r.probe_temperatures.len(), TransitionSets::default);
         for (&temperature, out) in r.probe_temperatures.iter().zip(&mut self.probe_sets) {
@@ -187,11 +185,6 @@ impl Imagination {
         }
         Ok(Some(&self.probe_sets))
     }
-}
-
-/// Whether the run learns weights: ReW-PE-SAC with `reweight.learn`.
-pub fn learns_weights(config: &Config) -> bool {
-    config.run.algo == Algo::RewPeSac && config.reweight.learn
 }
 
 /// Rollouts of `imagine.horizon` steps with `imagine.samples_per_member` draws per member

@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use super::diagnostics::{ProbeRow, WeightsRow};
 use super::imaginary_learner::ImaginaryLearner;
-use super::imagination::{Imagination, ModelRow, learns_weights};
+use super::imagination::{Imagination, ModelRow};
+use super::schedule::learns_weights;
 use super::weight_meta::meta_step;
 use crate::algo::imagine::TransitionSets;
 use crate::algo::model::{FitReport, ModelState};
@@ -40,8 +41,9 @@ pub(super) struct ModelBased {
     /// The weight network (ReW-PE-SAC with `reweight.learn`).
     pub(super) reweighter: Option<Reweighter>,
     meta_real: Batch,
-    /// The buffers of the next training rollouts (an iteration the pool dropped).
-    sets: TransitionSets,
+    /// The iteration's training rollouts, before they join the pool (then the buffers of
+    /// an iteration the pool dropped).
+    pub(super) sets: TransitionSets,
 }
 
 impl ModelBased {
@@ -124,7 +126,7 @@ impl ModelBased {
         meta_step(reweighter, config, env_step, replay, sac, sets, &mut self.meta_real).map(Some)
     }
 
-    /// The training rollouts of the iteration into the pool.
+    /// The training rollouts of the iteration, into [`ModelBased::sets`].
     pub(super) fn imagine(
         &mut self,
         config: &Config,
@@ -134,7 +136,11 @@ impl ModelBased {
         sac: &mut Sac<f32>,
     ) -> anyhow::Result<()> {
         let out = &mut self.sets;
-        self.imagination.imagine_train(config, env_step, task, replay, sac, out)?;
+        self.imagination.imagine_train(config, env_step, task, replay, sac, out)
+    }
+
+    /// [`ModelBased::sets`] into the pool.
+    pub(super) fn add_train_sets(&mut self) -> anyhow::Result<()> {
         let sets = std::mem::take(&mut self.sets);
         if let Some(dropped) = self.learner.add(sets, self.reweighter.as_mut())? {
             self.sets = dropped;
@@ -164,6 +170,17 @@ impl ModelBased {
         let Some(reweighter) = self.reweighter.as_mut() else { return Ok(None) };
         let probes = self.imagination.imagine_probes(config, env_step, task, replay, sac)?;
         let Some(probes) = probes else { return Ok(None) };
+        self.learner.probe_row(config, env_step, probes, reweighter).map(Some)
+    }
+
+    /// The probe row of probes imagined elsewhere (ReW-PE-SAC only).
+    pub(super) fn score_probes(
+        &mut self,
+        config: &Config,
+        env_step: u64,
+        probes: &[TransitionSets],
+    ) -> anyhow::Result<Option<ProbeRow>> {
+        let Some(reweighter) = self.reweighter.as_mut() else { return Ok(None) };
         self.learner.probe_row(config, env_step, probes, reweighter).map(Some)
     }
 

@@ -9,7 +9,7 @@
 use crate::replay::{ReplayBuffer, ReplayError, Transition};
 
 /// Real transitions of one iteration, row after row.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct RealBatch {
     obs_dim: usize,
     act_dim: usize,

@@ -2,6 +2,49 @@
 //! `pipeline.steps_per_iteration()` env steps, so a period counted in env steps is due in the
 //! iteration that reaches one of its multiples; every process of the pipeline asks the same.
 
+use crate::config::{Algo, Config};
+
+/// Iterations of a run: enough to take `run.steps` env steps.
+pub fn iterations(config: &Config) -> u64 {
+    config.run.steps.div_ceil(config.pipeline.steps_per_iteration())
+}
+
+/// Whether the iteration that ended at `env_steps` learns: the random steps are done.
+pub fn learning(config: &Config, env_steps: u64) -> bool {
+    env_steps >= config.sac.random_steps
+}
+
+/// Whether `period` env steps after the random ones came round in the iteration that ended
+/// at `env_steps`.
+fn since_random(config: &Config, env_steps: u64, period: u64) -> bool {
+    let spi = config.pipeline.steps_per_iteration();
+    crossed(env_steps, spi, config.sac.random_steps, period)
+}
+
+/// Whether the ensemble is refitted in that iteration (PE-SAC, ReW-PE-SAC).
+pub fn fit_due(config: &Config, env_steps: u64) -> bool {
+    config.run.algo != Algo::Sac && since_random(config, env_steps, config.model.train_every)
+}
+
+/// Whether the run learns weights: ReW-PE-SAC with `reweight.learn`.
+pub fn learns_weights(config: &Config) -> bool {
+    config.run.algo == Algo::RewPeSac && config.reweight.learn
+}
+
+/// Whether the weight network takes a meta step in that iteration.
+pub fn meta_due(config: &Config, env_steps: u64) -> bool {
+    learns_weights(config) && since_random(config, env_steps, config.reweight.meta_every)
+}
+
+/// Whether the weights of probe sets are measured in that iteration: at every multiple of
+/// `reweight.probe_every` env steps, when there are probe temperatures.
+pub fn probes_due(config: &Config, env_steps: u64) -> bool {
+    let r = &config.reweight;
+    learns_weights(config)
+        && !r.probe_temperatures.is_empty()
+        && env_steps.is_multiple_of(r.probe_every)
+}
+
 /// Whether `env_steps − offset` reached a multiple of `period` (zero included) in the
 /// iteration of `steps_per_iteration` env steps that ended at `env_steps`: some `m·period`
 /// in `(before, after]`. False while `env_steps − offset` is negative.

@@ -169,7 +169,11 @@ pub struct Trainer {
     replay: ReplayBuffer,
     /// The ensemble and the imaginary pool (PE-SAC).
     model_based: Option<ModelBased>,
-    writers: Vec<MetricsWriter>,
+    /// One per stream of [`STREAMS`]; `None` for a stream another process writes.
+    writers: Vec<Option<MetricsWriter>>,
+    /// The learner of a pipeline: its inputs come from other processes, it has no actors
+    /// and writes no model rows or checkpoints.
+    pipeline_learner: bool,
     env_steps: u64,
     episodes: u64,
     evals: u64,
@@ -242,6 +246,11 @@ impl Trainer {
         self.env_steps
     }
 
+    /// Return of the last finished training episode.
+    pub fn last_return(&self) -> Option<f64> {
+        self.interval.last_return
+    }
+
     /// The SAC learner (critics, policy, temperature).
     pub fn sac(&self) -> &Sac<f32> {
         &self.sac
@@ -270,8 +279,33 @@ impl Trainer {
             &mut stream(config.run.seed, Role::Learner, u64::MAX),
         );
         let replay = ReplayBuffer::new(spec.obs_dim, spec.act_dim, config.replay.capacity)?;
-        let writers = Self::open_writers(&dir, &[])?;
+        let writers = Self::open_writers(&dir, &[], &STREAMS)?;
         Self::assemble(config, dir, actors, sac, replay, writers)
+    }
+
+    /// The learner of a pipeline run in `root` (made by the supervisor): the trainer without
+    /// its actors, whose real rows, imaginary sets and weights arrive from the other
+    /// processes ([`Trainer::take_real`], [`Trainer::take_train_sets`],
+    /// [`Trainer::take_probes`]). It writes every metrics stream but `model`.
+    ///
+    /// # Errors
+    /// If a metrics stream cannot be opened.
+    pub fn pipeline_learner(config: &Config, root: &Path) -> anyhow::Result<Self> {
+        let dir = RunDir::at(root);
+        let eval_task = make_task(&config.run.task)?;
+        let spec = eval_task.spec().clone();
+        let sac = Sac::new(
+            spec.obs_dim,
+            spec.act_dim,
+            &config.sac,
+            &mut stream(config.run.seed, Role::Learner, u64::MAX),
+        );
+        let replay = ReplayBuffer::new(spec.obs_dim, spec.act_dim, config.replay.capacity)?;
+        let streams: Vec<&str> = STREAMS.iter().copied().filter(|&s| s != "model").collect();
+        let writers = Self::open_writers(&dir, &[], &streams)?;
+        let mut trainer = Self::assemble(config, dir, Vec::new(), sac, replay, writers)?;
+        trainer.pipeline_learner = true;
+        Ok(trainer)
     }
 
     /// The run in `root`, continued from its latest checkpoint.
@@ -316,7 +350,7 @@ impl Trainer {
             );
         }
         let sac = Sac::from_state(nets, ck.sac, &config.sac);
-        let writers = Self::open_writers(&dir, &ck.metrics_bytes)?;
+        let writers = Self::open_writers(&dir, &ck.metrics_bytes, &STREAMS)?;
         let mut run = Self::assemble(config, dir, actors, sac, ck.replay, writers)?;
         run.env_steps = ck.env_steps;
         run.episodes = ck.episodes;
@@ -342,7 +376,7 @@ impl Trainer {
         actors: Vec<Actor>,
         sac: Sac<f32>,
         replay: ReplayBuffer,
-        writers: Vec<MetricsWriter>,
+        writers: Vec<Option<MetricsWriter>>,
     ) -> anyhow::Result<Self> {
         let eval_task = make_task(&config.run.task)?;
         let spec = eval_task.spec();
@@ -352,13 +386,14 @@ impl Trainer {
         Ok(Self {
             config: config.clone(),
             dir,
-            episodes_in_flight: Episodes::new(actors.len()),
+            episodes_in_flight: Episodes::new(config.pipeline.actors),
             actors,
             eval_task,
             sac,
             replay,
             model_based,
             writers,
+            pipeline_learner: false,
             env_steps: 0,
             episodes: 0,
             evals: 0,
@@ -375,14 +410,31 @@ impl Trainer {
         })
     }
 
-    fn open_writers(dir: &RunDir, keep: &[(String, u64)]) -> anyhow::Result<Vec<MetricsWriter>> {
+    /// Writers of the streams in `open` (the others `None`), each cut to its length in
+    /// `keep` (a checkpoint's) or emptied.
+    fn open_writers(
+        dir: &RunDir,
+        keep: &[(String, u64)],
+        open: &[&str],
+    ) -> anyhow::Result<Vec<Option<MetricsWriter>>> {
         STREAMS
             .iter()
             .map(|name| {
+                if !open.contains(name) {
+                    return Ok(None);
+                }
                 let bytes = keep.iter().find(|(n, _)| n == name).map_or(0, |(_, b)| *b);
-                Ok(MetricsWriter::open(&dir.metrics_path(name), bytes)?)
+                Ok(Some(MetricsWriter::open(&dir.metrics_path(name), bytes)?))
             })
             .collect()
+    }
+
+    /// Writes `row` to stream `stream` (if this process writes it).
+    fn write_row<R: Serialize>(&mut self, stream: usize, row: &R) -> std::io::Result<()> {
+        match &mut self.writers[stream] {
+            Some(w) => w.write(row),
+            None => Ok(()),
+        }
     }
 
     fn wall_s(&self) -> f64 {
@@ -398,7 +450,7 @@ impl Trainer {
             length: end.length,
             real_critic_loss: end.real_critic_loss,
         };
-        self.writers[EPISODES].write(&row)?;
+        self.write_row(EPISODES, &row)?;
         let i = &mut self.interval;
         i.episodes += 1;
         i.return_sum += end.episode_return;
@@ -430,7 +482,7 @@ impl Trainer {
             env_steps_per_s: (self.env_steps - self.interval_first_step) as f64 / secs,
             wall_s: self.wall_s(),
         };
-        self.writers[TRAIN].write(&row)?;
+        self.write_row(TRAIN, &row)?;
         self.interval =
             IntervalStats { last_return: self.interval.last_return, ..Default::default() };
         self.interval_started = Instant::now();
@@ -450,7 +502,7 @@ impl Trainer {
             self.env_steps,
             Some(self.config.sac.gamma),
         )?;
-        self.writers[EVAL].write(&EvalRow { result: &result, critic })?;
+        self.write_row(EVAL, &EvalRow { result: &result, critic })?;
         self.evals += 1;
         self.best_eval_mean = self.best_eval_mean.max(result.return_mean);
         self.last_eval = Some(result);
@@ -462,9 +514,19 @@ impl Trainer {
     /// # Errors
     /// If a metrics stream cannot be flushed or a file cannot be written.
     pub fn checkpoint(&mut self) -> anyhow::Result<()> {
+        if self.pipeline_learner {
+            // A pipeline's state lives in several processes; until they checkpoint together,
+            // its learner keeps its metrics and policy snapshots only.
+            for w in self.writers.iter_mut().flatten() {
+                w.flush()?;
+            }
+            return self.write_policy_snapshot();
+        }
         let mut metrics_bytes = Vec::with_capacity(STREAMS.len());
         for (name, w) in STREAMS.iter().zip(&mut self.writers) {
-            metrics_bytes.push((name.to_string(), w.flush()?));
+            if let Some(w) = w {
+                metrics_bytes.push((name.to_string(), w.flush()?));
+            }
         }
         let ck = Checkpoint {
             algo: self.config.run.algo.name().to_string(),
@@ -484,9 +546,13 @@ impl Trainer {
             wall_s: self.wall_s(),
             metrics_bytes,
         };
-        let policy = snapshot::encode(self.sac.nets.policy.layout(), &self.sac.state.policy);
-        super::run_dir::write_atomically(&self.dir.policy_snapshot(self.env_steps), &policy)?;
+        self.write_policy_snapshot()?;
         ck.save(&self.dir.latest_checkpoint())
+    }
+
+    fn write_policy_snapshot(&self) -> anyhow::Result<()> {
+        let policy = snapshot::encode(self.sac.nets.policy.layout(), &self.sac.state.policy);
+        super::run_dir::write_atomically(&self.dir.policy_snapshot(self.env_steps), &policy)
     }
 
     /// Checksums of the parameters as they stand.

@@ -1,0 +1,159 @@
+//! A pipeline process's place in its run: the resolved config, the run directory, its node,
+//! the stop flag, and its side of the supervisor's conversation (the start barrier,
+//! heartbeats, `Stop`). Every process binary opens one of these first.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use super::control::{Command, Heartbeat, ProcessState, decode, encode};
+use crate::config::{Config, load_resolved};
+use crate::ipc::{
+    Channel, Endpoint, FramePublisher, FrameSubscriber, IpcError, Stamp, Topology, run_tag,
+};
+use crate::process::{ProcessArgs, init_logging, stop_on_signals};
+use crate::train::RunDir;
+
+/// The longest heartbeat or command, in bytes.
+pub const MESSAGE_MAX: usize = 4096;
+/// How often a running process sends a heartbeat.
+const BEAT_EVERY: Duration = Duration::from_millis(500);
+
+/// The prefix of a run's shared-memory files: one per run, so the supervisor can tell its
+/// run's files from any other's and remove them all.
+pub fn shm_prefix(run_id: &str) -> String {
+    format!("rw{:08x}_", run_tag(run_id) as u32)
+}
+
+/// The services' topology of `config`'s run `run_id`.
+pub fn topology(config: &Config, run_id: &str) -> Topology {
+    let p = &config.pipeline;
+    Topology {
+        run_id: run_id.to_string(),
+        actors: p.actors,
+        max_staleness: p.max_staleness as usize,
+        deadline: Duration::from_secs_f64(p.deadline_s),
+        shm_prefix: Some(shm_prefix(run_id)),
+    }
+}
+
+/// A running pipeline process.
+pub struct ProcessContext {
+    /// The run's resolved configuration.
+    pub config: Config,
+    /// The run directory.
+    pub dir: RunDir,
+    /// The process's node.
+    pub endpoint: Endpoint,
+    /// Raised by SIGINT, SIGTERM or the supervisor's `Stop`.
+    pub stop: Arc<AtomicBool>,
+    heartbeat: FramePublisher<u8>,
+    control: FrameSubscriber<u8>,
+    beat: Heartbeat,
+    last_beat: Instant,
+}
+
+impl ProcessContext {
+    /// Joins the run of `args` as process `name`: logs to `logs/<name>.log`, reads the
+    /// resolved config, opens the node and its control ports.
+    ///
+    /// # Errors
+    /// If the log, the config or the node cannot be opened.
+    pub fn join(name: &str, args: &ProcessArgs) -> anyhow::Result<Self> {
+        let dir = RunDir::at(&args.run_dir);
+        std::fs::create_dir_all(dir.logs_dir())?;
+        init_logging(Some(&dir.logs_dir().join(format!("{name}.log"))), "info")?;
+        let config = load_resolved(&dir.config_path())?;
+        let stop = stop_on_signals()?;
+        let endpoint = Endpoint::new(name, topology(&config, &args.run_id), stop.clone())?;
+        let heartbeat = endpoint.publisher::<u8>(Channel::Heartbeat, MESSAGE_MAX, 0)?;
+        let control = endpoint.subscriber::<u8>(Channel::Control)?;
+        tracing::info!(pid = std::process::id(), run_id = %args.run_id, "{name} joined");
+        let beat = Heartbeat::new(name, ProcessState::Ready);
+        Ok(Self {
+            config,
+            dir,
+            endpoint,
+            stop,
+            heartbeat,
+            control,
+            beat,
+            last_beat: Instant::now(),
+        })
+    }
+
+    /// The start barrier: reports `Ready`, waits for `Connect`, runs `connect` (which connects
+    /// the process's own ports), reports `Connected` and waits for `Start`. Every publisher
+    /// and subscriber of the run exists before any is connected, so no frame is lost.
+    ///
+    /// # Errors
+    /// If the supervisor does not answer in time, says `Stop`, or a port cannot connect.
+    pub fn start(&mut self, connect: impl FnOnce() -> Result<(), IpcError>) -> anyhow::Result<()> {
+        self.send(ProcessState::Ready)?;
+        self.await_command(Command::Connect)?;
+        connect()?;
+        self.heartbeat.connect()?;
+        self.control.connect()?;
+        self.send(ProcessState::Connected)?;
+        self.await_command(Command::Start)?;
+        self.send(ProcessState::Running)
+    }
+
+    fn await_command(&self, expected: Command) -> anyhow::Result<()> {
+        loop {
+            let frame = self.control.recv()?;
+            match decode::<Command>(frame.payload())? {
+                c if c == expected => return Ok(()),
+                Command::Stop => {
+                    self.stop.store(true, Ordering::Relaxed);
+                    anyhow::bail!("the supervisor stopped the run before it started");
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// Updates the progress and sends a heartbeat if one is due.
+    ///
+    /// # Errors
+    /// If the heartbeat cannot be sent.
+    pub fn progress(&mut self, update: impl FnOnce(&mut Heartbeat)) -> Result<(), IpcError> {
+        update(&mut self.beat);
+        if self.last_beat.elapsed() >= BEAT_EVERY {
+            self.send_beat()?;
+        }
+        Ok(())
+    }
+
+    /// Whether the process should stop: a signal, or the supervisor's `Stop` (looked for
+    /// without waiting).
+    ///
+    /// # Errors
+    /// If the control channel carries a malformed frame.
+    pub fn should_stop(&self) -> Result<bool, IpcError> {
+        while let Some(frame) = self.control.try_recv()? {
+            if matches!(decode::<Command>(frame.payload()), Ok(Command::Stop)) {
+                self.stop.store(true, Ordering::Relaxed);
+            }
+        }
+        Ok(self.stop.load(Ordering::Relaxed))
+    }
+
+    /// Reports that the process finished its run.
+    ///
+    /// # Errors
+    /// If the heartbeat cannot be sent.
+    pub fn finish(&mut self) -> anyhow::Result<()> {
+        self.send(ProcessState::Done)
+    }
+
+    fn send(&mut self, state: ProcessState) -> anyhow::Result<()> {
+        self.beat.state = state;
+        Ok(self.send_beat()?)
+    }
+
+    fn send_beat(&mut self) -> Result<(), IpcError> {
+        self.last_beat = Instant::now();
+        self.heartbeat.send(Stamp { rows: 1, ..Stamp::default() }, &encode(&self.beat))
+    }
+}
