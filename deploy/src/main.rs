@@ -5,7 +5,9 @@
 //! trainer; SAC so far) and `rewsac eval` (a run's policy). The multi-process launch,
 //! experiments and reports arrive with their issues (DESIGN.md §7).
 
+mod config_args;
 mod eval;
+mod launch;
 mod rollout;
 mod train;
 
@@ -28,6 +30,8 @@ enum Command {
     Train(train::Args),
     /// Evaluate a run's policy with deterministic episodes.
     Eval(eval::Args),
+    /// Train with the multi-process pipeline (actors, model-trainer, weight-meta, learner).
+    Launch(launch::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -44,6 +48,7 @@ fn main() -> std::process::ExitCode {
         Command::Rollout(args) => rollout::run(&args).map(|()| std::process::ExitCode::SUCCESS),
         Command::Train(args) => train::run(&args),
         Command::Eval(args) => eval::run(&args).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Launch(args) => launch::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -1,43 +1,22 @@
 //! `rewsac train`: resolve the config, train in this process, write the run directory.
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use crate::config_args::ConfigArgs;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use rewsac_common::config::{Algo, Config, Overrides, Preset, load_resolved, resolve};
+use rewsac_common::config::{Config, load_resolved};
 use rewsac_common::train::{Outcome, Progress, RunDir, TrainOptions, train};
 
 /// Arguments of `rewsac train`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Algorithm: sac, pe-sac or rew-pe-sac (default: the preset's).
-    #[arg(long)]
-    algo: Option<Algo>,
-    /// Task name, see `rewsac tasks` (default: the preset's).
-    #[arg(long)]
-    task: Option<String>,
-    /// Env steps to train for (default: the preset's; with --resume, extends the run).
-    #[arg(long)]
-    steps: Option<u64>,
-    /// Seed of every random stream (default: the preset's).
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Defaults: paper, fast or smoke.
-    #[arg(long, default_value = "fast")]
-    preset: Preset,
-    /// A TOML file overriding any subset of the preset's keys.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Override one key, e.g. `--set sac.lr=1e-3` (repeatable; applied after --config).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
-    /// Where to write the run (default: runs/ALGO-TASK-seedSEED, numbered if taken).
-    #[arg(long)]
-    run_dir: Option<PathBuf>,
+    #[command(flatten)]
+    config: ConfigArgs,
     /// Continue the run in this directory from its latest checkpoint (its config.toml is used;
     /// only --steps may change).
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["algo", "task", "seed", "preset", "config", "sets", "run_dir"])]
@@ -51,23 +30,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         Some(dir) => {
             let mut config = load_resolved(&RunDir::at(dir).config_path())
                 .with_context(|| format!("{} is not a run directory to resume", dir.display()))?;
-            if let Some(steps) = args.steps {
+            if let Some(steps) = args.config.steps {
                 config.run.steps = steps;
                 config.validate()?;
             }
             (config, dir.clone(), true)
         }
         None => {
-            let overrides = Overrides {
-                file: args.config.clone(),
-                sets: args.sets.clone(),
-                algo: args.algo,
-                task: args.task.clone(),
-                seed: args.seed,
-                steps: args.steps,
-            };
-            let config = resolve(args.preset, &overrides)?;
-            let dir = args.run_dir.clone().unwrap_or_else(|| default_run_dir(&config));
+            let (config, dir) = args.config.resolve(&[])?;
             (config, dir, false)
         }
     };
@@ -125,18 +95,6 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::from(130))
         }
     }
-}
-
-/// `runs/<algo>-<task>-seed<seed>`, with `-2`, `-3`, … if it is taken.
-fn default_run_dir(config: &Config) -> PathBuf {
-    let base =
-        format!("runs/{}-{}-seed{}", config.run.algo.name(), config.run.task, config.run.seed);
-    let taken = |p: &Path| p.exists();
-    let first = PathBuf::from(&base);
-    if !taken(&first) {
-        return first;
-    }
-    (2..).map(|i| PathBuf::from(format!("{base}-{i}"))).find(|p| !taken(p)).unwrap_or(first)
 }
 
 /// A progress bar on a terminal; a plain line every `log.train_every` steps otherwise.

@@ -98,36 +98,31 @@ impl Channel {
         // Every process may subscribe (the supervisor included) and one spare, for a
         // diagnostic reader; the ports cost a few bytes of shared memory each.
         let everyone = actors + 4;
-        // A data consumer may fall `max_staleness` iterations behind and then drain; actors
-        // publish without waiting, so `real` holds many of their small batches.
-        let lag = max_staleness + 2;
-        let snapshot = Qos {
-            history: 1,
-            buffer: 2,
-            overwrite_oldest: true,
+        // A consumer may fall behind its producer: `max_staleness` iterations, and a few more
+        // while the learner and the actors run through the random steps without the
+        // model-trainer and weight-meta. Nothing a consumer needs may be overwritten, so a
+        // producer that is that far ahead waits (its peers' inputs are all made by then, so
+        // this cannot deadlock).
+        let lag = 4 * (max_staleness + 2);
+        let data = Qos {
+            history: 0,
+            buffer: lag,
+            overwrite_oldest: false,
             publishers: 1,
             subscribers: everyone,
         };
         match self {
-            Channel::Real => Qos {
-                history: 0,
-                buffer: 64 * lag,
-                overwrite_oldest: false,
-                publishers: actors,
-                subscribers: everyone,
-            },
-            Channel::Policy | Channel::Critic | Channel::Weights => snapshot,
-            Channel::ImaginedMeta | Channel::ImaginedTrain => {
-                Qos { history: 0, buffer: lag, overwrite_oldest: false, ..snapshot }
-            }
+            // Actors publish small batches, one each an iteration.
+            Channel::Real => Qos { buffer: lag * actors, publishers: actors, ..data },
+            Channel::Policy | Channel::Critic | Channel::Weights => data,
+            Channel::ImaginedMeta | Channel::ImaginedTrain => data,
             // All of an iteration's temperatures arrive before the learner reads the first.
-            Channel::ImaginedProbe => {
-                Qos { history: 0, buffer: 16 * lag, overwrite_oldest: false, ..snapshot }
-            }
+            Channel::ImaginedProbe => Qos { buffer: 16 * lag, ..data },
+            // Only the newest heartbeats matter; a slow supervisor must not block a process.
             Channel::Heartbeat => {
-                Qos { history: 0, buffer: 16 * everyone, publishers: everyone, ..snapshot }
+                Qos { buffer: 16 * everyone, overwrite_oldest: true, publishers: everyone, ..data }
             }
-            Channel::Control => Qos { history: 1, buffer: 8, overwrite_oldest: false, ..snapshot },
+            Channel::Control => Qos { history: 1, buffer: 8, ..data },
         }
     }
 }
@@ -154,7 +149,7 @@ mod tests {
 
     #[test]
     fn data_is_never_overwritten_and_every_actor_may_publish_real() {
-        for channel in [Channel::Real, Channel::ImaginedMeta, Channel::ImaginedTrain] {
+        for channel in Channel::ALL.into_iter().filter(|&c| c != Channel::Heartbeat) {
             assert!(!channel.qos(2, 0).overwrite_oldest, "{channel:?} would lose data");
         }
         assert_eq!(Channel::Real.qos(5, 0).publishers, 5);

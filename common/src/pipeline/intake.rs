@@ -2,6 +2,8 @@
 //! the process is in, and the actors' real rows are merged in actor-id order, whatever order
 //! they arrived in, so every replica of the replay buffer is the same.
 
+use std::collections::VecDeque;
+
 use crate::ipc::{Frame, FrameHeader, FrameSubscriber};
 use crate::train::real_batch::RealBatch;
 
@@ -30,11 +32,15 @@ pub fn recv_at(sub: &FrameSubscriber<f32>, iteration: u64) -> anyhow::Result<Fra
     Ok(frame)
 }
 
-/// The `real` channel of a consumer, gathering one frame per actor an iteration.
+/// The `real` channel of a consumer, gathering one frame per actor an iteration. Each actor's
+/// frames arrive in order, but an actor may run ahead of another, and of a slow consumer, by
+/// several iterations: frames of later iterations wait in their actor's queue.
 pub struct RealIntake {
     sub: FrameSubscriber<f32>,
-    per_actor: Vec<RealBatch>,
-    arrived: Vec<bool>,
+    /// Per actor, the frames received and not yet taken, oldest first.
+    queued: Vec<VecDeque<(u64, RealBatch)>>,
+    /// Batches to receive into (no allocation once the queues reach their size).
+    spare: Vec<RealBatch>,
     merged: RealBatch,
 }
 
@@ -43,8 +49,8 @@ impl RealIntake {
     pub fn new(sub: FrameSubscriber<f32>, actors: usize, obs_dim: usize, act_dim: usize) -> Self {
         Self {
             sub,
-            per_actor: vec![RealBatch::new(obs_dim, act_dim); actors],
-            arrived: vec![false; actors],
+            queued: vec![VecDeque::new(); actors],
+            spare: vec![RealBatch::new(obs_dim, act_dim); actors],
             merged: RealBatch::new(obs_dim, act_dim),
         }
     }
@@ -57,30 +63,39 @@ impl RealIntake {
     /// Every actor's rows of `iteration`, in actor-id order.
     ///
     /// # Errors
-    /// If an actor's frame does not arrive in time, belongs to another iteration, comes twice,
-    /// names an unknown actor or holds rows of another task.
+    /// If an actor's frame does not arrive in time, comes out of order, names an unknown actor
+    /// or holds rows of another task.
     pub fn receive(&mut self, iteration: u64) -> anyhow::Result<&RealBatch> {
-        self.arrived.iter_mut().for_each(|a| *a = false);
-        for _ in 0..self.per_actor.len() {
-            let frame = recv_at(&self.sub, iteration)?;
+        while let Some(actor) = self.queued.iter().position(|q| q.front().is_none()) {
+            let frame = self.sub.recv()?;
             let h = *frame.header();
-            let actor = h.producer as usize;
-            if actor >= self.per_actor.len() || self.arrived[actor] {
+            let producer = h.producer as usize;
+            let Some(queue) = self.queued.get_mut(producer) else {
                 anyhow::bail!(
-                    "{}: a second frame, or one of an unknown actor ({actor} of {}), in iteration \
-                     {iteration}",
+                    "{}: a frame of actor {producer}, but the run has {} actors",
                     self.sub.service(),
-                    self.per_actor.len()
+                    self.queued.len()
+                );
+            };
+            let expected = queue.back().map_or(iteration, |(t, _)| t + 1);
+            if h.iteration != expected {
+                anyhow::bail!(
+                    "{}: actor {producer} sent iteration {} where {expected} was due (waiting for actor {actor})",
+                    self.sub.service(),
+                    h.iteration
                 );
             }
-            self.arrived[actor] = true;
-            let rows = &mut self.per_actor[actor];
+            let mut rows = self.spare.pop().unwrap_or_else(|| self.merged.clone());
             rows.clear();
             rows.extend_from_table(frame.payload(), h.width as usize)?;
+            queue.push_back((h.iteration, rows));
         }
         self.merged.clear();
-        for rows in &self.per_actor {
-            self.merged.extend_from_table(rows.as_slice(), rows.width())?;
+        for queue in &mut self.queued {
+            if let Some((_, rows)) = queue.pop_front() {
+                self.merged.extend_from_table(rows.as_slice(), rows.width())?;
+                self.spare.push(rows);
+            }
         }
         Ok(&self.merged)
     }

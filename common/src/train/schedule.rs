@@ -26,6 +26,15 @@ pub fn fit_due(config: &Config, env_steps: u64) -> bool {
     config.run.algo != Algo::Sac && since_random(config, env_steps, config.model.train_every)
 }
 
+/// Refits of the ensemble in the iterations up to `env_steps` (PE-SAC, ReW-PE-SAC): every
+/// multiple of `model.train_every` after the random steps, zero included, falls in one.
+pub fn fits_by(config: &Config, env_steps: u64) -> u64 {
+    match env_steps.checked_sub(config.sac.random_steps) {
+        Some(since) if config.run.algo != Algo::Sac => since / config.model.train_every.max(1) + 1,
+        _ => 0,
+    }
+}
+
 /// Whether the run learns weights: ReW-PE-SAC with `reweight.learn`.
 pub fn learns_weights(config: &Config) -> bool {
     config.run.algo == Algo::RewPeSac && config.reweight.learn

@@ -470,7 +470,12 @@ impl Trainer {
             updates: self.sac.state.updates,
             replay_size: self.replay.len(),
             imaginary_pool_size: self.model_based.as_ref().map(|m| m.learner.pool.len()),
-            model_fits: self.model_based.as_ref().map(|m| m.imagination.fits()),
+            // Counted from the schedule: a pipeline's learner does not fit the ensemble itself.
+            model_fits: self.model_based.as_ref().map(|m| {
+                let fits = super::schedule::fits_by(&self.config, self.env_steps);
+                debug_assert!(self.pipeline_learner || fits == m.imagination.fits());
+                fits
+            }),
             episode_return_mean: episodes.map(|e| i.return_sum / e),
             episode_length_mean: episodes.map(|e| i.length_sum as f64 / e),
             critic_loss: i.mean(i.critic_loss),

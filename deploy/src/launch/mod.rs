@@ -1,0 +1,347 @@
+//! `rewsac launch`: the pipeline. Validates the whole config, writes the run directory,
+//! starts the actors, the model-trainer, weight-meta and the learner, takes them through the
+//! start barrier, shows one status line, and stops everything cleanly: on Ctrl-C or
+//! SIGTERM, and when a process dies (reporting which, how, and its last log lines). No child
+//! and no shared memory of the run outlives it.
+
+mod link;
+mod processes;
+mod shm;
+mod status;
+
+use std::os::unix::process::ExitStatusExt;
+use std::path::Path;
+use std::process::{ExitCode, ExitStatus};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use rewsac_common::config::{Config, PipelineMode};
+use rewsac_common::pipeline::context::topology;
+use rewsac_common::pipeline::control::{Command, Heartbeat, ProcessState};
+use rewsac_common::train::{RunDir, Summary};
+
+use crate::config_args::ConfigArgs;
+use link::Link;
+use processes::Spec;
+use status::Status;
+
+/// Arguments of `rewsac launch`.
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Actor processes (default: one per core; actor i is pinned to core i mod cores).
+    #[arg(long)]
+    actors: Option<usize>,
+    /// `sync`: lockstep Algorithm 1, bit-identical to `rewsac train` of the same config.
+    #[arg(long)]
+    mode: Option<String>,
+    /// `async` mode: how many iterations old an input may be.
+    #[arg(long)]
+    max_staleness: Option<u64>,
+}
+
+/// How long stopped processes get to exit before they are killed.
+const GRACE: Duration = Duration::from_secs(10);
+
+/// Runs `rewsac launch`: 0 when the run finished, 130 when interrupted, 1 when a process
+/// failed.
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut extra = vec![format!("pipeline.actors={}", args.actors.unwrap_or(cores))];
+    if let Some(mode) = &args.mode {
+        extra.push(format!("pipeline.mode={mode}"));
+    }
+    if let Some(staleness) = args.max_staleness {
+        extra.push(format!("pipeline.max_staleness={staleness}"));
+    }
+    let (config, dir) = args.config.resolve(&extra)?;
+    if config.pipeline.mode == PipelineMode::Async {
+        anyhow::bail!(
+            "`pipeline.mode = \"async\"` is not implemented yet; launch with `--mode sync` (the default)"
+        );
+    }
+    let specs = processes::plan(&config, cores);
+    let bin_dir = processes::binary_dir()?;
+    processes::check_binaries(&specs, &bin_dir)?;
+    let run_dir = RunDir::create(&dir, &config)?;
+    std::fs::create_dir_all(run_dir.logs_dir())?;
+    let run_id = run_id(&dir);
+    eprintln!(
+        "rewsac launch: {} on {}, seed {}, {} env steps, {} actors, {} processes -> {} (run id {run_id}, {})",
+        config.run.algo.name(),
+        config.run.task,
+        config.run.seed,
+        config.run.steps,
+        config.pipeline.actors,
+        specs.len(),
+        dir.display(),
+        env!("REWSAC_BUILD"),
+    );
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(supervise(&config, &specs, &bin_dir, &run_dir, &run_id))
+}
+
+/// The run id: the run directory's name (letters, digits and `-`) and this process's id.
+fn run_id(dir: &Path) -> String {
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let clean: String =
+        name.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '-' }).take(48).collect();
+    format!("{clean}-{}", std::process::id())
+}
+
+/// One child and what is known of it.
+struct Child {
+    spec: Spec,
+    pid: u32,
+    beat: Option<Heartbeat>,
+    exited: Option<ExitStatus>,
+}
+
+/// How the supervision ended.
+enum Outcome {
+    Finished,
+    Interrupted,
+    Died(usize),
+    Failed(anyhow::Error),
+}
+
+async fn supervise(
+    config: &Config,
+    specs: &[Spec],
+    bin_dir: &Path,
+    run_dir: &RunDir,
+    run_id: &str,
+) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let mut link = Link::open(topology(config, run_id))?;
+    let (exit_tx, mut exits) = tokio::sync::mpsc::unbounded_channel();
+    let mut children = Vec::new();
+    let mut outcome = None;
+    for spec in specs {
+        match processes::spawn(spec, bin_dir, run_dir.root(), run_id) {
+            Ok(mut child) => {
+                let pid = child.id().unwrap_or_default();
+                let (tx, index) = (exit_tx.clone(), children.len());
+                tokio::spawn(async move {
+                    if let Ok(status) = child.wait().await {
+                        let _ = tx.send((index, status));
+                    }
+                });
+                children.push(Child { spec: spec.clone(), pid, beat: None, exited: None });
+            }
+            Err(e) => {
+                outcome = Some(Outcome::Failed(e));
+                break;
+            }
+        }
+    }
+    let outcome = match outcome {
+        Some(o) => o,
+        None => watch(config, run_dir, &mut link, &mut exits, &mut children, started).await,
+    };
+    stop_all(&mut link, &mut exits, &mut children).await;
+    link.close()?;
+    let removed = shm::remove(run_id);
+    tracing::debug!("removed {removed} shared-memory files of run {run_id}");
+    finish(outcome, run_dir, &children, started)
+}
+
+/// Takes the processes through the start barrier and watches them until the run ends, one
+/// dies, or the supervisor is interrupted.
+async fn watch(
+    config: &Config,
+    run_dir: &RunDir,
+    link: &mut Link,
+    exits: &mut tokio::sync::mpsc::UnboundedReceiver<(usize, ExitStatus)>,
+    children: &mut [Child],
+    started: Instant,
+) -> Outcome {
+    let Ok(mut sigterm) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+    else {
+        return Outcome::Failed(anyhow::anyhow!("cannot handle SIGTERM"));
+    };
+    let mut tick = tokio::time::interval(Duration::from_millis(500));
+    let mut status = match Status::new(config, run_dir) {
+        Ok(s) => s,
+        Err(e) => return Outcome::Failed(e),
+    };
+    let deadline = Duration::from_secs_f64(config.pipeline.deadline_s);
+    let mut stage = ProcessState::Ready;
+    let mut stage_since = Instant::now();
+    loop {
+        tokio::select! {
+            Some(beat) = link.heartbeats.recv() => {
+                if let Some(c) = children.iter_mut().find(|c| c.spec.name == beat.process) {
+                    c.beat = Some(beat);
+                }
+                let all = |s: ProcessState| children.iter().all(|c| c.beat.as_ref().is_some_and(|b| b.state == s));
+                if stage == ProcessState::Ready && all(ProcessState::Ready) {
+                    link.send(Command::Connect);
+                    (stage, stage_since) = (ProcessState::Connected, Instant::now());
+                } else if stage == ProcessState::Connected && all(ProcessState::Connected) {
+                    link.send(Command::Start);
+                    (stage, stage_since) = (ProcessState::Running, Instant::now());
+                }
+            }
+            Some((index, code)) = exits.recv() => {
+                children[index].exited = Some(code);
+                // A process exits 0 only after finishing its run (its `Done` heartbeat may
+                // still be on its way).
+                if !code.success() {
+                    return Outcome::Died(index);
+                }
+                if children.iter().all(|c| c.exited.is_some()) {
+                    return Outcome::Finished;
+                }
+            }
+            _ = tokio::signal::ctrl_c() => return Outcome::Interrupted,
+            _ = sigterm.recv() => return Outcome::Interrupted,
+            _ = tick.tick() => {
+                if stage != ProcessState::Running && stage_since.elapsed() > deadline {
+                    // Those that have not yet reported the state the barrier waits for.
+                    let waiting: Vec<&str> = children.iter()
+                        .filter(|c| c.beat.as_ref().map(|b| b.state) != Some(stage))
+                        .map(|c| c.spec.name.as_str()).collect();
+                    return Outcome::Failed(anyhow::anyhow!(
+                        "the processes did not all start within pipeline.deadline_s = {} s (waiting for {})",
+                        config.pipeline.deadline_s, waiting.join(", ")));
+                }
+                let rows: Vec<(&str, u32, Option<&Heartbeat>, bool)> = children.iter()
+                    .map(|c| (c.spec.name.as_str(), c.pid, c.beat.as_ref(), c.exited.is_none())).collect();
+                if let Err(e) = status.tick(&rows, started) {
+                    tracing::warn!("cannot write metrics/pipeline.jsonl: {e}");
+                }
+            }
+        }
+    }
+}
+
+/// Tells every process still running to stop, gives it [`GRACE`] to exit, kills what is
+/// left and reaps everything.
+async fn stop_all(
+    link: &mut Link,
+    exits: &mut tokio::sync::mpsc::UnboundedReceiver<(usize, ExitStatus)>,
+    children: &mut [Child],
+) {
+    link.send(Command::Stop);
+    for c in children.iter().filter(|c| c.exited.is_none()) {
+        processes::signal(c.pid, libc::SIGTERM);
+    }
+    let until = tokio::time::Instant::now() + GRACE;
+    for kill in [false, true] {
+        while children.iter().any(|c| c.exited.is_none()) {
+            match tokio::time::timeout_at(
+                until + if kill { GRACE } else { Duration::ZERO },
+                exits.recv(),
+            )
+            .await
+            {
+                Ok(Some((index, code))) => children[index].exited = Some(code),
+                _ => break,
+            }
+        }
+        if !kill {
+            for c in children.iter().filter(|c| c.exited.is_none()) {
+                eprintln!(
+                    "rewsac launch: {} did not stop within {GRACE:?}; killing it",
+                    c.spec.name
+                );
+                processes::signal(c.pid, libc::SIGKILL);
+            }
+        }
+    }
+}
+
+/// How a process ended, in words.
+fn describe(status: Option<ExitStatus>) -> String {
+    match status {
+        Some(s) => match (s.code(), s.signal()) {
+            (Some(code), _) => format!("exited with status {code}"),
+            (None, Some(signal)) => format!("was killed by signal {signal}"),
+            _ => "ended".to_string(),
+        },
+        None => "is still running".to_string(),
+    }
+}
+
+fn finish(
+    outcome: Outcome,
+    run_dir: &RunDir,
+    children: &[Child],
+    started: Instant,
+) -> anyhow::Result<ExitCode> {
+    match outcome {
+        Outcome::Finished => {
+            let s = merge_summary(run_dir, started)?;
+            println!(
+                "{} {} seed {}: {} env steps, eval return {:.1} ± {:.1} (best {:.1}), {:.0} s; run in {}",
+                s.algo,
+                s.task,
+                s.seed,
+                s.env_steps,
+                s.final_eval_return_mean,
+                s.final_eval_return_std,
+                s.best_eval_return_mean,
+                s.wall_s,
+                run_dir.root().display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Outcome::Interrupted => {
+            eprintln!(
+                "rewsac launch: interrupted; every process is stopped. A pipeline run cannot resume \
+                 yet: its metrics and policy snapshots are in {}",
+                run_dir.root().display()
+            );
+            Ok(ExitCode::from(130))
+        }
+        Outcome::Died(index) => {
+            let c = &children[index];
+            let at = c.beat.as_ref().map_or(0, |b| b.iterations);
+            eprintln!(
+                "rewsac launch: {} (pid {}) {} after {at} iterations; the other processes were \
+                 stopped. Its last lines:\n{}",
+                c.spec.name,
+                c.pid,
+                describe(c.exited),
+                processes::last_lines(run_dir.root(), &c.spec.name, 10)
+            );
+            for other in children.iter().filter(|o| o.pid != c.pid) {
+                tracing::info!("{} {}", other.spec.name, describe(other.exited));
+            }
+            Ok(ExitCode::FAILURE)
+        }
+        Outcome::Failed(e) => Err(e),
+    }
+}
+
+/// `summary.json`: the learner's summary with this launch's build and wall time, and the
+/// checksums of the ensemble (model-trainer) and the weight network (weight-meta).
+fn merge_summary(run_dir: &RunDir, started: Instant) -> anyhow::Result<Summary> {
+    let read = |name: &str| -> anyhow::Result<serde_json::Value> {
+        let path = run_dir.checkpoints_dir().join(format!("{name}.json"));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        Ok(serde_json::from_str(&text)?)
+    };
+    let mut summary: Summary = serde_json::from_value(read("learner")?)?;
+    summary.build = env!("REWSAC_BUILD").to_string();
+    summary.wall_s = started.elapsed().as_secs_f64();
+    let field = |v: &serde_json::Value, key: &str| v[key].as_str().map(str::to_string);
+    if let Ok(model) = read("model-trainer") {
+        summary.checksums.ensemble = field(&model, "ensemble");
+    }
+    if let Ok(meta) = read("weight-meta") {
+        let master = field(&meta, "weights");
+        if master != summary.checksums.weights {
+            anyhow::bail!(
+                "the learner's weight network ({:?}) differs from weight-meta's ({master:?}): the \
+                 processes diverged",
+                summary.checksums.weights
+            );
+        }
+    }
+    run_dir.write_summary(&summary)?;
+    Ok(summary)
+}

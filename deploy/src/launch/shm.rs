@@ -1,0 +1,37 @@
+//! Removing a run's shared memory once none of its processes is left. Every file of a run
+//! carries its own prefix ([`shm_prefix`]), so nothing of another run is touched.
+
+use std::path::Path;
+
+use rewsac_common::pipeline::context::shm_prefix;
+
+/// Where iceoryx2 keeps its files: shared memory, and its node and service records.
+const ROOTS: [&str; 3] = ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"];
+
+/// The run's files that exist now.
+pub fn leftovers(run_id: &str) -> Vec<std::path::PathBuf> {
+    let prefix = shm_prefix(run_id);
+    let mut found = Vec::new();
+    for root in ROOTS {
+        let Ok(entries) = std::fs::read_dir(root) else { continue };
+        for entry in entries.flatten() {
+            if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(entry.path());
+            }
+        }
+    }
+    found
+}
+
+/// Removes every file of run `run_id`; returns how many there were.
+pub fn remove(run_id: &str) -> usize {
+    let files = leftovers(run_id);
+    for path in &files {
+        let removed =
+            if path.is_dir() { std::fs::remove_dir_all(path) } else { std::fs::remove_file(path) };
+        if let Err(e) = removed {
+            tracing::warn!("cannot remove {}: {e}", Path::new(path).display());
+        }
+    }
+    files.len()
+}
