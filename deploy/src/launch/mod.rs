@@ -192,6 +192,10 @@ async fn watch(
                     return Outcome::Died(index);
                 }
                 if children.iter().all(|c| c.exited.is_some()) {
+                    let rows = status_rows(children);
+                    if let Err(e) = status.tick(&rows, started, true) {
+                        tracing::warn!("cannot write metrics/pipeline.jsonl: {e}");
+                    }
                     return Outcome::Finished;
                 }
             }
@@ -207,14 +211,19 @@ async fn watch(
                         "the processes did not all start within pipeline.deadline_s = {} s (waiting for {})",
                         config.pipeline.deadline_s, waiting.join(", ")));
                 }
-                let rows: Vec<(&str, u32, Option<&Heartbeat>, bool)> = children.iter()
-                    .map(|c| (c.spec.name.as_str(), c.pid, c.beat.as_ref(), c.exited.is_none())).collect();
-                if let Err(e) = status.tick(&rows, started) {
+                if let Err(e) = status.tick(&status_rows(children), started, false) {
                     tracing::warn!("cannot write metrics/pipeline.jsonl: {e}");
                 }
             }
         }
     }
+}
+
+fn status_rows(children: &[Child]) -> Vec<status::Row<'_>> {
+    children
+        .iter()
+        .map(|c| (c.spec.name.as_str(), c.pid, c.beat.as_ref(), c.exited.is_none()))
+        .collect()
 }
 
 /// Tells every process still running to stop, gives it [`GRACE`] to exit, kills what is

@@ -71,14 +71,14 @@ impl Status {
         })
     }
 
-    /// Redraws the line and writes a metrics row when due.
+    /// Redraws the line and writes a metrics row when due (or `now`).
     ///
     /// # Errors
     /// If the metrics row cannot be written.
-    pub fn tick(&mut self, rows: &[Row<'_>], started: Instant) -> std::io::Result<()> {
+    pub fn tick(&mut self, rows: &[Row<'_>], started: Instant, now: bool) -> std::io::Result<()> {
         let learner = rows.iter().find(|r| r.0 == "learner").and_then(|r| r.2);
         let (env_steps, updates) = learner.map_or((0, 0), |b| (b.env_steps, b.updates));
-        if self.last_row.elapsed() >= Duration::from_secs(5) {
+        if now || self.last_row.elapsed() >= Duration::from_secs(5) {
             let (steps0, updates0, at) = self.last_progress;
             let secs = at.elapsed().as_secs_f64().max(1e-9);
             self.rates = (

@@ -1,0 +1,238 @@
+//! `rewsac launch` as a user runs it: every process kind on real MuJoCo tasks and real
+//! iceoryx2 shared memory. A `sync` run is the single-process run bit for bit; a killed actor
+//! brings the run down cleanly with nothing left behind; bad configs start nothing; two runs
+//! side by side do not meet.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use rewsac_common::pipeline::context::shm_prefix;
+use serde_json::Value;
+
+/// The workspace's debug binaries, built once per test binary (`cargo test` builds only the
+/// binaries of the package under test; the pipeline needs all five).
+fn bin(name: &str) -> PathBuf {
+    static BUILT: OnceLock<PathBuf> = OnceLock::new();
+    let dir = BUILT.get_or_init(|| {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let status = Command::new(env!("CARGO"))
+            .args(["build", "--workspace", "--bins", "--quiet"])
+            .current_dir(&root)
+            .status()
+            .unwrap();
+        assert!(status.success(), "building the binaries failed");
+        let target =
+            std::env::var_os("CARGO_TARGET_DIR").map_or(root.join("target"), PathBuf::from);
+        target.join("debug")
+    });
+    dir.join(name)
+}
+
+fn run_path(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("pipeline-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&p);
+    p
+}
+
+/// `rewsac <args> --run-dir DIR`, smoke preset.
+fn rewsac(command: &str, dir: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(bin("rewsac"));
+    c.args([command, "--preset", "smoke", "--run-dir"]).arg(dir).args(extra);
+    c
+}
+
+fn output(mut c: Command) -> Output {
+    c.output().unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// The rows of a metrics stream without the wall-clock fields.
+fn rows(dir: &Path, stream: &str) -> Vec<Value> {
+    let text =
+        std::fs::read_to_string(dir.join(format!("metrics/{stream}.jsonl"))).unwrap_or_default();
+    text.lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            for timing in ["wall_s", "updates_per_s", "env_steps_per_s"] {
+                v.as_object_mut().map(|o| o.remove(timing));
+            }
+            v
+        })
+        .collect()
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// The processes whose command line names `dir`.
+fn processes_of(dir: &Path) -> Vec<String> {
+    let needle = dir.to_string_lossy().into_owned();
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if cmdline.contains(&needle) {
+            found.push(cmdline);
+        }
+    }
+    found
+}
+
+/// The shared-memory and iceoryx2 files of run `run_id`.
+fn shm_of(run_id: &str) -> Vec<PathBuf> {
+    let prefix = shm_prefix(run_id);
+    let mut found = Vec::new();
+    for root in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+        for entry in std::fs::read_dir(root).into_iter().flatten().flatten() {
+            if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(entry.path());
+            }
+        }
+    }
+    found
+}
+
+const REW: [&str; 6] = ["--algo", "rew-pe-sac", "--task", "InvertedPendulum-v5", "--seed", "3"];
+
+/// Two pipeline runs side by side and the single-process run of the same config: all three
+/// end with the same parameters (policy, critics, weight network, ensemble) and write the same
+/// metrics.
+#[test]
+fn sync_runs_match_the_trainer_bit_for_bit_and_side_by_side_runs_do_not_meet() {
+    let (a, b, single) = (run_path("sync-a"), run_path("sync-b"), run_path("single"));
+    let launch = |dir: &Path| {
+        let mut c = rewsac("launch", dir, &REW);
+        c.args(["--actors", "2"]).stdout(Stdio::piped()).stderr(Stdio::piped());
+        c.spawn().unwrap()
+    };
+    let (run_a, run_b) = (launch(&a), launch(&b));
+    let trained =
+        output(rewsac("train", &single, &[&REW[..], &["--set", "pipeline.actors=2"]].concat()));
+    assert!(trained.status.success(), "{}", stderr(&trained));
+    for (dir, child) in [(&a, run_a), (&b, run_b)] {
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{}: {}", dir.display(), stderr(&out));
+        let s = summary(dir);
+        let checksums = &s["checksums"];
+        for part in ["policy", "critic", "weights", "ensemble"] {
+            assert!(checksums[part].is_string(), "{part} missing in {s}");
+        }
+        assert_eq!(
+            checksums,
+            &summary(&single)["checksums"],
+            "{}: parameters differ",
+            dir.display()
+        );
+        for stream in ["train", "episodes", "eval", "model", "weights", "probes"] {
+            assert_eq!(rows(dir, stream), rows(&single, stream), "{stream} of {}", dir.display());
+        }
+    }
+    assert!(!rows(&single, "episodes").is_empty() && !rows(&single, "probes").is_empty());
+}
+
+/// The whole pipeline, every process kind and two actors: metrics files well-formed, losses
+/// finite, the pipeline stream records every process, each process logs to its own file.
+#[test]
+fn the_pipeline_runs_end_to_end_and_writes_a_whole_run_directory() {
+    let dir = run_path("e2e");
+    let out = output(rewsac(
+        "launch",
+        &dir,
+        &["--algo", "rew-pe-sac", "--task", "Hopper", "--actors", "2"],
+    ));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let train = rows(&dir, "train");
+    assert_eq!(train.last().unwrap()["env_step"], 600);
+    for row in &train[1..] {
+        for key in ["critic_loss", "actor_loss", "alpha", "q_mean"] {
+            assert!(row[key].as_f64().is_some_and(f64::is_finite), "{key} in {row}");
+        }
+    }
+    assert_eq!(rows(&dir, "model").len(), 6);
+    assert_eq!(rows(&dir, "weights").len(), 251, "a weights row per learning iteration");
+    assert!(
+        rows(&dir, "eval").iter().all(|r| r["return_mean"].as_f64().is_some_and(f64::is_finite))
+    );
+    let pipeline = rows(&dir, "pipeline");
+    let last = pipeline.last().expect("a pipeline row at the end");
+    let names: Vec<&str> = last["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["process"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["actor-0", "actor-1", "model-trainer", "weight-meta", "learner"]);
+    for name in &names {
+        let log = std::fs::read_to_string(dir.join(format!("logs/{name}.log"))).unwrap();
+        assert!(log.contains(&format!("{name} joined")), "{name}: {log}");
+    }
+    let s = summary(&dir);
+    assert_eq!((s["algo"].as_str(), s["env_steps"].as_u64()), (Some("rew-pe-sac"), Some(600)));
+}
+
+/// Waits until `dir`'s learner has logged a train row, or panics.
+fn wait_for_training(dir: &Path, launch: &mut Child) {
+    let start = Instant::now();
+    while rows(dir, "train").is_empty() {
+        assert!(launch.try_wait().unwrap().is_none(), "the launch ended before training");
+        assert!(start.elapsed() < Duration::from_secs(120), "no train row appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// SIGKILL of an actor mid-run: the supervisor names it and how it died, stops the others,
+/// and leaves no process and no shared memory of the run.
+#[test]
+fn a_killed_actor_stops_the_run_cleanly() {
+    let dir = run_path("killed");
+    let mut c = rewsac(
+        "launch",
+        &dir,
+        &["--algo", "pe-sac", "--task", "Hopper", "--actors", "2", "--steps", "100000"],
+    );
+    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), launch.id());
+    wait_for_training(&dir, &mut launch);
+    let actor = processes_of(&dir)
+        .into_iter()
+        .find(|c| c.contains("rewsac-actor") && c.contains("--actor-id 1"));
+    let pid = std::fs::read_dir("/proc").unwrap().flatten().find_map(|e| {
+        let cmd = String::from_utf8_lossy(&std::fs::read(e.path().join("cmdline")).ok()?)
+            .replace('\0', " ");
+        (Some(&cmd) == actor.as_ref()).then(|| e.file_name().to_string_lossy().into_owned())
+    });
+    let pid = pid.expect("actor-1 is running");
+    assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
+    let out = launch.wait_with_output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{message}");
+    assert!(message.contains("actor-1") && message.contains("killed by signal 9"), "{message}");
+    assert!(message.contains("last lines"), "{message}");
+    assert_eq!(processes_of(&dir), Vec::<String>::new(), "processes of the run remain");
+    assert_eq!(shm_of(&run_id), Vec::<PathBuf>::new(), "shared memory of the run remains");
+}
+
+/// A bad config, an unknown mode or async mode are refused before anything starts.
+#[test]
+fn bad_configs_start_nothing() {
+    let cases: [(&[&str], &str); 4] = [
+        (&["--set", "sac.lr=-1"], "`sac.lr` = -1"),
+        (&["--set", "pipeline.deadline_s=0"], "`pipeline.deadline_s` = 0"),
+        (&["--actors", "0"], "`pipeline.actors` = 0"),
+        (&["--mode", "async", "--max-staleness", "2"], "not implemented yet"),
+    ];
+    for (i, (args, expected)) in cases.into_iter().enumerate() {
+        let dir = run_path(&format!("bad-{i}"));
+        let out = output(rewsac("launch", &dir, args));
+        assert!(!out.status.success(), "{args:?} was accepted");
+        assert!(stderr(&out).contains(expected), "{args:?}: {}", stderr(&out));
+        assert!(!dir.exists(), "{args:?}: a run directory was made");
+    }
+}
