@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
-# The main job: train in one process and write a run directory under runs/ (DESIGN.md §7).
-#   deploy/launch.sh [rewsac train flags]
-# Defaults: --algo rew-pe-sac --task HalfCheetah --preset fast (100 000 env steps), in one
-# process until the multi-process pipeline lands. Ctrl-C checkpoints; `rewsac train --resume
-# RUN_DIR` continues.
+# The main job: the multi-process pipeline (actors, model-trainer, weight-meta, learner over
+# iceoryx2 shared memory) writing a run directory under runs/ (DESIGN.md §7).
+#   deploy/launch.sh [rewsac launch flags]
+# Defaults: --algo rew-pe-sac --task HalfCheetah --preset fast (100 000 env steps), one actor
+# per core, sync mode. Ctrl-C stops every process cleanly.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 deploy/setup.sh
-cargo build --release --quiet -p rewsac-deploy
+cargo build --release --quiet --workspace --bins
 defaults=()
-[[ " $* " == *" --algo "* || " $* " == *" --resume "* ]] || defaults+=(--algo rew-pe-sac)
-[[ " $* " == *" --task "* || " $* " == *" --resume "* ]] || defaults+=(--task HalfCheetah)
-exec target/release/rewsac train "${defaults[@]}" "$@"
+[[ " $* " == *" --algo "* ]] || defaults+=(--algo rew-pe-sac)
+[[ " $* " == *" --task "* ]] || defaults+=(--task HalfCheetah)
+exec target/release/rewsac launch "${defaults[@]}" "$@"
