@@ -219,6 +219,29 @@ fn a_killed_actor_stops_the_run_cleanly() {
     assert_eq!(shm_of(&run_id), Vec::<PathBuf>::new(), "shared memory of the run remains");
 }
 
+/// SIGTERM (or Ctrl-C) to the supervisor stops every process and leaves nothing behind.
+#[test]
+fn sigterm_stops_every_process_and_leaves_nothing() {
+    let dir = run_path("sigterm");
+    let mut c = rewsac(
+        "launch",
+        &dir,
+        &["--algo", "rew-pe-sac", "--task", "Hopper", "--actors", "2", "--steps", "100000"],
+    );
+    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), launch.id());
+    wait_for_training(&dir, &mut launch);
+    assert_eq!(processes_of(&dir).len(), 6, "the supervisor and its five processes");
+    assert!(
+        Command::new("kill").args(["-TERM", &launch.id().to_string()]).status().unwrap().success()
+    );
+    let out = launch.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    assert!(stderr(&out).contains("interrupted; every process is stopped"), "{}", stderr(&out));
+    assert_eq!(processes_of(&dir), Vec::<String>::new(), "processes of the run remain");
+    assert_eq!(shm_of(&run_id), Vec::<PathBuf>::new(), "shared memory of the run remains");
+}
+
 /// A bad config, an unknown mode or async mode are refused before anything starts.
 #[test]
 fn bad_configs_start_nothing() {
