@@ -8,7 +8,7 @@ use rewsac_common::algo::sac::Sac;
 use rewsac_common::ipc::{Channel, Stamp};
 use rewsac_common::pipeline::codec::decode_policy;
 use rewsac_common::pipeline::context::ProcessContext;
-use rewsac_common::pipeline::intake::recv_at;
+use rewsac_common::pipeline::intake::{Freshness, SnapshotReader};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::rng::{Role, stream};
 use rewsac_common::train::actor::Actor;
@@ -51,18 +51,20 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
     let mut rows = RealBatch::new(obs, act);
     let real =
         ctx.endpoint.publisher::<f32>(Channel::Real, steps as usize * rows.width(), id as u32)?;
-    let policy = ctx.endpoint.subscriber::<f32>(Channel::Policy)?;
+    let sub = ctx.endpoint.subscriber::<f32>(Channel::ActorPolicy)?;
+    let mut policy = SnapshotReader::new(sub, Freshness::of(&config, true));
     ctx.start(|| {
         real.connect()?;
-        policy.connect()
+        policy.subscriber().connect()
     })?;
     let per_iteration = config.pipeline.steps_per_iteration();
     for t in 0..iterations(&config) {
         if ctx.should_stop()? {
             anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: real.service().into() });
         }
-        if t > 0 {
-            let frame = recv_at(&policy, t - 1)?;
+        if t > 0
+            && let Some(frame) = policy.take(t - 1)?
+        {
             decode_policy(frame.payload(), &mut sac.state)?;
         }
         rows.clear();
@@ -74,9 +76,11 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
             &mut rows,
         )?;
         real.send(Stamp { version: 0, iteration: t, rows: rows.len() as u64 }, rows.as_slice())?;
+        let staleness = policy.staleness(t.saturating_sub(1));
         ctx.progress(|b| {
             b.iterations = t + 1;
             b.env_steps = (t + 1) * per_iteration;
+            b.max_staleness = b.max_staleness.max(staleness);
         })?;
     }
     ctx.finish()

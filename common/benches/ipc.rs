@@ -37,12 +37,15 @@ fn one_thread(c: &mut Criterion) {
         let topo = topology("one");
         let node = endpoint("bench", &topo);
         let sub = node.subscriber::<f32>(Channel::Policy).unwrap_or_else(|e| panic!("{e}"));
-        let publisher = node.publisher::<f32>(Channel::Policy, len, 0).unwrap_or_else(|e| panic!("{e}"));
+        let publisher =
+            node.publisher::<f32>(Channel::Policy, len, 0).unwrap_or_else(|e| panic!("{e}"));
         let (payload, mut copy) = (vec![0.5f32; len], vec![0.0f32; len]);
         g.throughput(Throughput::Bytes(4 * len as u64));
         g.bench_function(BenchmarkId::from_parameter(name), |b| {
             b.iter(|| {
-                publisher.send(Stamp { rows: 1, ..Stamp::default() }, &payload).unwrap_or_else(|e| panic!("{e}"));
+                publisher
+                    .send(Stamp { rows: 1, ..Stamp::default() }, &payload)
+                    .unwrap_or_else(|e| panic!("{e}"));
                 let frame = sub.recv().unwrap_or_else(|e| panic!("{e}"));
                 copy.copy_from_slice(frame.payload());
             })
@@ -57,14 +60,16 @@ fn round_trip(c: &mut Criterion) {
         let topo = topology("rt");
         let node = endpoint("bench", &topo);
         let acks = node.subscriber::<f32>(Channel::Critic).unwrap_or_else(|e| panic!("{e}"));
-        let publisher = node.publisher::<f32>(Channel::Policy, len, 0).unwrap_or_else(|e| panic!("{e}"));
+        let publisher =
+            node.publisher::<f32>(Channel::Policy, len, 0).unwrap_or_else(|e| panic!("{e}"));
         let stop = Arc::new(AtomicBool::new(false));
         let echo = std::thread::spawn({
             let (topo, stop) = (topo.clone(), stop.clone());
             move || {
                 let node = endpoint("echo", &topo);
                 let sub = node.subscriber::<f32>(Channel::Policy).unwrap_or_else(|e| panic!("{e}"));
-                let ack = node.publisher::<f32>(Channel::Critic, 1, 0).unwrap_or_else(|e| panic!("{e}"));
+                let ack =
+                    node.publisher::<f32>(Channel::Critic, 1, 0).unwrap_or_else(|e| panic!("{e}"));
                 let mut copy = vec![0.0f32; len];
                 ack.send(Stamp::default(), &[0.0]).unwrap_or_else(|e| panic!("{e}"));
                 while !stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -79,7 +84,9 @@ fn round_trip(c: &mut Criterion) {
         let payload = vec![0.5f32; len];
         g.bench_function(BenchmarkId::from_parameter(name), |b| {
             b.iter(|| {
-                publisher.send(Stamp { rows: 1, ..Stamp::default() }, &payload).unwrap_or_else(|e| panic!("{e}"));
+                publisher
+                    .send(Stamp { rows: 1, ..Stamp::default() }, &payload)
+                    .unwrap_or_else(|e| panic!("{e}"));
                 acks.recv().unwrap_or_else(|e| panic!("{e}"));
             })
         });

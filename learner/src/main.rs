@@ -12,7 +12,7 @@ use rewsac_common::env::make_task;
 use rewsac_common::ipc::{Channel, Stamp};
 use rewsac_common::pipeline::codec::*;
 use rewsac_common::pipeline::context::ProcessContext;
-use rewsac_common::pipeline::intake::{RealIntake, recv_at};
+use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader, recv_at};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::train::Trainer;
 use rewsac_common::train::schedule::iterations;
@@ -44,28 +44,32 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let [weights, train, probe] =
         [Channel::Weights, Channel::ImaginedTrain, Channel::ImaginedProbe]
             .map(|c| e.subscriber::<f32>(c));
-    let (weights, train, probe) = (weights?, train?, probe?);
+    let (train, probe) = (train?, probe?);
+    let mut weights = SnapshotReader::new(weights?, Freshness::of(&config, false));
     let mut payload = Vec::new();
     encode_critic(&trainer.sac().state, &mut payload);
-    let policy = e.publisher::<f32>(Channel::Policy, trainer.sac().state.policy.len(), 0)?;
+    let policy_len = trainer.sac().state.policy.len();
+    let policy = e.publisher::<f32>(Channel::Policy, policy_len, 0)?;
+    let actor_policy = e.publisher::<f32>(Channel::ActorPolicy, policy_len, 0)?;
     let critic = e.publisher::<f32>(Channel::Critic, payload.len(), 0)?;
     ctx.start(|| {
         real.subscriber().connect()?;
-        [&weights, &train, &probe].iter().try_for_each(|s| s.connect())?;
-        policy.connect()?;
-        critic.connect()
+        [weights.subscriber(), &train, &probe].iter().try_for_each(|s| s.connect())?;
+        [&policy, &actor_policy, &critic].iter().try_for_each(|p| p.connect())
     })?;
+    let mut max_staleness = 0;
     let mut probes = vec![TransitionSets::default(); config.reweight.probe_temperatures.len()];
     for t in 0..iterations(&config) {
         trainer.take_real(real.receive(t)?)?;
         if trainer.learning() {
             let mut meta = None;
-            if trainer.meta_due() {
-                let frame = recv_at(&weights, t)?;
-                if let Some(state) = trainer.reweight_state_mut() {
-                    meta = Some(decode_weights(frame.payload(), state)?);
-                }
+            if trainer.meta_due()
+                && let Some(frame) = weights.take(t)?
+                && let Some(state) = trainer.reweight_state_mut()
+            {
+                meta = Some(decode_weights(frame.payload(), state)?);
             }
+            max_staleness = max_staleness.max(weights.staleness(t));
             if model_based {
                 let frame = recv_at(&train, t)?;
                 let h = frame.header();
@@ -96,6 +100,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         let stamp = Stamp { version: state.updates, iteration: t, rows: 1 };
         encode_policy(state, &mut payload);
         policy.send(stamp, &payload)?;
+        actor_policy.send(stamp, &payload)?;
         encode_critic(state, &mut payload);
         critic.send(stamp, &payload)?;
         trainer.end_iteration()?;
@@ -106,6 +111,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             b.env_steps = env_steps;
             b.updates = updates;
             b.last_return = last_return;
+            b.max_staleness = max_staleness;
         })?;
         if ctx.should_stop()? {
             anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: "learner".into() });

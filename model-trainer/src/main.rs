@@ -11,7 +11,7 @@ use rewsac_common::env::make_task;
 use rewsac_common::ipc::{Channel, FramePublisher, Stamp};
 use rewsac_common::pipeline::codec::{decode_policy, encode_sets, sets_width};
 use rewsac_common::pipeline::context::ProcessContext;
-use rewsac_common::pipeline::intake::{RealIntake, recv_at};
+use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::ReplayBuffer;
 use rewsac_common::rng::{Role, stream};
@@ -53,14 +53,15 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let width = sets_width(obs, act, samples);
     let e = &ctx.endpoint;
     let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
-    let policy = e.subscriber::<f32>(Channel::Policy)?;
+    let mut policy =
+        SnapshotReader::new(e.subscriber(Channel::Policy)?, Freshness::of(&config, false));
     let [meta_max, train_max, probe_max] = max_sets(&config).map(|n| n * width);
     let meta = e.publisher::<f32>(Channel::ImaginedMeta, meta_max, 0)?;
     let train = e.publisher::<f32>(Channel::ImaginedTrain, train_max, 0)?;
     let probe = e.publisher::<f32>(Channel::ImaginedProbe, probe_max, 0)?;
     ctx.start(|| {
         real.subscriber().connect()?;
-        policy.connect()?;
+        policy.subscriber().connect()?;
         [&meta, &train, &probe].iter().try_for_each(|p| p.connect())
     })?;
     let (mut sets, mut payload) = (TransitionSets::default(), Vec::new());
@@ -76,8 +77,10 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     for t in 0..iterations(&config) {
         real.receive(t)?.push_into(&mut replay)?;
         let env_steps = (t + 1) * per_iteration;
-        if t > 0 {
-            decode_policy(recv_at(&policy, t - 1)?.payload(), &mut sac.state)?;
+        if t > 0
+            && let Some(frame) = policy.take(t - 1)?
+        {
+            decode_policy(frame.payload(), &mut sac.state)?;
         }
         if learning(&config, env_steps) {
             if fit_due(&config, env_steps) {
@@ -112,6 +115,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             b.iterations = t + 1;
             b.env_steps = env_steps;
             b.updates = imagination.fits();
+            b.max_staleness = b.max_staleness.max(policy.staleness(t.saturating_sub(1)));
         })?;
         if ctx.should_stop()? {
             anyhow::bail!(rewsac_common::ipc::IpcError::Stopped {

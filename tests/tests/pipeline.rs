@@ -242,14 +242,48 @@ fn sigterm_stops_every_process_and_leaves_nothing() {
     assert_eq!(shm_of(&run_id), Vec::<PathBuf>::new(), "shared memory of the run remains");
 }
 
-/// A bad config, an unknown mode or async mode are refused before anything starts.
+/// `async` mode with `max_staleness = 2`: the run completes, no process but the actors (which
+/// never wait) uses a snapshot more than 2 iterations old, and the losses stay finite.
+#[test]
+fn async_runs_use_no_input_staler_than_allowed() {
+    let dir = run_path("async");
+    let args = [
+        "--algo",
+        "rew-pe-sac",
+        "--task",
+        "Hopper",
+        "--actors",
+        "2",
+        "--mode",
+        "async",
+        "--max-staleness",
+        "2",
+    ];
+    let out = output(rewsac("launch", &dir, &args));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let last = rows(&dir, "pipeline").pop().expect("a pipeline row");
+    for p in last["processes"].as_array().unwrap() {
+        let (name, staleness) =
+            (p["process"].as_str().unwrap(), p["max_staleness"].as_u64().unwrap());
+        assert!(
+            name.starts_with("actor") || staleness <= 2,
+            "{name} used a snapshot {staleness} iterations old"
+        );
+    }
+    for row in &rows(&dir, "train")[1..] {
+        assert!(row["critic_loss"].as_f64().is_some_and(f64::is_finite), "{row}");
+    }
+    assert_eq!(summary(&dir)["env_steps"], 600);
+}
+
+/// A bad config or mode is refused before anything starts.
 #[test]
 fn bad_configs_start_nothing() {
     let cases: [(&[&str], &str); 4] = [
         (&["--set", "sac.lr=-1"], "`sac.lr` = -1"),
         (&["--set", "pipeline.deadline_s=0"], "`pipeline.deadline_s` = 0"),
         (&["--actors", "0"], "`pipeline.actors` = 0"),
-        (&["--mode", "async", "--max-staleness", "2"], "not implemented yet"),
+        (&["--mode", "sync", "--max-staleness", "2"], "0 in `sync` mode"),
     ];
     for (i, (args, expected)) in cases.into_iter().enumerate() {
         let dir = run_path(&format!("bad-{i}"));

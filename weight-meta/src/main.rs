@@ -12,7 +12,7 @@ use rewsac_common::env::make_task;
 use rewsac_common::ipc::{Channel, Frame, Stamp};
 use rewsac_common::pipeline::codec::*;
 use rewsac_common::pipeline::context::ProcessContext;
-use rewsac_common::pipeline::intake::{RealIntake, recv_at};
+use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader, recv_at};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::{Batch, ReplayBuffer};
 use rewsac_common::rng::{Role, stream};
@@ -50,13 +50,18 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let [policy, critic, meta, train] =
         [Channel::Policy, Channel::Critic, Channel::ImaginedMeta, Channel::ImaginedTrain]
             .map(|c| e.subscriber::<f32>(c));
-    let (policy, critic, meta, train) = (policy?, critic?, meta?, train?);
+    let (meta, train) = (meta?, train?);
+    let freshness = Freshness::of(&config, false);
+    let mut policy = SnapshotReader::new(policy?, freshness);
+    let mut critic = SnapshotReader::new(critic?, freshness);
     let mut payload = Vec::new();
     encode_weights(&reweighter.state, &Default::default(), &mut payload);
     let weights = e.publisher::<f32>(Channel::Weights, payload.len(), 0)?;
     ctx.start(|| {
         real.subscriber().connect()?;
-        [&policy, &critic, &meta, &train].iter().try_for_each(|s| s.connect())?;
+        [policy.subscriber(), critic.subscriber(), &meta, &train]
+            .iter()
+            .try_for_each(|s| s.connect())?;
         weights.connect()
     })?;
     let (mut sets, mut batch) = (TransitionSets::default(), Batch::default());
@@ -69,8 +74,12 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         real.receive(t)?.push_into(&mut replay)?;
         let env_steps = (t + 1) * per_iteration;
         if t > 0 {
-            decode_policy(recv_at(&policy, t - 1)?.payload(), &mut sac.state)?;
-            decode_critic(recv_at(&critic, t - 1)?.payload(), &mut sac.state)?;
+            if let Some(frame) = policy.take(t - 1)? {
+                decode_policy(frame.payload(), &mut sac.state)?;
+            }
+            if let Some(frame) = critic.take(t - 1)? {
+                decode_critic(frame.payload(), &mut sac.state)?;
+            }
         }
         if learning(&config, env_steps) {
             if meta_due(&config, env_steps) {
@@ -98,6 +107,8 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             b.iterations = t + 1;
             b.env_steps = env_steps;
             b.updates = reweighter.state.meta_steps;
+            let due = t.saturating_sub(1);
+            b.max_staleness = b.max_staleness.max(policy.staleness(due)).max(critic.staleness(due));
         })?;
         if ctx.should_stop()? {
             anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: "weight-meta".into() });

@@ -9,8 +9,10 @@ use super::frame::Kind;
 pub enum Channel {
     /// Actors → model-trainer, weight-meta, learner: real transitions.
     Real,
-    /// Learner → actors, model-trainer, weight-meta: policy snapshots.
+    /// Learner → model-trainer, weight-meta: policy snapshots.
     Policy,
+    /// Learner → actors: policy snapshots, of which an actor only ever wants the newest.
+    ActorPolicy,
     /// Learner → weight-meta: critic snapshots.
     Critic,
     /// Model-trainer → weight-meta: the meta step's sets.
@@ -45,9 +47,10 @@ pub struct Qos {
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Channel; 9] = [
+    pub const ALL: [Channel; 10] = [
         Channel::Real,
         Channel::Policy,
+        Channel::ActorPolicy,
         Channel::Critic,
         Channel::ImaginedMeta,
         Channel::ImaginedTrain,
@@ -62,6 +65,7 @@ impl Channel {
         match self {
             Channel::Real => "real",
             Channel::Policy => "policy",
+            Channel::ActorPolicy => "policy/actors",
             Channel::Critic => "critic",
             Channel::ImaginedMeta => "imagined/meta",
             Channel::ImaginedTrain => "imagined/train",
@@ -76,7 +80,7 @@ impl Channel {
     pub fn kind(self) -> Kind {
         match self {
             Channel::Real => Kind::Real,
-            Channel::Policy => Kind::Policy,
+            Channel::Policy | Channel::ActorPolicy => Kind::Policy,
             Channel::Critic => Kind::Critic,
             Channel::ImaginedMeta => Kind::ImaginedMeta,
             Channel::ImaginedTrain => Kind::ImaginedTrain,
@@ -115,6 +119,12 @@ impl Channel {
             // Actors publish small batches, one each an iteration.
             Channel::Real => Qos { buffer: lag * actors, publishers: actors, ..data },
             Channel::Policy | Channel::Critic | Channel::Weights => data,
+            // Actors never wait for the learner, so the learner must never wait for an actor
+            // (an actor held up by a slow consumer of `real` would stall the learner, and
+            // through it that consumer). The newest snapshot overwrites the older: in `sync`
+            // mode an actor is never more than one snapshot behind, so nothing it needs is
+            // lost.
+            Channel::ActorPolicy => Qos { history: 1, buffer: 2, overwrite_oldest: true, ..data },
             Channel::ImaginedMeta | Channel::ImaginedTrain => data,
             // All of an iteration's temperatures arrive before the learner reads the first.
             Channel::ImaginedProbe => Qos { buffer: 16 * lag, ..data },
@@ -141,15 +151,16 @@ mod tests {
     }
 
     #[test]
-    fn kinds_match_channels_one_to_one() {
+    fn every_kind_but_the_policy_has_one_channel() {
         let kinds: std::collections::HashSet<u32> =
             Channel::ALL.iter().map(|c| c.kind() as u32).collect();
-        assert_eq!(kinds.len(), Channel::ALL.len());
+        assert_eq!(kinds.len(), Channel::ALL.len() - 1, "the actors' policy is a policy");
     }
 
     #[test]
     fn data_is_never_overwritten_and_every_actor_may_publish_real() {
-        for channel in Channel::ALL.into_iter().filter(|&c| c != Channel::Heartbeat) {
+        let newest_only = [Channel::Heartbeat, Channel::ActorPolicy];
+        for channel in Channel::ALL.into_iter().filter(|c| !newest_only.contains(c)) {
             assert!(!channel.qos(2, 0).overwrite_oldest, "{channel:?} would lose data");
         }
         assert_eq!(Channel::Real.qos(5, 0).publishers, 5);

@@ -32,6 +32,94 @@ pub fn recv_at(sub: &FrameSubscriber<f32>, iteration: u64) -> anyhow::Result<Fra
     Ok(frame)
 }
 
+/// How old a snapshot may be, from the run's `[pipeline]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Freshness {
+    /// `sync`: exactly the iteration Algorithm 1 reads.
+    Exact,
+    /// `async`: the newest there is, at most this many iterations older than that.
+    AtMostStale(u64),
+    /// An actor in `async` mode: the newest there is, however old, without waiting.
+    Newest,
+}
+
+impl Freshness {
+    /// The freshness of snapshots in `config`'s run for a process that is (`actor`) or is not
+    /// an actor.
+    pub fn of(config: &crate::config::Config, actor: bool) -> Self {
+        let p = &config.pipeline;
+        match (p.mode, actor) {
+            (crate::config::PipelineMode::Sync, _) => Freshness::Exact,
+            (crate::config::PipelineMode::Async, true) => Freshness::Newest,
+            (crate::config::PipelineMode::Async, false) => Freshness::AtMostStale(p.max_staleness),
+        }
+    }
+}
+
+/// A snapshot channel (`policy`, `critic`, `weights`) as one consumer reads it: where
+/// Algorithm 1 reads the snapshot of iteration `due`, `sync` takes exactly that one; `async`
+/// keeps the one it has while it is at most `max_staleness` iterations older, takes the
+/// newest when one arrived, and waits only when what it has is too old.
+pub struct SnapshotReader {
+    sub: FrameSubscriber<f32>,
+    freshness: Freshness,
+    /// The iteration of the snapshot in use.
+    current: Option<u64>,
+}
+
+impl SnapshotReader {
+    /// Reads `sub` with `freshness`.
+    pub fn new(sub: FrameSubscriber<f32>, freshness: Freshness) -> Self {
+        Self { sub, freshness, current: None }
+    }
+
+    /// The subscriber (to connect it).
+    pub fn subscriber(&self) -> &FrameSubscriber<f32> {
+        &self.sub
+    }
+
+    /// A newer snapshot to use for iteration `due`, or `None` to keep the one in use. Older
+    /// snapshots waiting on the channel are dropped.
+    ///
+    /// # Errors
+    /// If a snapshot does not arrive in time, or (`sync`) belongs to another iteration.
+    pub fn take(&mut self, due: u64) -> anyhow::Result<Option<Frame<f32>>> {
+        let oldest = match self.freshness {
+            Freshness::Exact => {
+                let frame = recv_at(&self.sub, due)?;
+                self.current = Some(due);
+                return Ok(Some(frame));
+            }
+            Freshness::AtMostStale(s) => Some(due.saturating_sub(s)),
+            Freshness::Newest => None,
+        };
+        let mut newest = None;
+        while let Some(frame) = self.sub.try_recv()? {
+            newest = Some(frame);
+        }
+        let fresh = |iteration: Option<u64>| match (iteration, oldest) {
+            (_, None) => true,
+            (Some(i), Some(oldest)) => i >= oldest,
+            (None, Some(_)) => false,
+        };
+        let mut have = newest.as_ref().map(|f| f.header().iteration).or(self.current);
+        while !fresh(have) {
+            let frame = self.sub.recv()?;
+            have = Some(frame.header().iteration);
+            newest = Some(frame);
+        }
+        if let Some(frame) = &newest {
+            self.current = Some(frame.header().iteration);
+        }
+        Ok(newest)
+    }
+
+    /// How many iterations older than `due` the snapshot in use is.
+    pub fn staleness(&self, due: u64) -> u64 {
+        self.current.map_or(0, |c| due.saturating_sub(c))
+    }
+}
+
 /// The `real` channel of a consumer, gathering one frame per actor an iteration. Each actor's
 /// frames arrive in order, but an actor may run ahead of another, and of a slow consumer, by
 /// several iterations: frames of later iterations wait in their actor's queue.
