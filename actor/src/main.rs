@@ -13,7 +13,7 @@ use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::rng::{Role, stream};
 use rewsac_common::train::actor::Actor;
 use rewsac_common::train::real_batch::RealBatch;
-use rewsac_common::train::schedule::iterations;
+use rewsac_common::train::schedule::{iterations, learning};
 
 /// One actor of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
@@ -62,7 +62,9 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
         if ctx.should_stop()? {
             anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: real.service().into() });
         }
+        // The learner publishes its networks after every iteration that learned.
         if t > 0
+            && learning(&config, t * per_iteration)
             && let Some(frame) = policy.take(t - 1)?
         {
             decode_policy(frame.payload(), &mut sac.state)?;

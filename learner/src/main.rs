@@ -96,13 +96,16 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             trainer.imaginary_updates()?;
             trainer.real_updates()?;
         }
-        let state = &trainer.sac().state;
-        let stamp = Stamp { version: state.updates, iteration: t, rows: 1 };
-        encode_policy(state, &mut payload);
-        policy.send(stamp, &payload)?;
-        actor_policy.send(stamp, &payload)?;
-        encode_critic(state, &mut payload);
-        critic.send(stamp, &payload)?;
+        // During the random steps the networks do not change, and nobody reads them.
+        if trainer.learning() {
+            let state = &trainer.sac().state;
+            let stamp = Stamp { version: state.updates, iteration: t, rows: 1 };
+            encode_policy(state, &mut payload);
+            policy.send(stamp, &payload)?;
+            actor_policy.send(stamp, &payload)?;
+            encode_critic(state, &mut payload);
+            critic.send(stamp, &payload)?;
+        }
         trainer.end_iteration()?;
         let (env_steps, last_return) = (trainer.env_steps(), trainer.last_return());
         let updates = trainer.sac().state.updates;

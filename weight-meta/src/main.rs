@@ -73,7 +73,8 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     for t in 0..iterations(&config) {
         real.receive(t)?.push_into(&mut replay)?;
         let env_steps = (t + 1) * per_iteration;
-        if t > 0 {
+        // The learner publishes its networks after every iteration that learned.
+        if t > 0 && learning(&config, t * per_iteration) {
             if let Some(frame) = policy.take(t - 1)? {
                 decode_policy(frame.payload(), &mut sac.state)?;
             }
