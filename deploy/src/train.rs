@@ -1,7 +1,7 @@
 //! `rewsac train`: resolve the config, train in this process, write the run directory.
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -10,7 +10,7 @@ use crate::config_args::ConfigArgs;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use rewsac_common::config::{Config, load_resolved};
-use rewsac_common::train::{Outcome, Progress, RunDir, TrainOptions, train};
+use rewsac_common::train::{Outcome, Progress, RunDir, Summary, TrainOptions, train};
 
 /// Arguments of `rewsac train`.
 #[derive(clap::Args)]
@@ -73,18 +73,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     display.finish();
     match outcome? {
         Outcome::Completed(s) => {
-            println!(
-                "{} {} seed {}: {} env steps, eval return {:.1} ± {:.1} (best {:.1}), {:.0} s; run in {}",
-                s.algo,
-                s.task,
-                s.seed,
-                s.env_steps,
-                s.final_eval_return_mean,
-                s.final_eval_return_std,
-                s.best_eval_return_mean,
-                s.wall_s,
-                run_dir.display()
-            );
+            print_result(&s, &run_dir);
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Interrupted { env_steps } => {
@@ -95,6 +84,22 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::from(130))
         }
     }
+}
+
+/// The line a finished run ends with (on stdout).
+pub fn print_result(s: &Summary, run_dir: &Path) {
+    println!(
+        "{} {} seed {}: {} env steps, eval return {:.1} ± {:.1} (best {:.1}), {:.0} s; run in {}",
+        s.algo,
+        s.task,
+        s.seed,
+        s.env_steps,
+        s.final_eval_return_mean,
+        s.final_eval_return_std,
+        s.best_eval_return_mean,
+        s.wall_s,
+        run_dir.display()
+    );
 }
 
 /// A progress bar on a terminal; a plain line every `log.train_every` steps otherwise.

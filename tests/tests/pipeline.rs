@@ -71,15 +71,15 @@ fn summary(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
-/// The processes whose command line names `dir`.
-fn processes_of(dir: &Path) -> Vec<String> {
+/// The processes whose command line names `dir`: pid and command line.
+fn processes_of(dir: &Path) -> Vec<(String, String)> {
     let needle = dir.to_string_lossy().into_owned();
     let mut found = Vec::new();
     for entry in std::fs::read_dir("/proc").unwrap().flatten() {
         let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else { continue };
         let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
         if cmdline.contains(&needle) {
-            found.push(cmdline);
+            found.push((entry.file_name().to_string_lossy().into_owned(), cmdline));
         }
     }
     found
@@ -187,59 +187,53 @@ fn wait_for_training(dir: &Path, launch: &mut Child) {
     }
 }
 
+/// A long launch of `algo` on Hopper with two actors, once it is training; and its run id.
+fn launch_training(dir: &Path, algo: &str) -> (Child, String) {
+    let args = ["--algo", algo, "--task", "Hopper", "--actors", "2", "--steps", "100000"];
+    let mut c = rewsac("launch", dir, &args);
+    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), launch.id());
+    wait_for_training(dir, &mut launch);
+    (launch, run_id)
+}
+
+/// Checks that nothing of the run in `dir` is left: no process, no shared memory.
+fn assert_nothing_left(dir: &Path, run_id: &str) {
+    assert_eq!(processes_of(dir), Vec::new(), "processes of the run remain");
+    assert_eq!(shm_of(run_id), Vec::<PathBuf>::new(), "shared memory of the run remains");
+}
+
 /// SIGKILL of an actor mid-run: the supervisor names it and how it died, stops the others,
 /// and leaves no process and no shared memory of the run.
 #[test]
 fn a_killed_actor_stops_the_run_cleanly() {
     let dir = run_path("killed");
-    let mut c = rewsac(
-        "launch",
-        &dir,
-        &["--algo", "pe-sac", "--task", "Hopper", "--actors", "2", "--steps", "100000"],
-    );
-    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), launch.id());
-    wait_for_training(&dir, &mut launch);
+    let (launch, run_id) = launch_training(&dir, "pe-sac");
     let actor = processes_of(&dir)
         .into_iter()
-        .find(|c| c.contains("rewsac-actor") && c.contains("--actor-id 1"));
-    let pid = std::fs::read_dir("/proc").unwrap().flatten().find_map(|e| {
-        let cmd = String::from_utf8_lossy(&std::fs::read(e.path().join("cmdline")).ok()?)
-            .replace('\0', " ");
-        (Some(&cmd) == actor.as_ref()).then(|| e.file_name().to_string_lossy().into_owned())
-    });
-    let pid = pid.expect("actor-1 is running");
+        .find(|(_, cmd)| cmd.contains("rewsac-actor") && cmd.contains("--actor-id 1"));
+    let (pid, _) = actor.expect("actor-1 is running");
     assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
     let out = launch.wait_with_output().unwrap();
     let message = stderr(&out);
     assert_eq!(out.status.code(), Some(1), "{message}");
     assert!(message.contains("actor-1") && message.contains("killed by signal 9"), "{message}");
     assert!(message.contains("last lines"), "{message}");
-    assert_eq!(processes_of(&dir), Vec::<String>::new(), "processes of the run remain");
-    assert_eq!(shm_of(&run_id), Vec::<PathBuf>::new(), "shared memory of the run remains");
+    assert_nothing_left(&dir, &run_id);
 }
 
 /// SIGTERM (or Ctrl-C) to the supervisor stops every process and leaves nothing behind.
 #[test]
 fn sigterm_stops_every_process_and_leaves_nothing() {
     let dir = run_path("sigterm");
-    let mut c = rewsac(
-        "launch",
-        &dir,
-        &["--algo", "rew-pe-sac", "--task", "Hopper", "--actors", "2", "--steps", "100000"],
-    );
-    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), launch.id());
-    wait_for_training(&dir, &mut launch);
+    let (launch, run_id) = launch_training(&dir, "rew-pe-sac");
     assert_eq!(processes_of(&dir).len(), 6, "the supervisor and its five processes");
-    assert!(
-        Command::new("kill").args(["-TERM", &launch.id().to_string()]).status().unwrap().success()
-    );
+    let supervisor = launch.id().to_string();
+    assert!(Command::new("kill").args(["-TERM", &supervisor]).status().unwrap().success());
     let out = launch.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
     assert!(stderr(&out).contains("interrupted; every process is stopped"), "{}", stderr(&out));
-    assert_eq!(processes_of(&dir), Vec::<String>::new(), "processes of the run remain");
-    assert_eq!(shm_of(&run_id), Vec::<PathBuf>::new(), "shared memory of the run remains");
+    assert_nothing_left(&dir, &run_id);
 }
 
 /// `async` mode with `max_staleness = 2`: the run completes, no process but the actors (which

@@ -20,7 +20,7 @@ use super::sac_step::Minibatch;
 use crate::algo::reweight::MetaStats;
 use crate::algo::sac::{Sac, SacStats};
 use crate::config::{Algo, Config};
-use crate::env::{Task, make_task};
+use crate::env::{Task, TaskSpec, make_task};
 use crate::nn::snapshot;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::{Role, stream};
@@ -271,16 +271,17 @@ impl Trainer {
         let actors = (0..config.pipeline.actors)
             .map(|id| Actor::new(config, id))
             .collect::<anyhow::Result<Vec<_>>>()?;
-        let spec = actors[0].spec().clone();
-        let sac = Sac::new(
-            spec.obs_dim,
-            spec.act_dim,
-            &config.sac,
-            &mut stream(config.run.seed, Role::Learner, u64::MAX),
-        );
-        let replay = ReplayBuffer::new(spec.obs_dim, spec.act_dim, config.replay.capacity)?;
+        let (sac, replay) = Self::fresh_learner(config, actors[0].spec())?;
         let writers = Self::open_writers(&dir, &[], &STREAMS)?;
         Self::assemble(config, dir, actors, sac, replay, writers)
+    }
+
+    /// A fresh SAC learner (from the learner's stream) and an empty replay buffer for a task
+    /// of `spec`'s dimensions.
+    fn fresh_learner(config: &Config, spec: &TaskSpec) -> anyhow::Result<(Sac<f32>, ReplayBuffer)> {
+        let mut rng = stream(config.run.seed, Role::Learner, u64::MAX);
+        let sac = Sac::new(spec.obs_dim, spec.act_dim, &config.sac, &mut rng);
+        Ok((sac, ReplayBuffer::new(spec.obs_dim, spec.act_dim, config.replay.capacity)?))
     }
 
     /// The learner of a pipeline run in `root` (made by the supervisor): the trainer without
@@ -292,15 +293,7 @@ impl Trainer {
     /// If a metrics stream cannot be opened.
     pub fn pipeline_learner(config: &Config, root: &Path) -> anyhow::Result<Self> {
         let dir = RunDir::at(root);
-        let eval_task = make_task(&config.run.task)?;
-        let spec = eval_task.spec().clone();
-        let sac = Sac::new(
-            spec.obs_dim,
-            spec.act_dim,
-            &config.sac,
-            &mut stream(config.run.seed, Role::Learner, u64::MAX),
-        );
-        let replay = ReplayBuffer::new(spec.obs_dim, spec.act_dim, config.replay.capacity)?;
+        let (sac, replay) = Self::fresh_learner(config, make_task(&config.run.task)?.spec())?;
         let streams: Vec<&str> = STREAMS.iter().copied().filter(|&s| s != "model").collect();
         let writers = Self::open_writers(&dir, &[], &streams)?;
         let mut trainer = Self::assemble(config, dir, Vec::new(), sac, replay, writers)?;

@@ -278,19 +278,8 @@ fn finish(
 ) -> anyhow::Result<ExitCode> {
     match outcome {
         Outcome::Finished => {
-            let s = merge_summary(config, run_dir, started)?;
-            println!(
-                "{} {} seed {}: {} env steps, eval return {:.1} ± {:.1} (best {:.1}), {:.0} s; run in {}",
-                s.algo,
-                s.task,
-                s.seed,
-                s.env_steps,
-                s.final_eval_return_mean,
-                s.final_eval_return_std,
-                s.best_eval_return_mean,
-                s.wall_s,
-                run_dir.root().display()
-            );
+            let summary = merge_summary(config, run_dir, started)?;
+            crate::train::print_result(&summary, run_dir.root());
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Interrupted => {
