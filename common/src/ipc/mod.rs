@@ -15,6 +15,7 @@ mod endpoint;
 mod error;
 mod frame;
 mod publisher;
+mod stats;
 mod subscriber;
 mod words;
 
@@ -23,5 +24,6 @@ pub use endpoint::{Element, Endpoint, Topology};
 pub use error::IpcError;
 pub use frame::{FrameHeader, Kind, checksum, run_tag};
 pub use publisher::{FramePublisher, Stamp};
+pub use stats::{IpcTimes, ipc_times};
 pub use subscriber::{Frame, FrameSubscriber};
 pub use words::{DecodeError, WordReader, WordWriter};

@@ -96,6 +96,13 @@ impl<T: Element> FramePublisher<T> {
     /// If the payload is longer than the publisher's maximum, its length is not a multiple of
     /// `stamp.rows`, or a subscriber has not taken a frame within the deadline.
     pub fn send(&self, stamp: Stamp, payload: &[T]) -> Result<(), IpcError> {
+        let started = std::time::Instant::now();
+        let sent = self.send_untimed(stamp, payload);
+        super::stats::add(super::stats::Span::Send, started);
+        sent
+    }
+
+    fn send_untimed(&self, stamp: Stamp, payload: &[T]) -> Result<(), IpcError> {
         if payload.len() > self.max_len {
             return Err(IpcError::TooLong {
                 service: self.service.clone(),

@@ -13,6 +13,7 @@ use super::channel::Channel;
 use super::endpoint::{Element, EventFactory, PubSubFactory};
 use super::error::IpcError;
 use super::frame::FrameHeader;
+use super::stats::{self, Span};
 
 /// How often a waiting subscriber looks at its stop flag.
 const STOP_POLL: Duration = Duration::from_millis(50);
@@ -94,6 +95,13 @@ impl<T: Element> FrameSubscriber<T> {
     /// # Errors
     /// If the frame is malformed or corrupted, or iceoryx2 fails.
     pub fn try_recv(&self) -> Result<Option<Frame<T>>, IpcError> {
+        let started = Instant::now();
+        let received = self.try_recv_untimed();
+        stats::add(Span::Receive, started);
+        received
+    }
+
+    fn try_recv_untimed(&self) -> Result<Option<Frame<T>>, IpcError> {
         let sample = self
             .subscriber
             .receive()
@@ -129,9 +137,10 @@ impl<T: Element> FrameSubscriber<T> {
             }
             // A notification sent after `try_recv` found nothing is latched by the listener,
             // so this wait cannot miss it.
-            self.listener
-                .timed_wait(|_| {}, left.min(STOP_POLL))
-                .map_err(|e| IpcError::iceoryx(&self.service, "wait for a notification", e))?;
+            let waiting = Instant::now();
+            let woken = self.listener.timed_wait(|_| {}, left.min(STOP_POLL));
+            stats::add(Span::Wait, waiting);
+            woken.map_err(|e| IpcError::iceoryx(&self.service, "wait for a notification", e))?;
         }
     }
 

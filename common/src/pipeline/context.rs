@@ -154,6 +154,7 @@ impl ProcessContext {
 
     fn send_beat(&mut self) -> Result<(), IpcError> {
         self.last_beat = Instant::now();
+        self.beat.ipc = crate::ipc::ipc_times();
         self.heartbeat.send(Stamp { rows: 1, ..Stamp::default() }, &encode(&self.beat))
     }
 }

@@ -44,6 +44,8 @@ pub struct Heartbeat {
     pub last_return: Option<f64>,
     /// The largest staleness of an input it used, in iterations.
     pub max_staleness: u64,
+    /// Its time in the transport so far.
+    pub ipc: crate::ipc::IpcTimes,
 }
 
 impl Heartbeat {
@@ -57,6 +59,7 @@ impl Heartbeat {
             updates: 0,
             last_return: None,
             max_staleness: 0,
+            ipc: crate::ipc::IpcTimes::default(),
         }
     }
 }

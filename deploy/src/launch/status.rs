@@ -27,6 +27,8 @@ struct ProcessRow<'a> {
     max_staleness: u64,
     /// CPU use since the previous row, in % of one core.
     cpu_percent: Option<f64>,
+    /// Its time in the transport so far: sending, receiving, waiting blocked.
+    ipc: Option<rewsac_common::ipc::IpcTimes>,
 }
 
 #[derive(Serialize)]
@@ -99,6 +101,7 @@ impl Status {
                     updates: beat.map_or(0, |b| b.updates),
                     max_staleness: beat.map_or(0, |b| b.max_staleness),
                     cpu_percent,
+                    ipc: beat.map(|b| b.ipc),
                 }
             });
             let processes: Vec<ProcessRow<'_>> = processes.collect();
