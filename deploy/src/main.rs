@@ -1,9 +1,9 @@
 //! `rewsac`: the command line of rewsac.
 //!
-//! Working now: `rewsac tasks` (every task with its dimensions), `rewsac rollout` (seeded
-//! random-policy episodes with their return and speed), `rewsac train` (the single-process
-//! trainer; SAC so far) and `rewsac eval` (a run's policy). The multi-process launch,
-//! experiments and reports arrive with their issues (DESIGN.md §7).
+//! `rewsac tasks` (every task with its dimensions), `rewsac rollout` (seeded random-policy
+//! episodes with their return and speed), `rewsac train` (the single-process trainer),
+//! `rewsac launch` (the multi-process pipeline) and `rewsac eval` (a run's policy).
+//! Experiments and reports arrive with their issue (DESIGN.md §7).
 
 mod config_args;
 mod eval;
