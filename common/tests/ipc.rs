@@ -31,11 +31,18 @@ fn frames_arrive_whole_and_in_order_across_threads() {
     let receiver = endpoint("learner", &topo);
     let sub = receiver.subscriber::<f32>(Channel::Real).unwrap();
     let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+    let (made_tx, made_rx) = std::sync::mpsc::channel::<()>();
+    let (connected_tx, connected_rx) = std::sync::mpsc::channel::<()>();
     let sender = std::thread::spawn({
         let topo = topo.clone();
         move || {
             let actor = endpoint("actor", &topo);
             let publisher = actor.publisher::<f32>(Channel::Real, 3 * 40, 1).unwrap();
+            // The pipeline's start barrier: both ends connected before the first frame (a
+            // subscriber not yet connected holds only a buffer's worth).
+            made_tx.send(()).unwrap();
+            connected_rx.recv().unwrap();
+            publisher.connect().unwrap();
             for i in 0..40u64 {
                 let payload: Vec<f32> = (0..3 * i).map(|j| (i * 1000 + j) as f32).collect();
                 publisher
@@ -46,6 +53,9 @@ fn frames_arrive_whole_and_in_order_across_threads() {
             done_rx.recv().unwrap();
         }
     });
+    made_rx.recv().unwrap();
+    sub.connect().unwrap();
+    connected_tx.send(()).unwrap();
     for i in 0..40u64 {
         let frame = sub.recv().unwrap();
         let h = *frame.header();
