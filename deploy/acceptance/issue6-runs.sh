@@ -4,7 +4,8 @@
 # two at a time (a new run starts as soon as a core is free). Run directories go to
 # ${RUNS:-runs/issue6}. A run with a checkpoint but no summary is resumed, a finished one
 # skipped, and one that another invocation is running (its lock is held) left alone, so the
-# script can be started again after an interruption, or beside itself.
+# script can be started again after an interruption, or beside itself. A run resumes with the
+# executable `$dir.bin` if there is one (the binary that wrote its checkpoints), else `$BIN`.
 #   deploy/acceptance/issue6-runs.sh            then   python3 deploy/acceptance/issue6-table.py
 set -uo pipefail
 cd "$(dirname "$0")/../.."
@@ -19,7 +20,9 @@ run() {
   exec {lock}>"$dir.lock"
   flock -n $lock || { echo "$dir: running elsewhere, left alone"; return 0; }
   [ -f $dir/summary.json ] && return 0
-  if [ -f $dir/checkpoints/latest.bin ]; then $bin train --resume $dir >> $dir.log 2>&1
+  local b=$bin
+  [ -x "$dir.bin" ] && b=$dir.bin
+  if [ -f $dir/checkpoints/latest.bin ]; then $b train --resume $dir >> $dir.log 2>&1
   else rm -rf $dir; $bin train --algo $algo --task $task --seed $seed --steps 20000 --config deploy/configs/model-based.toml \
     --set sac.threads=1 --set model.threads=1 --set eval.every=2500 --set checkpoint.every=500 "${sets[@]}" --run-dir $dir > $dir.log 2>&1; fi \
     && return 0

@@ -137,6 +137,29 @@ fn sync_runs_match_the_trainer_bit_for_bit_and_side_by_side_runs_do_not_meet() {
     assert!(!rows(&single, "episodes").is_empty() && !rows(&single, "probes").is_empty());
 }
 
+/// SAC (actors and learner only) and PE-SAC (with the model-trainer) in `sync` mode are the
+/// single-process runs too.
+#[test]
+fn sac_and_pe_sac_pipelines_match_the_trainer() {
+    for algo in ["sac", "pe-sac"] {
+        let (launched, single) =
+            (run_path(&format!("{algo}-launch")), run_path(&format!("{algo}-single")));
+        let args = ["--algo", algo, "--task", "InvertedPendulum-v5"];
+        let out = output(rewsac("launch", &launched, &[&args[..], &["--actors", "2"]].concat()));
+        assert!(out.status.success(), "{algo}: {}", stderr(&out));
+        let out = output(rewsac(
+            "train",
+            &single,
+            &[&args[..], &["--set", "pipeline.actors=2"]].concat(),
+        ));
+        assert!(out.status.success(), "{algo}: {}", stderr(&out));
+        assert_eq!(summary(&launched)["checksums"], summary(&single)["checksums"], "{algo}");
+        for stream in ["train", "episodes", "eval", "model"] {
+            assert_eq!(rows(&launched, stream), rows(&single, stream), "{algo}: {stream}");
+        }
+    }
+}
+
 /// The whole pipeline, every process kind and two actors: metrics files well-formed, losses
 /// finite, the pipeline stream records every process, each process logs to its own file.
 #[test]

@@ -21,7 +21,7 @@ use crate::replay::ReplayBuffer;
 
 const MAGIC: &[u8; 8] = b"RWSCKPT\0";
 /// The checkpoint format this build writes and reads.
-pub const CHECKPOINT_VERSION: u32 = 3;
+pub const CHECKPOINT_VERSION: u32 = 4;
 const HEADER: usize = 8 + 4 + 8 + 8;
 
 /// Everything a run needs to continue exactly where it stopped.
