@@ -136,9 +136,11 @@ async fn supervise(
         None => watch(config, run_dir, &mut link, &mut exits, &mut children, started).await,
     };
     stop_all(&mut link, &mut exits, &mut children).await;
-    link.close()?;
+    let closed = link.close();
+    // Whatever happened, no shared memory of the run outlives it.
     let removed = shm::remove(run_id);
     tracing::debug!("removed {removed} shared-memory files of run {run_id}");
+    closed?;
     finish(outcome, config, run_dir, &children, started)
 }
 
