@@ -10,7 +10,7 @@
 //! - [`process`]: what the pipeline process binaries share.
 //! - [`replay`]: the ring buffer of real transitions, with minibatch and subsequence sampling.
 //! - [`rng`]: seeded random streams per role.
-//! - [`train`]: the single-process trainer behind `rewsac train`, writing the run directory.
+//! - [`train`]: the roles of Algorithm 1 and the single-process trainer behind `rewsac train`.
 
 #![warn(missing_docs)]
 

@@ -1,5 +1,6 @@
-//! The single-process trainer: the reference loop of every algorithm, writing the run
-//! directory of DESIGN.md §7.
+//! The single-process trainer, the reference loop of every algorithm, writing the run
+//! directory of DESIGN.md §7; and the role functions of Algorithm 1 that it and the
+//! pipeline's processes both run.
 //!
 //! - [`RunDir`]: the directory layout, `config.toml`, metrics streams, `summary.json`.
 //! - [`Checkpoint`]: everything a run needs to continue bit-exactly (`--resume`).
@@ -8,6 +9,10 @@
 //! - [`diagnostics`]: the weights' metrics rows (quantiles, by depth, probes).
 //! - [`trace`]: SAC's loop with every draw written down, for lockstep comparisons with a
 //!   reference implementation.
+//! - The roles: [`actor`] (an actor's env steps) and [`real_batch`] (their rows),
+//!   [`episodes`] (returns followed from the rows), [`imagination`] (the model-trainer's
+//!   fit and rollouts), [`weight_meta`] (the meta step), [`imaginary_learner`] (the pool and
+//!   the weighted updates), [`schedule`] (when periodic phases fall due).
 //!
 //! Every random draw comes from a stream keyed by the run's seed and a counter — the env step
 //! for actions, the episode for resets, the update for minibatches and noise — so a resumed
