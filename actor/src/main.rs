@@ -9,9 +9,11 @@ use rewsac_common::ipc::{Channel, Stamp};
 use rewsac_common::pipeline::codec::decode_policy;
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, SnapshotReader};
+use rewsac_common::pipeline::parts::{ActorPart, part_due, part_path, save_part};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::rng::{Role, stream};
 use rewsac_common::train::actor::Actor;
+use rewsac_common::train::load_framed;
 use rewsac_common::train::real_batch::RealBatch;
 use rewsac_common::train::schedule::{iterations, learning};
 
@@ -42,11 +44,19 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
             config.pipeline.actors
         );
     }
-    let mut actor = Actor::new(&config, id)?;
-    let (obs, act) = (actor.spec().obs_dim, actor.spec().act_dim);
+    let spec = rewsac_common::env::make_task(&config.run.task)?.spec().clone();
+    let (obs, act) = (spec.obs_dim, spec.act_dim);
     // The learner's initial policy, drawn from the same stream.
     let mut sac =
         Sac::new(obs, act, &config.sac, &mut stream(config.run.seed, Role::Learner, u64::MAX));
+    let (mut actor, first) = match cli.args.resume_at {
+        Some(t) => {
+            let part: ActorPart = load_framed(&part_path(&ctx.dir, name, t))?;
+            sac.state.policy = part.policy;
+            (Actor::restore(&config, id, &part.actor)?, t + 1)
+        }
+        None => (Actor::new(&config, id)?, 0),
+    };
     let steps = config.pipeline.steps_per_actor;
     let mut rows = RealBatch::new(obs, act);
     let real =
@@ -58,7 +68,7 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
         policy.subscriber().connect()
     })?;
     let per_iteration = config.pipeline.steps_per_iteration();
-    for t in 0..iterations(&config) {
+    for t in first..iterations(&config) {
         if ctx.should_stop()? {
             anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: real.service().into() });
         }
@@ -78,6 +88,10 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
             &mut rows,
         )?;
         real.send(Stamp { version: 0, iteration: t, rows: rows.len() as u64 }, rows.as_slice())?;
+        if part_due(&config, t) {
+            let part = ActorPart { actor: actor.state(), policy: sac.state.policy.clone() };
+            save_part(&ctx.dir, name, t, &part)?;
+        }
         let staleness = policy.staleness(t.saturating_sub(1));
         ctx.progress(|b| {
             b.iterations = t + 1;

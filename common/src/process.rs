@@ -14,6 +14,9 @@ pub struct ProcessArgs {
     /// The run id: the services of the run are named `rewsac/<run-id>/…`.
     #[arg(long)]
     pub run_id: String,
+    /// Continue from this process's checkpoint part of this iteration.
+    #[arg(long)]
+    pub resume_at: Option<u64>,
 }
 
 /// Logs through `tracing` to `file` (appending), or to stderr; `RUST_LOG` chooses the

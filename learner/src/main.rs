@@ -9,7 +9,7 @@ use clap::Parser;
 use rewsac_common::algo::imagine::TransitionSets;
 use rewsac_common::config::Algo;
 use rewsac_common::env::make_task;
-use rewsac_common::ipc::{Channel, Stamp};
+use rewsac_common::ipc::{Channel, FramePublisher, Stamp};
 use rewsac_common::pipeline::codec::*;
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader, recv_at};
@@ -35,7 +35,10 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let config = ctx.config.clone();
     let spec = make_task(&config.run.task)?.spec().clone();
     let (obs, act) = (spec.obs_dim, spec.act_dim);
-    let mut trainer = Trainer::pipeline_learner(&config, &args.run_dir)?;
+    let (mut trainer, first) = match args.resume_at {
+        Some(t) => (Trainer::resume_pipeline_learner(&config, &args.run_dir, t)?, t + 1),
+        None => (Trainer::pipeline_learner(&config, &args.run_dir)?, 0),
+    };
     let samples = config.model.members * config.imagine.samples_per_member;
     let dims = (obs, act, samples);
     let model_based = config.run.algo != Algo::Sac;
@@ -57,9 +60,13 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         [weights.subscriber(), &train, &probe].iter().try_for_each(|s| s.connect())?;
         [&policy, &actor_policy, &critic].iter().try_for_each(|p| p.connect())
     })?;
+    // Resumed: the others start by reading the networks of the iteration before theirs.
+    if first > 0 && trainer.learning() {
+        publish(&trainer, first - 1, &mut payload, [&policy, &actor_policy], &critic)?;
+    }
     let mut max_staleness = 0;
     let mut probes = vec![TransitionSets::default(); config.reweight.probe_temperatures.len()];
-    for t in 0..iterations(&config) {
+    for t in first..iterations(&config) {
         trainer.take_real(real.receive(t)?)?;
         if trainer.learning() {
             let mut meta = None;
@@ -98,13 +105,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         }
         // During the random steps the networks do not change, and nobody reads them.
         if trainer.learning() {
-            let state = &trainer.sac().state;
-            let stamp = Stamp { version: state.updates, iteration: t, rows: 1 };
-            encode_policy(state, &mut payload);
-            policy.send(stamp, &payload)?;
-            actor_policy.send(stamp, &payload)?;
-            encode_critic(state, &mut payload);
-            critic.send(stamp, &payload)?;
+            publish(&trainer, t, &mut payload, [&policy, &actor_policy], &critic)?;
         }
         trainer.end_iteration()?;
         let (env_steps, last_return) = (trainer.env_steps(), trainer.last_return());
@@ -128,4 +129,22 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&summary)?,
     )?;
     ctx.finish()
+}
+
+/// Publishes the learner's policy (on both policy channels) and critics as those of iteration
+/// `t`.
+fn publish(
+    trainer: &Trainer,
+    t: u64,
+    payload: &mut Vec<f32>,
+    policy: [&FramePublisher<f32>; 2],
+    critic: &FramePublisher<f32>,
+) -> anyhow::Result<()> {
+    let state = &trainer.sac().state;
+    let stamp = Stamp { version: state.updates, iteration: t, rows: 1 };
+    encode_policy(state, payload);
+    policy.iter().try_for_each(|p| p.send(stamp, payload))?;
+    encode_critic(state, payload);
+    critic.send(stamp, payload)?;
+    Ok(())
 }

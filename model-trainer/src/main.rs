@@ -12,10 +12,12 @@ use rewsac_common::ipc::{Channel, FramePublisher, Stamp};
 use rewsac_common::pipeline::codec::{decode_policy, encode_sets, sets_width};
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader};
+use rewsac_common::pipeline::parts::{ModelTrainerPart, part_due, part_path, save_part};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::ReplayBuffer;
 use rewsac_common::rng::{Role, stream};
 use rewsac_common::train::imagination::Imagination;
+use rewsac_common::train::load_framed;
 use rewsac_common::train::schedule::{fit_due, iterations, learning, meta_due};
 use rewsac_common::train::{MetricsWriter, checksum_hex};
 
@@ -48,7 +50,15 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         Sac::new(obs, act, &config.sac, &mut stream(config.run.seed, Role::Learner, u64::MAX));
     let mut replay = ReplayBuffer::new(obs, act, config.replay.capacity)?;
     let mut imagination = Imagination::new(&config, obs, act);
-    let mut model_rows = MetricsWriter::open(&ctx.dir.metrics_path("model"), 0)?;
+    let (mut first, mut model_bytes) = (0, 0);
+    if let Some(t) = args.resume_at {
+        let part: ModelTrainerPart = load_framed(&part_path(&ctx.dir, "model-trainer", t))?;
+        replay = part.replay;
+        imagination.restore(part.model, part.fits).map_err(anyhow::Error::msg)?;
+        sac.state.policy = part.policy;
+        (first, model_bytes) = (t + 1, part.model_rows);
+    }
+    let mut model_rows = MetricsWriter::open(&ctx.dir.metrics_path("model"), model_bytes)?;
     let samples = config.model.members * config.imagine.samples_per_member;
     let width = sets_width(obs, act, samples);
     let e = &ctx.endpoint;
@@ -74,7 +84,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         publisher.send(Stamp { version, iteration: t, rows }, payload)
     };
     let per_iteration = config.pipeline.steps_per_iteration();
-    for t in 0..iterations(&config) {
+    for t in first..iterations(&config) {
         real.receive(t)?.push_into(&mut replay)?;
         let env_steps = (t + 1) * per_iteration;
         // The learner publishes its networks after every iteration that learned.
@@ -112,6 +122,13 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
                     send(&probe, s, k as u64, t, &mut payload)?;
                 }
             }
+        }
+        if part_due(&config, t) {
+            let (model, fits) = imagination.state();
+            let model_rows = model_rows.flush()?;
+            let policy = sac.state.policy.clone();
+            let part = ModelTrainerPart { replay: replay.clone(), model, fits, policy, model_rows };
+            save_part(&ctx.dir, "model-trainer", t, &part)?;
         }
         ctx.progress(|b| {
             b.iterations = t + 1;

@@ -259,6 +259,54 @@ fn sigterm_stops_every_process_and_leaves_nothing() {
     assert_nothing_left(&dir, &run_id);
 }
 
+/// Stopped mid-run (SIGTERM), a `sync` run continues with `rewsac launch --resume` from the
+/// newest iteration every process checkpointed, to the same parameters and metrics as the
+/// single-process run.
+#[test]
+fn an_interrupted_run_resumes_to_the_same_end() {
+    let (dir, single) = (run_path("resumed"), run_path("resumed-single"));
+    let args = [
+        "--algo",
+        "rew-pe-sac",
+        "--task",
+        "Hopper",
+        "--steps",
+        "1200",
+        "--set",
+        "checkpoint.every=200",
+    ];
+    let mut c = rewsac("launch", &dir, &[&args[..], &["--actors", "2"]].concat());
+    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let start = Instant::now();
+    while !dir.join("checkpoints/parts/learner-000000099.bin").exists() {
+        assert!(
+            launch.try_wait().unwrap().is_none(),
+            "the launch ended before its first checkpoint"
+        );
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint part appeared");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        Command::new("kill").args(["-TERM", &launch.id().to_string()]).status().unwrap().success()
+    );
+    let out = launch.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    assert!(stderr(&out).contains("rewsac launch --resume"), "{}", stderr(&out));
+    let mut resume = Command::new(bin("rewsac"));
+    let out = output({
+        resume.args(["launch", "--resume"]).arg(&dir);
+        resume
+    });
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out =
+        output(rewsac("train", &single, &[&args[..], &["--set", "pipeline.actors=2"]].concat()));
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(summary(&dir)["checksums"], summary(&single)["checksums"]);
+    for stream in ["train", "eval", "model", "weights", "probes"] {
+        assert_eq!(rows(&dir, stream), rows(&single, stream), "{stream}");
+    }
+}
+
 /// `async` mode with `max_staleness = 2`: the run completes, no process but the actors (which
 /// never wait) uses a snapshot more than 2 iterations old, and the losses stay finite.
 #[test]

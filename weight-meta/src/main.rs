@@ -13,12 +13,13 @@ use rewsac_common::ipc::{Channel, Frame, Stamp};
 use rewsac_common::pipeline::codec::*;
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader, recv_at};
+use rewsac_common::pipeline::parts::{WeightMetaPart, part_due, part_path, save_part};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::{Batch, ReplayBuffer};
 use rewsac_common::rng::{Role, stream};
-use rewsac_common::train::checksum_hex;
 use rewsac_common::train::schedule::{iterations, learning, meta_due};
 use rewsac_common::train::weight_meta::meta_step;
+use rewsac_common::train::{checksum_hex, load_framed};
 
 /// The weight-meta process of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
@@ -43,6 +44,15 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let mut replay = ReplayBuffer::new(obs, act, config.replay.capacity)?;
     let mut rng = stream(seed, Role::WeightMeta, u64::MAX);
     let mut reweighter = Reweighter::new(obs, act, &config.reweight, &mut rng);
+    let mut first = 0;
+    if let Some(t) = args.resume_at {
+        let part: WeightMetaPart = load_framed(&part_path(&ctx.dir, "weight-meta", t))?;
+        replay = part.replay;
+        reweighter = Reweighter::restore(obs, act, &config.reweight, part.reweight)
+            .map_err(anyhow::Error::msg)?;
+        sac.state = part.sac;
+        first = t + 1;
+    }
     let samples = config.model.members * config.imagine.samples_per_member;
     let dims = (obs, act, samples);
     let e = &ctx.endpoint;
@@ -70,7 +80,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         decode_sets(frame.payload(), (h.rows as usize, h.width as usize), dims, sets)
     };
     let per_iteration = config.pipeline.steps_per_iteration();
-    for t in 0..iterations(&config) {
+    for t in first..iterations(&config) {
         real.receive(t)?.push_into(&mut replay)?;
         let env_steps = (t + 1) * per_iteration;
         // The learner publishes its networks after every iteration that learned.
@@ -103,6 +113,11 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             // The training rollouts' features join the statistics, as in the learner's replica.
             decode(&recv_at(&train, t)?, &mut sets)?;
             reweighter.observe(&sets);
+        }
+        if part_due(&config, t) {
+            let (reweight, sac) = (reweighter.state.clone(), sac.state.clone());
+            let part = WeightMetaPart { replay: replay.clone(), reweight, sac };
+            save_part(&ctx.dir, "weight-meta", t, &part)?;
         }
         ctx.progress(|b| {
             b.iterations = t + 1;

@@ -111,45 +111,59 @@ pub enum CheckpointError {
 impl Checkpoint {
     /// Writes the checkpoint to `path` (atomically).
     pub fn save(&self, path: &Path) -> anyhow::Result<()> {
-        let payload = bincode::serde::encode_to_vec(self, bincode::config::standard())?;
-        let mut bytes = Vec::with_capacity(HEADER + payload.len());
-        bytes.extend_from_slice(MAGIC);
-        bytes.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
-        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        bytes.extend_from_slice(&fnv1a(&payload).to_le_bytes());
-        bytes.extend_from_slice(&payload);
-        write_atomically(path, &bytes)
+        save_framed(self, path)
     }
 
     /// Reads and checks a checkpoint.
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let bytes = std::fs::read(path)
-            .map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
-        let not =
-            |reason: String| CheckpointError::NotACheckpoint { path: path.to_path_buf(), reason };
-        if bytes.len() < HEADER || &bytes[..8] != MAGIC {
-            return Err(not(format!("{} bytes, no RWSCKPT header", bytes.len())));
-        }
-        let word = |at: usize, n: usize| -> u64 {
-            bytes[at..at + n].iter().rev().fold(0, |v, &b| v << 8 | u64::from(b))
-        };
-        let version = word(8, 4) as u32;
-        if version != CHECKPOINT_VERSION {
-            return Err(CheckpointError::Version { path: path.to_path_buf(), found: version });
-        }
-        let (len, found) = (word(12, 8), word(20, 8));
-        let payload = &bytes[HEADER..];
-        if payload.len() as u64 != len {
-            return Err(not(format!("payload is {} bytes, the header says {len}", payload.len())));
-        }
-        let computed = fnv1a(payload);
-        if computed != found {
-            return Err(CheckpointError::Checksum { path: path.to_path_buf(), found, computed });
-        }
-        let (checkpoint, _) =
-            bincode::serde::decode_from_slice(payload, bincode::config::standard()).map_err(
-                |e| CheckpointError::Decode { path: path.to_path_buf(), message: e.to_string() },
-            )?;
-        Ok(checkpoint)
+        load_framed(path)
     }
+}
+
+/// Writes `value` to `path` (atomically) in the checkpoint format: the header, then its
+/// bincode. Also a pipeline process's part of a checkpoint.
+pub fn save_framed<T: Serialize>(value: &T, path: &Path) -> anyhow::Result<()> {
+    let payload = bincode::serde::encode_to_vec(value, bincode::config::standard())?;
+    let mut bytes = Vec::with_capacity(HEADER + payload.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
+    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&fnv1a(&payload).to_le_bytes());
+    bytes.extend_from_slice(&payload);
+    write_atomically(path, &bytes)
+}
+
+/// Reads and checks a file [`save_framed`] wrote.
+///
+/// # Errors
+/// If it cannot be read, is not in the checkpoint format, is of another version, was altered,
+/// or does not decode as a `T`.
+pub fn load_framed<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, CheckpointError> {
+    let bytes = std::fs::read(path)
+        .map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
+    let not = |reason: String| CheckpointError::NotACheckpoint { path: path.to_path_buf(), reason };
+    if bytes.len() < HEADER || &bytes[..8] != MAGIC {
+        return Err(not(format!("{} bytes, no RWSCKPT header", bytes.len())));
+    }
+    let word = |at: usize, n: usize| -> u64 {
+        bytes[at..at + n].iter().rev().fold(0, |v, &b| v << 8 | u64::from(b))
+    };
+    let version = word(8, 4) as u32;
+    if version != CHECKPOINT_VERSION {
+        return Err(CheckpointError::Version { path: path.to_path_buf(), found: version });
+    }
+    let (len, found) = (word(12, 8), word(20, 8));
+    let payload = &bytes[HEADER..];
+    if payload.len() as u64 != len {
+        return Err(not(format!("payload is {} bytes, the header says {len}", payload.len())));
+    }
+    let computed = fnv1a(payload);
+    if computed != found {
+        return Err(CheckpointError::Checksum { path: path.to_path_buf(), found, computed });
+    }
+    let (value, _) =
+        bincode::serde::decode_from_slice(payload, bincode::config::standard()).map_err(|e| {
+            CheckpointError::Decode { path: path.to_path_buf(), message: e.to_string() }
+        })?;
+    Ok(value)
 }

@@ -308,6 +308,31 @@ impl Trainer {
     pub fn resume(config: &Config, root: &Path) -> anyhow::Result<Self> {
         let dir = RunDir::at(root);
         let ck = Checkpoint::load(&dir.latest_checkpoint())?;
+        Self::from_checkpoint(config, dir, ck, false)
+    }
+
+    /// The learner of the pipeline run in `root`, continued from its part of iteration
+    /// `iteration` (see [`crate::pipeline::parts`]).
+    ///
+    /// # Errors
+    /// If the part cannot be read or does not match `config`.
+    pub fn resume_pipeline_learner(
+        config: &Config,
+        root: &Path,
+        iteration: u64,
+    ) -> anyhow::Result<Self> {
+        let dir = RunDir::at(root);
+        let ck = Checkpoint::load(&crate::pipeline::parts::part_path(&dir, "learner", iteration))?;
+        Self::from_checkpoint(config, dir, ck, true)
+    }
+
+    fn from_checkpoint(
+        config: &Config,
+        dir: RunDir,
+        ck: Checkpoint,
+        learner: bool,
+    ) -> anyhow::Result<Self> {
+        let root = dir.root().to_path_buf();
         if ck.task != config.run.task
             || ck.seed != config.run.seed
             || ck.algo != config.run.algo.name()
@@ -323,7 +348,7 @@ impl Trainer {
                 config.run.seed
             );
         }
-        if ck.actors.len() != config.pipeline.actors {
+        if !learner && ck.actors.len() != config.pipeline.actors {
             anyhow::bail!(
                 "the checkpoint in {} has {} actors, but the config asks for pipeline.actors = {}",
                 root.display(),
@@ -334,7 +359,7 @@ impl Trainer {
         let actors = (ck.actors.iter().enumerate())
             .map(|(id, state)| Actor::restore(config, id, state))
             .collect::<anyhow::Result<Vec<_>>>()?;
-        let spec = actors[0].spec().clone();
+        let spec = make_task(&config.run.task)?.spec().clone();
         let nets = crate::algo::sac::SacNets::for_config(spec.obs_dim, spec.act_dim, &config.sac);
         if nets.twin_len() != ck.sac.q.len() || nets.policy.num_params() != ck.sac.policy.len() {
             anyhow::bail!(
@@ -343,8 +368,11 @@ impl Trainer {
             );
         }
         let sac = Sac::from_state(nets, ck.sac, &config.sac);
-        let writers = Self::open_writers(&dir, &ck.metrics_bytes, &STREAMS)?;
+        let streams: Vec<&str> =
+            STREAMS.iter().copied().filter(|&s| !learner || s != "model").collect();
+        let writers = Self::open_writers(&dir, &ck.metrics_bytes, &streams)?;
         let mut run = Self::assemble(config, dir, actors, sac, ck.replay, writers)?;
+        run.pipeline_learner = learner;
         run.env_steps = ck.env_steps;
         run.episodes = ck.episodes;
         run.evals = ck.evals;
@@ -512,14 +540,21 @@ impl Trainer {
     /// # Errors
     /// If a metrics stream cannot be flushed or a file cannot be written.
     pub fn checkpoint(&mut self) -> anyhow::Result<()> {
-        if self.pipeline_learner {
-            // A pipeline's state lives in several processes; until they checkpoint together,
-            // its learner keeps its metrics and policy snapshots only.
-            for w in self.writers.iter_mut().flatten() {
-                w.flush()?;
-            }
-            return self.write_policy_snapshot();
+        let ck = self.checkpoint_state()?;
+        self.write_policy_snapshot()?;
+        if !self.pipeline_learner {
+            return ck.save(&self.dir.latest_checkpoint());
         }
+        // A pipeline's learner writes its part of the run's checkpoint, when the other
+        // processes write theirs.
+        let iteration = self.env_steps / self.config.pipeline.steps_per_iteration() - 1;
+        if crate::pipeline::parts::part_due(&self.config, iteration) {
+            crate::pipeline::parts::save_part(&self.dir, "learner", iteration, &ck)?;
+        }
+        Ok(())
+    }
+
+    fn checkpoint_state(&mut self) -> anyhow::Result<Checkpoint> {
         let mut metrics_bytes = Vec::with_capacity(STREAMS.len());
         for (name, w) in STREAMS.iter().zip(&mut self.writers) {
             if let Some(w) = w {
@@ -544,8 +579,7 @@ impl Trainer {
             wall_s: self.wall_s(),
             metrics_bytes,
         };
-        self.write_policy_snapshot()?;
-        ck.save(&self.dir.latest_checkpoint())
+        Ok(ck)
     }
 
     fn write_policy_snapshot(&self) -> anyhow::Result<()> {

@@ -15,7 +15,7 @@ use std::process::{ExitCode, ExitStatus};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use rewsac_common::config::{Config, PipelineMode};
+use rewsac_common::config::{Config, PipelineMode, load_resolved};
 use rewsac_common::pipeline::context::topology;
 use rewsac_common::pipeline::control::{Command, Heartbeat, ProcessState};
 use rewsac_common::train::{RunDir, Summary};
@@ -39,6 +39,10 @@ pub struct Args {
     /// `async` mode: how many iterations old an input may be.
     #[arg(long)]
     max_staleness: Option<u64>,
+    /// Continue the pipeline run in this directory from the newest iteration of which every
+    /// process wrote its checkpoint part (`sync` mode; its config.toml is used).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["algo", "task", "seed", "steps", "preset", "config", "sets", "run_dir", "actors", "mode", "max_staleness"])]
+    resume: Option<std::path::PathBuf>,
 }
 
 /// How long stopped processes get to exit before they are killed.
@@ -55,11 +59,40 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(staleness) = args.max_staleness {
         extra.push(format!("pipeline.max_staleness={staleness}"));
     }
-    let (config, dir) = args.config.resolve(&extra)?;
-    let specs = processes::plan(&config, cores);
+    let (config, dir) = match &args.resume {
+        Some(dir) => {
+            let config = load_resolved(&RunDir::at(dir).config_path())
+                .with_context(|| format!("{} is not a run directory to resume", dir.display()))?;
+            (config, dir.clone())
+        }
+        None => args.config.resolve(&extra)?,
+    };
+    let mut specs = processes::plan(&config, cores);
     let bin_dir = processes::binary_dir()?;
     processes::check_binaries(&specs, &bin_dir)?;
-    let run_dir = RunDir::create(&dir, &config)?;
+    let run_dir = match &args.resume {
+        Some(_) => {
+            let run_dir = RunDir::at(&dir);
+            if config.pipeline.mode == PipelineMode::Async {
+                anyhow::bail!(
+                    "{} is an async run: its processes checkpoint at different iterations, so it cannot resume",
+                    dir.display()
+                );
+            }
+            let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+            let Some(at) = rewsac_common::pipeline::parts::latest_complete(&run_dir, &names) else {
+                anyhow::bail!(
+                    "{} has no iteration of which every process wrote its checkpoint part (they write one every checkpoint.every = {} env steps)",
+                    dir.display(),
+                    config.checkpoint.every
+                );
+            };
+            eprintln!("rewsac launch: resuming {} after iteration {at}", dir.display());
+            specs.iter_mut().for_each(|s| s.resume_at(at));
+            run_dir
+        }
+        None => RunDir::create(&dir, &config)?,
+    };
     std::fs::create_dir_all(run_dir.logs_dir())?;
     let run_id = run_id(&dir);
     eprintln!(
@@ -286,8 +319,7 @@ fn finish(
         }
         Outcome::Interrupted => {
             eprintln!(
-                "rewsac launch: interrupted; every process is stopped. A pipeline run cannot resume \
-                 yet: its metrics and policy snapshots are in {}",
+                "rewsac launch: interrupted; every process is stopped. Continue with: rewsac launch --resume {}",
                 run_dir.root().display()
             );
             Ok(ExitCode::from(130))

@@ -20,6 +20,13 @@ pub struct Spec {
     core: Option<usize>,
 }
 
+impl Spec {
+    /// Starts the process from its checkpoint part of iteration `at`.
+    pub fn resume_at(&mut self, at: u64) {
+        self.extra.extend(["--resume-at".to_string(), at.to_string()]);
+    }
+}
+
 /// The processes `config` needs: its actors, the learner, and the model-trainer (PE-SAC,
 /// ReW-PE-SAC) and weight-meta (ReW-PE-SAC learning weights).
 pub fn plan(config: &Config, cores: usize) -> Vec<Spec> {

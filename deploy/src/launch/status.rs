@@ -61,10 +61,12 @@ impl Status {
     /// If `metrics/pipeline.jsonl` cannot be opened.
     pub fn new(config: &Config, run_dir: &RunDir) -> anyhow::Result<Self> {
         let now = Instant::now();
+        let path = run_dir.metrics_path("pipeline");
         Ok(Self {
             total_steps: config.run.steps,
             terminal: std::io::stderr().is_terminal(),
-            writer: MetricsWriter::open(&run_dir.metrics_path("pipeline"), 0)?,
+            // A resumed run goes on writing after the rows it has.
+            writer: MetricsWriter::open(&path, std::fs::metadata(&path).map_or(0, |m| m.len()))?,
             last_line: now,
             last_row: now,
             last_progress: (0, 0, now),

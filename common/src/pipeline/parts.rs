@@ -1,0 +1,118 @@
+//! A pipeline run's checkpoint, in parts: at the end of every iteration in which
+//! `checkpoint.every` falls due, each process writes what it alone holds to
+//! `checkpoints/parts/<process>-<iteration>.bin` (the learner its whole trainer state). In
+//! `sync` mode the parts of one iteration together are the single-process run's checkpoint,
+//! so `rewsac launch --resume` continues from the newest iteration every process reached.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::algo::model::ModelState;
+use crate::algo::reweight::ReweightState;
+use crate::algo::sac::SacState;
+use crate::config::Config;
+use crate::replay::ReplayBuffer;
+use crate::train::RunDir;
+use crate::train::actor::ActorState;
+use crate::train::schedule::crossed;
+
+/// Parts kept per process: the newest few, since actors may run ahead of the others.
+const KEEP: usize = 3;
+
+/// An actor's part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActorPart {
+    /// Its task and resets.
+    pub actor: ActorState,
+    /// The policy it acts with.
+    pub policy: Vec<f32>,
+}
+
+/// The model-trainer's part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelTrainerPart {
+    /// Its replay buffer.
+    pub replay: ReplayBuffer,
+    /// The ensemble.
+    pub model: ModelState,
+    /// Fits so far.
+    pub fits: u64,
+    /// The policy it imagines with.
+    pub policy: Vec<f32>,
+    /// Bytes of `metrics/model.jsonl` written by then.
+    pub model_rows: u64,
+}
+
+/// Weight-meta's part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WeightMetaPart {
+    /// Its replay buffer.
+    pub replay: ReplayBuffer,
+    /// The weight network, its optimiser and statistics.
+    pub reweight: ReweightState,
+    /// Its copy of the learner's networks.
+    pub sac: SacState<f32>,
+}
+
+/// Whether the processes write their parts at the end of iteration `iteration`.
+pub fn part_due(config: &Config, iteration: u64) -> bool {
+    let spi = config.pipeline.steps_per_iteration();
+    crossed((iteration + 1) * spi, spi, 0, config.checkpoint.every)
+}
+
+fn parts_dir(dir: &RunDir) -> PathBuf {
+    dir.checkpoints_dir().join("parts")
+}
+
+/// Where `process` keeps its part of iteration `iteration`.
+pub fn part_path(dir: &RunDir, process: &str, iteration: u64) -> PathBuf {
+    parts_dir(dir).join(format!("{process}-{iteration:09}.bin"))
+}
+
+/// The iterations `process` has parts of, oldest first.
+fn iterations_of(dir: &RunDir, process: &str) -> Vec<u64> {
+    let prefix = format!("{process}-");
+    let mut found: Vec<u64> = std::fs::read_dir(parts_dir(dir))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.strip_prefix(&prefix)?.strip_suffix(".bin")?.parse().ok()
+        })
+        .collect();
+    found.sort_unstable();
+    found
+}
+
+/// Writes `process`'s part of iteration `iteration` and removes its older parts but the
+/// newest few.
+///
+/// # Errors
+/// If the part cannot be written.
+pub fn save_part<T: Serialize>(
+    dir: &RunDir,
+    process: &str,
+    iteration: u64,
+    part: &T,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(parts_dir(dir))?;
+    crate::train::save_framed(part, &part_path(dir, process, iteration))?;
+    let all = iterations_of(dir, process);
+    for &old in &all[..all.len().saturating_sub(KEEP)] {
+        let _ = std::fs::remove_file(part_path(dir, process, old));
+    }
+    Ok(())
+}
+
+/// The newest iteration of which every one of `processes` has its part.
+pub fn latest_complete(dir: &RunDir, processes: &[&str]) -> Option<u64> {
+    let (first, rest) = processes.split_first()?;
+    let mut common = iterations_of(dir, first);
+    for p in rest {
+        let theirs = iterations_of(dir, p);
+        common.retain(|i| theirs.contains(i));
+    }
+    common.last().copied()
+}
