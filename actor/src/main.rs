@@ -90,7 +90,7 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
         real.send(Stamp { version: 0, iteration: t, rows: rows.len() as u64 }, rows.as_slice())?;
         if part_due(&config, t) {
             let part = ActorPart { actor: actor.state(), policy: sac.state.policy.clone() };
-            save_part(&ctx.dir, name, t, &part)?;
+            save_part(&config, &ctx.dir, name, t, &part)?;
         }
         let staleness = policy.staleness(t.saturating_sub(1));
         ctx.progress(|b| {

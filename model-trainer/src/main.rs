@@ -128,7 +128,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             let model_rows = model_rows.flush()?;
             let policy = sac.state.policy.clone();
             let part = ModelTrainerPart { replay: replay.clone(), model, fits, policy, model_rows };
-            save_part(&ctx.dir, "model-trainer", t, &part)?;
+            save_part(&config, &ctx.dir, "model-trainer", t, &part)?;
         }
         ctx.progress(|b| {
             b.iterations = t + 1;

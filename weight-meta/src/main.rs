@@ -117,7 +117,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         if part_due(&config, t) {
             let (reweight, sac) = (reweighter.state.clone(), sac.state.clone());
             let part = WeightMetaPart { replay: replay.clone(), reweight, sac };
-            save_part(&ctx.dir, "weight-meta", t, &part)?;
+            save_part(&config, &ctx.dir, "weight-meta", t, &part)?;
         }
         ctx.progress(|b| {
             b.iterations = t + 1;

@@ -17,9 +17,6 @@ use crate::train::RunDir;
 use crate::train::actor::ActorState;
 use crate::train::schedule::crossed;
 
-/// Parts kept per process: the newest few, since actors may run ahead of the others.
-const KEEP: usize = 3;
-
 /// An actor's part.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ActorPart {
@@ -86,12 +83,24 @@ fn iterations_of(dir: &RunDir, process: &str) -> Vec<u64> {
     found
 }
 
-/// Writes `process`'s part of iteration `iteration` and removes its older parts but the
-/// newest few.
+/// How many parts each process keeps: enough to reach back past the slowest process. A
+/// process may run ahead of another by as many iterations as the `real` channel buffers
+/// (actors during the random steps, and the consumers that need nothing from the learner
+/// then).
+fn parts_kept(config: &Config) -> usize {
+    let p = &config.pipeline;
+    let ahead = crate::ipc::Channel::Real.qos(p.actors, p.max_staleness as usize).buffer as u64;
+    let every = config.checkpoint.every.div_ceil(p.steps_per_iteration()).max(1);
+    2 + ahead.div_ceil(every) as usize
+}
+
+/// Writes `process`'s part of iteration `iteration` and removes its older parts but those
+/// that a slower process may still need.
 ///
 /// # Errors
 /// If the part cannot be written.
 pub fn save_part<T: Serialize>(
+    config: &Config,
     dir: &RunDir,
     process: &str,
     iteration: u64,
@@ -100,7 +109,7 @@ pub fn save_part<T: Serialize>(
     std::fs::create_dir_all(parts_dir(dir))?;
     crate::train::save_framed(part, &part_path(dir, process, iteration))?;
     let all = iterations_of(dir, process);
-    for &old in &all[..all.len().saturating_sub(KEEP)] {
+    for &old in &all[..all.len().saturating_sub(parts_kept(config))] {
         let _ = std::fs::remove_file(part_path(dir, process, old));
     }
     Ok(())

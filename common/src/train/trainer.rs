@@ -549,7 +549,7 @@ impl Trainer {
         // processes write theirs.
         let iteration = self.env_steps / self.config.pipeline.steps_per_iteration() - 1;
         if crate::pipeline::parts::part_due(&self.config, iteration) {
-            crate::pipeline::parts::save_part(&self.dir, "learner", iteration, &ck)?;
+            crate::pipeline::parts::save_part(&self.config, &self.dir, "learner", iteration, &ck)?;
         }
         Ok(())
     }
