@@ -69,9 +69,7 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
     })?;
     let per_iteration = config.pipeline.steps_per_iteration();
     for t in first..iterations(&config) {
-        if ctx.should_stop()? {
-            anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: real.service().into() });
-        }
+        ctx.check_stop()?;
         // The learner publishes its networks after every iteration that learned.
         if t > 0
             && learning(&config, t * per_iteration)

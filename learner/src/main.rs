@@ -39,8 +39,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         Some(t) => (Trainer::resume_pipeline_learner(&config, &args.run_dir, t)?, t + 1),
         None => (Trainer::pipeline_learner(&config, &args.run_dir)?, 0),
     };
-    let samples = config.model.members * config.imagine.samples_per_member;
-    let dims = (obs, act, samples);
+    let dims = (obs, act, set_samples(&config));
     let model_based = config.run.algo != Algo::Sac;
     let e = &ctx.endpoint;
     let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
@@ -79,9 +78,8 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             max_staleness = max_staleness.max(weights.staleness(t));
             if model_based {
                 let frame = recv_at(&train, t)?;
-                let h = frame.header();
                 if let Some(sets) = trainer.train_sets_mut() {
-                    decode_sets(frame.payload(), (h.rows as usize, h.width as usize), dims, sets)?;
+                    decode_sets_frame(&frame, dims, sets)?;
                 }
                 trainer.take_train_sets(meta)?;
             }
@@ -96,7 +94,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
                             h.version
                         );
                     }
-                    decode_sets(frame.payload(), (h.rows as usize, h.width as usize), dims, sets)?;
+                    decode_sets_frame(&frame, dims, sets)?;
                 }
                 trainer.take_probes(&probes)?;
             }
@@ -117,9 +115,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             b.last_return = last_return;
             b.max_staleness = max_staleness;
         })?;
-        if ctx.should_stop()? {
-            anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: "learner".into() });
-        }
+        ctx.check_stop()?;
     }
     let mut summary = trainer.summary("");
     // The ensemble is the model-trainer's; the supervisor adds its checksum.

@@ -9,7 +9,7 @@ use rewsac_common::algo::sac::Sac;
 use rewsac_common::config::Config;
 use rewsac_common::env::make_task;
 use rewsac_common::ipc::{Channel, FramePublisher, Stamp};
-use rewsac_common::pipeline::codec::{decode_policy, encode_sets, sets_width};
+use rewsac_common::pipeline::codec::{decode_policy, encode_sets, set_samples, sets_width};
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader};
 use rewsac_common::pipeline::parts::{ModelTrainerPart, part_due, part_path, save_part};
@@ -59,8 +59,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         (first, model_bytes) = (t + 1, part.model_rows);
     }
     let mut model_rows = MetricsWriter::open(&ctx.dir.metrics_path("model"), model_bytes)?;
-    let samples = config.model.members * config.imagine.samples_per_member;
-    let width = sets_width(obs, act, samples);
+    let width = sets_width(obs, act, set_samples(&config));
     let e = &ctx.endpoint;
     let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
     let mut policy =
@@ -136,11 +135,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             b.updates = imagination.fits();
             b.max_staleness = b.max_staleness.max(policy.staleness(t.saturating_sub(1)));
         })?;
-        if ctx.should_stop()? {
-            anyhow::bail!(rewsac_common::ipc::IpcError::Stopped {
-                service: "model-trainer".into()
-            });
-        }
+        ctx.check_stop()?;
     }
     model_rows.flush()?;
     let report = serde_json::json!({ "ensemble": checksum_hex(imagination.model_params()) });

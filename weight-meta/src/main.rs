@@ -9,7 +9,7 @@ use rewsac_common::algo::imagine::TransitionSets;
 use rewsac_common::algo::reweight::Reweighter;
 use rewsac_common::algo::sac::Sac;
 use rewsac_common::env::make_task;
-use rewsac_common::ipc::{Channel, Frame, Stamp};
+use rewsac_common::ipc::{Channel, Stamp};
 use rewsac_common::pipeline::codec::*;
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader, recv_at};
@@ -53,8 +53,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         sac.state = part.sac;
         first = t + 1;
     }
-    let samples = config.model.members * config.imagine.samples_per_member;
-    let dims = (obs, act, samples);
+    let dims = (obs, act, set_samples(&config));
     let e = &ctx.endpoint;
     let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
     let [policy, critic, meta, train] =
@@ -75,10 +74,6 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         weights.connect()
     })?;
     let (mut sets, mut batch) = (TransitionSets::default(), Batch::default());
-    let decode = |frame: &Frame<f32>, sets: &mut TransitionSets| {
-        let h = frame.header();
-        decode_sets(frame.payload(), (h.rows as usize, h.width as usize), dims, sets)
-    };
     let per_iteration = config.pipeline.steps_per_iteration();
     for t in first..iterations(&config) {
         real.receive(t)?.push_into(&mut replay)?;
@@ -94,7 +89,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         }
         if learning(&config, env_steps) {
             if meta_due(&config, env_steps) {
-                decode(&recv_at(&meta, t)?, &mut sets)?;
+                decode_sets_frame(&recv_at(&meta, t)?, dims, &mut sets)?;
                 let stats = meta_step(
                     &mut reweighter,
                     &config,
@@ -111,7 +106,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
                 )?;
             }
             // The training rollouts' features join the statistics, as in the learner's replica.
-            decode(&recv_at(&train, t)?, &mut sets)?;
+            decode_sets_frame(&recv_at(&train, t)?, dims, &mut sets)?;
             reweighter.observe(&sets);
         }
         if part_due(&config, t) {
@@ -126,9 +121,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             let due = t.saturating_sub(1);
             b.max_staleness = b.max_staleness.max(policy.staleness(due)).max(critic.staleness(due));
         })?;
-        if ctx.should_stop()? {
-            anyhow::bail!(rewsac_common::ipc::IpcError::Stopped { service: "weight-meta".into() });
-        }
+        ctx.check_stop()?;
     }
     let report = serde_json::json!({ "weights": checksum_hex(&reweighter.state.theta_w) });
     std::fs::write(ctx.dir.checkpoints_dir().join("weight-meta.json"), report.to_string())?;

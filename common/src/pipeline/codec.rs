@@ -13,7 +13,8 @@
 use crate::algo::imagine::TransitionSets;
 use crate::algo::reweight::{MetaStats, ReweightState};
 use crate::algo::sac::SacState;
-use crate::ipc::{DecodeError, WordReader, WordWriter};
+use crate::config::Config;
+use crate::ipc::{DecodeError, Frame, WordReader, WordWriter};
 
 /// `θ_π` into `out` (replacing its contents).
 pub fn encode_policy(sac: &SacState<f32>, out: &mut Vec<f32>) {
@@ -55,6 +56,25 @@ pub fn decode_critic(payload: &[f32], sac: &mut SacState<f32>) -> Result<(), Dec
     sac.q_target.copy_from_slice(target);
     sac.log_alpha = log_alpha;
     Ok(())
+}
+
+/// Samples a set holds in `config`'s run: `M·B`.
+pub fn set_samples(config: &Config) -> usize {
+    config.model.members * config.imagine.samples_per_member
+}
+
+/// Reads a received `imagined/*` frame into `out`, as [`decode_sets`] with the frame's rows
+/// and width.
+///
+/// # Errors
+/// As [`decode_sets`].
+pub fn decode_sets_frame(
+    frame: &Frame<f32>,
+    dims: (usize, usize, usize),
+    out: &mut TransitionSets,
+) -> Result<(), DecodeError> {
+    let h = frame.header();
+    decode_sets(frame.payload(), (h.rows as usize, h.width as usize), dims, out)
 }
 
 /// Floats per set row: `ŝ`, `a`, the `S` rewards, the `S` next states, the `S` terminal

@@ -125,18 +125,21 @@ impl ProcessContext {
         Ok(())
     }
 
-    /// Whether the process should stop: a signal, or the supervisor's `Stop` (looked for
-    /// without waiting).
+    /// Fails with [`IpcError::Stopped`] if the process should stop: a signal, or the
+    /// supervisor's `Stop` (looked for without waiting). Called between iterations.
     ///
     /// # Errors
-    /// If the control channel carries a malformed frame.
-    pub fn should_stop(&self) -> Result<bool, IpcError> {
+    /// `Stopped`, or a malformed frame on the control channel.
+    pub fn check_stop(&self) -> Result<(), IpcError> {
         while let Some(frame) = self.control.try_recv()? {
             if matches!(decode::<Command>(frame.payload()), Ok(Command::Stop)) {
                 self.stop.store(true, Ordering::Relaxed);
             }
         }
-        Ok(self.stop.load(Ordering::Relaxed))
+        match self.stop.load(Ordering::Relaxed) {
+            true => Err(IpcError::Stopped { service: self.control.service().to_string() }),
+            false => Ok(()),
+        }
     }
 
     /// Reports that the process finished its run.
