@@ -29,7 +29,7 @@ fn endpoint(role: &str, topology: &Topology) -> Endpoint {
 fn frames_arrive_whole_and_in_order_across_threads() {
     let topo = topology("order", "run-order", 10_000);
     let receiver = endpoint("learner", &topo);
-    let sub = receiver.subscriber::<f32>(Channel::Real).unwrap();
+    let sub = receiver.subscriber_of::<f32>(Channel::Real, 1).unwrap();
     let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
     let (made_tx, made_rx) = std::sync::mpsc::channel::<()>();
     let (connected_tx, connected_rx) = std::sync::mpsc::channel::<()>();
@@ -130,7 +130,7 @@ fn send_raw(topo: &Topology, channel: Channel, header: FrameHeader, payload: &[f
     config.global.prefix = FileName::new(topo.shm_prefix.as_deref().unwrap().as_bytes()).unwrap();
     let node = NodeBuilder::new().config(&config).create::<ipc::Service>().unwrap();
     let qos = channel.qos(topo.actors, topo.max_staleness);
-    let name = ServiceName::new(&channel.service_name(&topo.run_id)).unwrap();
+    let name = ServiceName::new(&channel.service_name(&topo.run_id, 0)).unwrap();
     let service = node
         .service_builder(&name)
         .publish_subscribe::<[f32]>()

@@ -42,7 +42,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let dims = (obs, act, set_samples(&config));
     let model_based = config.run.algo != Algo::Sac;
     let e = &ctx.endpoint;
-    let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
+    let mut real = RealIntake::new(e, config.pipeline.actors, obs, act)?;
     let [weights, train, probe] =
         [Channel::Weights, Channel::ImaginedTrain, Channel::ImaginedProbe]
             .map(|c| e.subscriber::<f32>(c));
@@ -55,7 +55,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let actor_policy = e.publisher::<f32>(Channel::ActorPolicy, policy_len, 0)?;
     let critic = e.publisher::<f32>(Channel::Critic, payload.len(), 0)?;
     ctx.start(|| {
-        real.subscriber().connect()?;
+        real.connect()?;
         [weights.subscriber(), &train, &probe].iter().try_for_each(|s| s.connect())?;
         [&policy, &actor_policy, &critic].iter().try_for_each(|p| p.connect())
     })?;

@@ -61,7 +61,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let mut model_rows = MetricsWriter::open(&ctx.dir.metrics_path("model"), model_bytes)?;
     let width = sets_width(obs, act, set_samples(&config));
     let e = &ctx.endpoint;
-    let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
+    let mut real = RealIntake::new(e, config.pipeline.actors, obs, act)?;
     let mut policy =
         SnapshotReader::new(e.subscriber(Channel::Policy)?, Freshness::of(&config, false));
     let [meta_max, train_max, probe_max] = max_sets(&config).map(|n| n * width);
@@ -69,7 +69,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let train = e.publisher::<f32>(Channel::ImaginedTrain, train_max, 0)?;
     let probe = e.publisher::<f32>(Channel::ImaginedProbe, probe_max, 0)?;
     ctx.start(|| {
-        real.subscriber().connect()?;
+        real.connect()?;
         policy.subscriber().connect()?;
         [&meta, &train, &probe].iter().try_for_each(|p| p.connect())
     })?;

@@ -8,6 +8,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use rewsac_common::ipc::Channel;
 use rewsac_common::pipeline::context::shm_prefix;
 use serde_json::Value;
 
@@ -308,7 +309,9 @@ fn an_interrupted_run_resumes_to_the_same_end() {
 }
 
 /// `async` mode with `max_staleness = 2`: the run completes, no process but the actors (which
-/// never wait) uses a snapshot more than 2 iterations old, and the losses stay finite.
+/// never wait for a snapshot) uses one more than 2 iterations old, and the losses stay finite.
+/// An actor runs ahead of the learner by its `real` buffer at most, so its policy is at most
+/// one iteration older than that.
 #[test]
 fn async_runs_use_no_input_staler_than_allowed() {
     let dir = run_path("async");
@@ -327,13 +330,12 @@ fn async_runs_use_no_input_staler_than_allowed() {
     let out = output(rewsac("launch", &dir, &args));
     assert!(out.status.success(), "{}", stderr(&out));
     let last = rows(&dir, "pipeline").pop().expect("a pipeline row");
+    let actor_bound = Channel::Real.qos(2, 2).buffer as u64 + 1;
     for p in last["processes"].as_array().unwrap() {
         let (name, staleness) =
             (p["process"].as_str().unwrap(), p["max_staleness"].as_u64().unwrap());
-        assert!(
-            name.starts_with("actor") || staleness <= 2,
-            "{name} used a snapshot {staleness} iterations old"
-        );
+        let bound = if name.starts_with("actor") { actor_bound } else { 2 };
+        assert!(staleness <= bound, "{name} used a snapshot {staleness} iterations old");
     }
     for row in &rows(&dir, "train")[1..] {
         assert!(row["critic_loss"].as_f64().is_some_and(f64::is_finite), "{row}");

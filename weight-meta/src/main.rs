@@ -55,7 +55,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     }
     let dims = (obs, act, set_samples(&config));
     let e = &ctx.endpoint;
-    let mut real = RealIntake::new(e.subscriber(Channel::Real)?, config.pipeline.actors, obs, act);
+    let mut real = RealIntake::new(e, config.pipeline.actors, obs, act)?;
     let [policy, critic, meta, train] =
         [Channel::Policy, Channel::Critic, Channel::ImaginedMeta, Channel::ImaginedTrain]
             .map(|c| e.subscriber::<f32>(c));
@@ -67,7 +67,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     encode_weights(&reweighter.state, &Default::default(), &mut payload);
     let weights = e.publisher::<f32>(Channel::Weights, payload.len(), 0)?;
     ctx.start(|| {
-        real.subscriber().connect()?;
+        real.connect()?;
         [policy.subscriber(), critic.subscriber(), &meta, &train]
             .iter()
             .try_for_each(|s| s.connect())?;

@@ -7,7 +7,9 @@ use super::frame::Kind;
 /// One publish–subscribe service of a run, with its event service of the same name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Channel {
-    /// Actors → model-trainer, weight-meta, learner: real transitions.
+    /// Actors → model-trainer, weight-meta, learner: real transitions, on one service per
+    /// actor (`real/<actor>`), so that a consumer takes each actor's frames in turn and an
+    /// actor can run ahead of a consumer by no more than its own buffer.
     Real,
     /// Learner → model-trainer, weight-meta: policy snapshots.
     Policy,
@@ -91,9 +93,18 @@ impl Channel {
         }
     }
 
-    /// The full service name of the channel in run `run_id`.
-    pub fn service_name(self, run_id: &str) -> String {
-        format!("rewsac/{run_id}/{}", self.name())
+    /// Whether each producer publishes on a service of its own ([`Channel::Real`]).
+    pub fn per_producer(self) -> bool {
+        self == Channel::Real
+    }
+
+    /// The full service name of the channel in run `run_id`, for producer `producer` where
+    /// the channel has a service per producer.
+    pub fn service_name(self, run_id: &str, producer: u32) -> String {
+        match self.per_producer() {
+            true => format!("rewsac/{run_id}/{}/{producer}", self.name()),
+            false => format!("rewsac/{run_id}/{}", self.name()),
+        }
     }
 
     /// The channel's settings in a run with `actors` actors whose consumers may lag
@@ -116,9 +127,7 @@ impl Channel {
             subscribers: everyone,
         };
         match self {
-            // Actors publish small batches, one each an iteration.
-            Channel::Real => Qos { buffer: lag * actors, publishers: actors, ..data },
-            Channel::Policy | Channel::Critic | Channel::Weights => data,
+            Channel::Real | Channel::Policy | Channel::Critic | Channel::Weights => data,
             // Actors never wait for the learner, so the learner must never wait for an actor
             // (an actor held up by a slow consumer of `real` would stall the learner, and
             // through it that consumer). The newest snapshot overwrites the older: in `sync`
@@ -144,10 +153,11 @@ mod tests {
     #[test]
     fn names_are_distinct_and_carry_the_run_id() {
         let names: std::collections::HashSet<String> =
-            Channel::ALL.iter().map(|c| c.service_name("run-7")).collect();
+            Channel::ALL.iter().map(|c| c.service_name("run-7", 0)).collect();
         assert_eq!(names.len(), Channel::ALL.len());
         assert!(names.iter().all(|n| n.starts_with("rewsac/run-7/")));
-        assert_eq!(Channel::ImaginedMeta.service_name("x"), "rewsac/x/imagined/meta");
+        assert_eq!(Channel::ImaginedMeta.service_name("x", 3), "rewsac/x/imagined/meta");
+        assert_eq!(Channel::Real.service_name("x", 3), "rewsac/x/real/3");
     }
 
     #[test]
@@ -158,12 +168,13 @@ mod tests {
     }
 
     #[test]
-    fn data_is_never_overwritten_and_every_actor_may_publish_real() {
+    fn data_is_never_overwritten_and_each_actor_has_its_own_real_service() {
         let newest_only = [Channel::Heartbeat, Channel::ActorPolicy];
         for channel in Channel::ALL.into_iter().filter(|c| !newest_only.contains(c)) {
             assert!(!channel.qos(2, 0).overwrite_oldest, "{channel:?} would lose data");
         }
-        assert_eq!(Channel::Real.qos(5, 0).publishers, 5);
+        assert_eq!(Channel::Real.qos(5, 0).publishers, 1);
+        assert_eq!(Channel::Real.qos(5, 2).buffer, Channel::Policy.qos(5, 2).buffer);
         assert!(Channel::ImaginedTrain.qos(2, 3).buffer > 3, "a lag of 3 must fit the buffer");
     }
 }

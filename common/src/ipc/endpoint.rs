@@ -87,7 +87,7 @@ impl Endpoint {
     }
 
     /// A publisher on `channel` for payloads of at most `max_len` elements, as producer
-    /// `producer` (the actor id on `real`, else 0).
+    /// `producer` (the actor id on `real`, which opens that actor's service, else 0).
     ///
     /// # Errors
     /// If the service exists with other settings or has all its publishers.
@@ -97,7 +97,7 @@ impl Endpoint {
         max_len: usize,
         producer: u32,
     ) -> Result<FramePublisher<T>, IpcError> {
-        let (pubsub, event, service) = self.open::<T>(channel)?;
+        let (pubsub, event, service) = self.open::<T>(channel, producer)?;
         FramePublisher::new(
             &pubsub,
             &event,
@@ -110,12 +110,25 @@ impl Endpoint {
         )
     }
 
-    /// A subscriber on `channel`.
+    /// A subscriber on `channel`, which has one service for all its producers.
     ///
     /// # Errors
     /// If the service exists with other settings or has all its subscribers.
     pub fn subscriber<T: Element>(&self, channel: Channel) -> Result<FrameSubscriber<T>, IpcError> {
-        let (pubsub, event, service) = self.open::<T>(channel)?;
+        debug_assert!(!channel.per_producer(), "{channel:?} needs subscriber_of");
+        self.subscriber_of(channel, 0)
+    }
+
+    /// A subscriber on producer `producer`'s service of `channel` (on `real`: one actor's).
+    ///
+    /// # Errors
+    /// As [`Endpoint::subscriber`].
+    pub fn subscriber_of<T: Element>(
+        &self,
+        channel: Channel,
+        producer: u32,
+    ) -> Result<FrameSubscriber<T>, IpcError> {
+        let (pubsub, event, service) = self.open::<T>(channel, producer)?;
         FrameSubscriber::new(
             &pubsub,
             &event,
@@ -127,13 +140,15 @@ impl Endpoint {
         )
     }
 
-    /// Opens (or creates) the publish–subscribe and event services of `channel`.
+    /// Opens (or creates) the publish–subscribe and event services of `channel` (of
+    /// `producer`'s, where it has one per producer).
     #[allow(clippy::type_complexity)]
     fn open<T: Element>(
         &self,
         channel: Channel,
+        producer: u32,
     ) -> Result<(PubSubFactory<T>, EventFactory, String), IpcError> {
-        let service = channel.service_name(&self.topology.run_id);
+        let service = channel.service_name(&self.topology.run_id, producer);
         let name = ServiceName::new(&service)
             .map_err(|e| IpcError::iceoryx(&service, "name the service", e))?;
         let qos = channel.qos(self.topology.actors, self.topology.max_staleness);

@@ -1,10 +1,8 @@
 //! Receiving one iteration's inputs in `sync` mode: every frame must belong to the iteration
-//! the process is in, and the actors' real rows are merged in actor-id order, whatever order
-//! they arrived in, so every replica of the replay buffer is the same.
+//! the process is in, and the actors' real rows are merged in actor-id order, so every
+//! replica of the replay buffer is the same.
 
-use std::collections::VecDeque;
-
-use crate::ipc::{Frame, FrameHeader, FrameSubscriber};
+use crate::ipc::{Channel, Endpoint, Frame, FrameHeader, FrameSubscriber, IpcError};
 use crate::train::real_batch::RealBatch;
 
 /// Checks that a frame on `service` belongs to `iteration`.
@@ -120,70 +118,59 @@ impl SnapshotReader {
     }
 }
 
-/// The `real` channel of a consumer, gathering one frame per actor an iteration. Each actor's
-/// frames arrive in order, but an actor may run ahead of another, and of a slow consumer, by
-/// several iterations: frames of later iterations wait in their actor's queue.
+/// The `real` channel of a consumer, gathering one frame per actor an iteration. Each actor
+/// publishes on a service of its own, so the consumer takes the actors' frames in id order
+/// and an actor that runs ahead waits once its service's buffer is full: it can be no more
+/// than that many iterations ahead of the slowest consumer, and no frame is held here.
 pub struct RealIntake {
-    sub: FrameSubscriber<f32>,
-    /// Per actor, the frames received and not yet taken, oldest first.
-    queued: Vec<VecDeque<(u64, RealBatch)>>,
-    /// Batches to receive into (no allocation once the queues reach their size).
-    spare: Vec<RealBatch>,
+    /// Per actor, in id order.
+    subs: Vec<FrameSubscriber<f32>>,
     merged: RealBatch,
 }
 
 impl RealIntake {
-    /// Gathers the frames of `actors` actors on `sub`, for a task of these dimensions.
-    pub fn new(sub: FrameSubscriber<f32>, actors: usize, obs_dim: usize, act_dim: usize) -> Self {
-        Self {
-            sub,
-            queued: vec![VecDeque::new(); actors],
-            spare: vec![RealBatch::new(obs_dim, act_dim); actors],
-            merged: RealBatch::new(obs_dim, act_dim),
-        }
+    /// Subscribes to the `real` services of `config`'s actors, for a task of these dimensions.
+    ///
+    /// # Errors
+    /// If a subscriber cannot be made.
+    pub fn new(
+        endpoint: &Endpoint,
+        actors: usize,
+        obs_dim: usize,
+        act_dim: usize,
+    ) -> Result<Self, IpcError> {
+        let subs = (0..actors as u32)
+            .map(|actor| endpoint.subscriber_of(Channel::Real, actor))
+            .collect::<Result<_, _>>()?;
+        Ok(Self { subs, merged: RealBatch::new(obs_dim, act_dim) })
     }
 
-    /// The subscriber (to connect it).
-    pub fn subscriber(&self) -> &FrameSubscriber<f32> {
-        &self.sub
+    /// Connects to the actors' publishers.
+    ///
+    /// # Errors
+    /// If a connection cannot be made.
+    pub fn connect(&self) -> Result<(), IpcError> {
+        self.subs.iter().try_for_each(FrameSubscriber::connect)
     }
 
     /// Every actor's rows of `iteration`, in actor-id order.
     ///
     /// # Errors
-    /// If an actor's frame does not arrive in time, comes out of order, names an unknown actor
-    /// or holds rows of another task.
+    /// If an actor's frame does not arrive in time, belongs to another iteration or actor, or
+    /// holds rows of another task.
     pub fn receive(&mut self, iteration: u64) -> anyhow::Result<&RealBatch> {
-        while let Some(actor) = self.queued.iter().position(|q| q.front().is_none()) {
-            let frame = self.sub.recv()?;
-            let h = *frame.header();
-            let producer = h.producer as usize;
-            let Some(queue) = self.queued.get_mut(producer) else {
-                anyhow::bail!(
-                    "{}: a frame of actor {producer}, but the run has {} actors",
-                    self.sub.service(),
-                    self.queued.len()
-                );
-            };
-            let expected = queue.back().map_or(iteration, |(t, _)| t + 1);
-            if h.iteration != expected {
-                anyhow::bail!(
-                    "{}: actor {producer} sent iteration {} where {expected} was due (waiting for actor {actor})",
-                    self.sub.service(),
-                    h.iteration
-                );
-            }
-            let mut rows = self.spare.pop().unwrap_or_else(|| self.merged.clone());
-            rows.clear();
-            rows.extend_from_table(frame.payload(), h.width as usize)?;
-            queue.push_back((h.iteration, rows));
-        }
         self.merged.clear();
-        for queue in &mut self.queued {
-            if let Some((_, rows)) = queue.pop_front() {
-                self.merged.extend_from_table(rows.as_slice(), rows.width())?;
-                self.spare.push(rows);
+        for (actor, sub) in self.subs.iter().enumerate() {
+            let frame = recv_at(sub, iteration)?;
+            let h = *frame.header();
+            if h.producer as usize != actor {
+                anyhow::bail!(
+                    "{}: a frame of actor {} on actor {actor}'s service",
+                    sub.service(),
+                    h.producer
+                );
             }
+            self.merged.extend_from_table(frame.payload(), h.width as usize)?;
         }
         Ok(&self.merged)
     }

@@ -84,9 +84,9 @@ fn iterations_of(dir: &RunDir, process: &str) -> Vec<u64> {
 }
 
 /// How many parts each process keeps: enough to reach back past the slowest process. A
-/// process may run ahead of another by as many iterations as the `real` channel buffers
-/// (actors during the random steps, and the consumers that need nothing from the learner
-/// then).
+/// process may run ahead of another by as many iterations as an actor's `real` service
+/// buffers (actors during the random steps, and the consumers that need nothing from the
+/// learner then).
 fn parts_kept(config: &Config) -> usize {
     let p = &config.pipeline;
     let ahead = crate::ipc::Channel::Real.qos(p.actors, p.max_staleness as usize).buffer as u64;
