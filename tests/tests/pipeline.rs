@@ -260,6 +260,36 @@ fn sigterm_stops_every_process_and_leaves_nothing() {
     assert_nothing_left(&dir, &run_id);
 }
 
+/// Launches a run with `args` (its `checkpoint.every` 200 env steps, 2 actors) and stops it
+/// with SIGTERM once each of `processes` has written its part of iteration 99.
+fn interrupt_after_first_part(dir: &Path, args: &[&str], processes: &[&str]) {
+    let mut c = rewsac("launch", dir, args);
+    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let start = Instant::now();
+    let part = |p: &&str| dir.join(format!("checkpoints/parts/{p}-000000099.bin")).exists();
+    while !processes.iter().all(part) {
+        assert!(
+            launch.try_wait().unwrap().is_none(),
+            "the launch ended before its first checkpoint"
+        );
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint part appeared");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        Command::new("kill").args(["-TERM", &launch.id().to_string()]).status().unwrap().success()
+    );
+    let out = launch.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    assert!(stderr(&out).contains("rewsac launch --resume"), "{}", stderr(&out));
+}
+
+/// `rewsac launch --resume dir`.
+fn resume(dir: &Path) -> Command {
+    let mut c = Command::new(bin("rewsac"));
+    c.args(["launch", "--resume"]).arg(dir);
+    c
+}
+
 /// Stopped mid-run (SIGTERM), a `sync` run continues with `rewsac launch --resume` from the
 /// newest iteration every process checkpointed, to the same parameters and metrics as the
 /// single-process run.
@@ -276,28 +306,8 @@ fn an_interrupted_run_resumes_to_the_same_end() {
         "--set",
         "checkpoint.every=200",
     ];
-    let mut c = rewsac("launch", &dir, &[&args[..], &["--actors", "2"]].concat());
-    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let start = Instant::now();
-    while !dir.join("checkpoints/parts/learner-000000099.bin").exists() {
-        assert!(
-            launch.try_wait().unwrap().is_none(),
-            "the launch ended before its first checkpoint"
-        );
-        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint part appeared");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    assert!(
-        Command::new("kill").args(["-TERM", &launch.id().to_string()]).status().unwrap().success()
-    );
-    let out = launch.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
-    assert!(stderr(&out).contains("rewsac launch --resume"), "{}", stderr(&out));
-    let mut resume = Command::new(bin("rewsac"));
-    let out = output({
-        resume.args(["launch", "--resume"]).arg(&dir);
-        resume
-    });
+    interrupt_after_first_part(&dir, &[&args[..], &["--actors", "2"]].concat(), &["learner"]);
+    let out = output(resume(&dir));
     assert!(out.status.success(), "{}", stderr(&out));
     let out =
         output(rewsac("train", &single, &[&args[..], &["--set", "pipeline.actors=2"]].concat()));
@@ -359,4 +369,41 @@ fn bad_configs_start_nothing() {
         assert!(stderr(&out).contains(expected), "{args:?}: {}", stderr(&out));
         assert!(!dir.exists(), "{args:?}: a run directory was made");
     }
+}
+
+/// Stopped mid-run (SIGTERM) after every process wrote its first part, an `async` run
+/// continues with `rewsac launch --resume` from that iteration to its end: the learner's
+/// metrics go on from the iteration resumed, once each, and the losses stay finite.
+#[test]
+fn an_interrupted_async_run_resumes_to_its_end() {
+    let dir = run_path("resumed-async");
+    let args = [
+        "--algo",
+        "rew-pe-sac",
+        "--task",
+        "Hopper",
+        "--steps",
+        "1200",
+        "--set",
+        "checkpoint.every=200",
+        "--actors",
+        "2",
+        "--mode",
+        "async",
+        "--max-staleness",
+        "2",
+    ];
+    let everyone = ["actor-0", "actor-1", "model-trainer", "weight-meta", "learner"];
+    interrupt_after_first_part(&dir, &args, &everyone);
+    let out = output(resume(&dir));
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
+    let steps: Vec<u64> =
+        rows(&dir, "train").iter().map(|r| r["env_step"].as_u64().unwrap()).collect();
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "train rows repeat or go back: {steps:?}");
+    assert_eq!(steps.last(), Some(&1200));
+    for row in rows(&dir, "train").iter().filter(|r| r["updates"].as_u64() > Some(0)) {
+        assert!(row["critic_loss"].as_f64().is_some_and(f64::is_finite), "{row}");
+    }
+    assert_eq!(summary(&dir)["env_steps"], 1200);
 }

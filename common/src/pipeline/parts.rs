@@ -1,8 +1,10 @@
 //! A pipeline run's checkpoint, in parts: at the end of every iteration in which
 //! `checkpoint.every` falls due, each process writes what it alone holds to
-//! `checkpoints/parts/<process>-<iteration>.bin` (the learner its whole trainer state). In
-//! `sync` mode the parts of one iteration together are the single-process run's checkpoint,
-//! so `rewsac launch --resume` continues from the newest iteration every process reached.
+//! `checkpoints/parts/<process>-<iteration>.bin` (the learner its whole trainer state).
+//! `rewsac launch --resume` continues from the newest iteration every process reached: in
+//! `sync` mode the parts of one iteration together are the single-process run's checkpoint;
+//! in `async` mode each process goes on from its own state after that iteration, and the
+//! inputs it had taken early are made again.
 
 use std::path::PathBuf;
 
@@ -84,12 +86,14 @@ fn iterations_of(dir: &RunDir, process: &str) -> Vec<u64> {
 }
 
 /// How many parts each process keeps: enough to reach back past the slowest process. A
-/// process may run ahead of another by as many iterations as an actor's `real` service
-/// buffers (actors during the random steps, and the consumers that need nothing from the
-/// learner then).
+/// producer may run ahead of its consumers by as many iterations as a data channel buffers
+/// (actors during the random steps, and the consumers that need nothing from the learner
+/// then; in `async` mode the model-trainer), and in `async` mode a snapshot's reader lags its
+/// writer by `max_staleness + 1` at most.
 fn parts_kept(config: &Config) -> usize {
     let p = &config.pipeline;
-    let ahead = crate::ipc::Channel::Real.qos(p.actors, p.max_staleness as usize).buffer as u64;
+    let buffer = crate::ipc::Channel::Real.qos(p.actors, p.max_staleness as usize).buffer as u64;
+    let ahead = buffer + p.max_staleness + 1;
     let every = config.checkpoint.every.div_ceil(p.steps_per_iteration()).max(1);
     2 + ahead.div_ceil(every) as usize
 }

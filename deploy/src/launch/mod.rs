@@ -40,7 +40,7 @@ pub struct Args {
     #[arg(long)]
     max_staleness: Option<u64>,
     /// Continue the pipeline run in this directory from the newest iteration of which every
-    /// process wrote its checkpoint part (`sync` mode; its config.toml is used).
+    /// process wrote its checkpoint part (its config.toml is used; a `sync` run continues bit-exactly).
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["algo", "task", "seed", "steps", "preset", "config", "sets", "run_dir", "actors", "mode", "max_staleness"])]
     resume: Option<std::path::PathBuf>,
 }
@@ -73,12 +73,6 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let run_dir = match &args.resume {
         Some(_) => {
             let run_dir = RunDir::at(&dir);
-            if config.pipeline.mode == PipelineMode::Async {
-                anyhow::bail!(
-                    "{} is an async run: its processes checkpoint at different iterations, so it cannot resume",
-                    dir.display()
-                );
-            }
             let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
             let Some(at) = rewsac_common::pipeline::parts::latest_complete(&run_dir, &names) else {
                 anyhow::bail!(
