@@ -2,11 +2,12 @@
 //!
 //! `rewsac tasks` (every task with its dimensions), `rewsac rollout` (seeded random-policy
 //! episodes with their return and speed), `rewsac train` (the single-process trainer),
-//! `rewsac launch` (the multi-process pipeline) and `rewsac eval` (a run's policy).
-//! Experiments and reports arrive with their issue (DESIGN.md §7).
+//! `rewsac launch` (the multi-process pipeline), `rewsac eval` (a run's policy) and
+//! `rewsac experiment` (a grid of runs from an experiment file).
 
 mod config_args;
 mod eval;
+mod experiment;
 mod launch;
 mod rollout;
 mod train;
@@ -32,6 +33,8 @@ enum Command {
     Eval(eval::Args),
     /// Train with the multi-process pipeline (actors, model-trainer, weight-meta, learner).
     Launch(launch::Args),
+    /// Run every run of an experiment file's grid; skips finished runs, resumes interrupted ones.
+    Experiment(experiment::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -49,6 +52,7 @@ fn main() -> std::process::ExitCode {
         Command::Train(args) => train::run(&args),
         Command::Eval(args) => eval::run(&args).map(|()| std::process::ExitCode::SUCCESS),
         Command::Launch(args) => launch::run(&args),
+        Command::Experiment(args) => experiment::run(&args),
     };
     match result {
         Ok(code) => code,

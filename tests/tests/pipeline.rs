@@ -5,31 +5,12 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use rewsac_common::ipc::Channel;
 use rewsac_common::pipeline::context::shm_prefix;
+use rewsac_tests::{bin, stderr};
 use serde_json::Value;
-
-/// The workspace's debug binaries, built once per test binary (`cargo test` builds only the
-/// binaries of the package under test; the pipeline needs all five).
-fn bin(name: &str) -> PathBuf {
-    static BUILT: OnceLock<PathBuf> = OnceLock::new();
-    let dir = BUILT.get_or_init(|| {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-        let status = Command::new(env!("CARGO"))
-            .args(["build", "--workspace", "--bins", "--quiet"])
-            .current_dir(&root)
-            .status()
-            .unwrap();
-        assert!(status.success(), "building the binaries failed");
-        let target =
-            std::env::var_os("CARGO_TARGET_DIR").map_or(root.join("target"), PathBuf::from);
-        target.join("debug")
-    });
-    dir.join(name)
-}
 
 fn run_path(name: &str) -> PathBuf {
     let p = Path::new(env!("CARGO_TARGET_TMPDIR"))
@@ -47,10 +28,6 @@ fn rewsac(command: &str, dir: &Path, extra: &[&str]) -> Command {
 
 fn output(mut c: Command) -> Output {
     c.output().unwrap()
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 /// The rows of a metrics stream without the wall-clock fields.

@@ -1,0 +1,252 @@
+//! `rewsac experiment FILE`: every run of an experiment file's grid (algorithm × task × seed ×
+//! variant), `--jobs` at a time, each a `rewsac train` (or `rewsac launch`) child with its own
+//! run directory under the experiment's directory. Finished runs are skipped and interrupted
+//! ones resumed, so the command can be run again after any stop. One progress bar covers the
+//! grid's env steps.
+
+mod plan;
+
+use std::collections::VecDeque;
+use std::io::Write;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use plan::{Plan, RunSpec, Runner, State};
+
+/// Arguments of `rewsac experiment`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The experiment file, e.g. deploy/experiments/quick.toml.
+    file: PathBuf,
+    /// Runs at a time (default: the file's `experiment.jobs`).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// The experiment's directory (default: runs/experiments/<file name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// A run in progress.
+struct Running {
+    run: usize,
+    child: Child,
+}
+
+/// Runs the experiment; exit status 0 when every run is finished, 130 when stopped (the runs
+/// in progress write their checkpoints), 1 when a run failed (the others in progress end
+/// first).
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    let plan = Plan::load(&args.file, args.out.as_deref())?;
+    let jobs = args.jobs.unwrap_or(plan.jobs);
+    if jobs == 0 {
+        anyhow::bail!("--jobs 0: give at least 1");
+    }
+    let states: Vec<State> = plan.runs.iter().map(RunSpec::state).collect::<Result<_, _>>()?;
+    let logs = plan.out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| {
+        format!("cannot create the experiment directory {}", plan.out.display())
+    })?;
+    std::fs::copy(&args.file, plan.out.join("experiment.toml")).with_context(|| {
+        format!("cannot copy {} into {}", args.file.display(), plan.out.display())
+    })?;
+    let count = |s: State| states.iter().filter(|&&t| t == s).count();
+    eprintln!(
+        "rewsac experiment: {} runs ({} finished, {} to resume, {} to start), {jobs} at a time -> {}",
+        plan.runs.len(),
+        count(State::Finished),
+        count(State::Interrupted),
+        count(State::Fresh),
+        plan.out.display()
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("cannot install the Ctrl-C handler")?;
+
+    let total: u64 = plan.runs.iter().map(|r| r.config.run.steps).sum();
+    let bar = progress_bar(total);
+    let mut pending: VecDeque<usize> =
+        (0..plan.runs.len()).filter(|&i| states[i] != State::Finished).collect();
+    let mut finished: Vec<bool> = states.iter().map(|&s| s == State::Finished).collect();
+    // The ETA counts from what is left, not from the runs done before.
+    bar.set_position(steps_done(&plan, &finished));
+    bar.reset_eta();
+    let (mut running, mut failed, mut stopping) = (Vec::<Running>::new(), None, false);
+    loop {
+        if stop.load(Ordering::Relaxed) && !stopping {
+            stopping = true;
+            say(&bar, "rewsac experiment: stopping; the runs in progress write their checkpoints");
+            for r in &running {
+                // SAFETY: kill(2) on a child not yet reaped.
+                unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGINT) };
+            }
+        }
+        while running.len() < jobs && !stopping && failed.is_none() {
+            let Some(i) = pending.pop_front() else { break };
+            let spec = &plan.runs[i];
+            let resume = spec.state()? == State::Interrupted;
+            let child = start(spec, plan.runner, resume, &logs)?;
+            say(&bar, format!("{} {}", if resume { "resumed" } else { "started" }, spec.name));
+            running.push(Running { run: i, child });
+        }
+        if running.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(250));
+        let mut still = Vec::new();
+        for mut r in running {
+            let spec = &plan.runs[r.run];
+            match r.child.try_wait()? {
+                None => still.push(r),
+                Some(status) if status.success() => {
+                    finished[r.run] = true;
+                    say(&bar, format!("finished {}: {}", spec.name, result_line(&spec.dir)));
+                }
+                Some(status) if status.code() == Some(130) => {
+                    say(&bar, format!("interrupted {} (checkpoint written)", spec.name));
+                }
+                Some(status) => {
+                    let log = logs.join(format!("{}.log", spec.name));
+                    say(
+                        &bar,
+                        format!(
+                            "failed {} ({status}); the end of {}:\n{}",
+                            spec.name,
+                            log.display(),
+                            last_lines(&log, 15)
+                        ),
+                    );
+                    failed.get_or_insert(r.run);
+                }
+            }
+        }
+        running = still;
+        bar.set_position(steps_done(&plan, &finished));
+    }
+    bar.finish_and_clear();
+    let left = finished.iter().filter(|f| !**f).count();
+    if let Some(i) = failed {
+        eprintln!(
+            "rewsac experiment: run {} failed; {left} of {} runs not finished. Fix it and run the same command again: finished runs are kept",
+            plan.runs[i].name,
+            plan.runs.len()
+        );
+        return Ok(ExitCode::FAILURE);
+    }
+    if left > 0 {
+        eprintln!(
+            "rewsac experiment: stopped with {left} of {} runs not finished; continue with: rewsac experiment {}{}",
+            plan.runs.len(),
+            args.file.display(),
+            args.out.as_ref().map_or(String::new(), |o| format!(" --out {}", o.display()))
+        );
+        return Ok(ExitCode::from(130));
+    }
+    eprintln!("rewsac experiment: all {} runs finished in {}", plan.runs.len(), plan.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Starts `spec` (resumed from its checkpoint, or afresh in an empty directory) with its
+/// output in `logs/<name>.log`. The child has its own process group, so a Ctrl-C reaches it
+/// once, through this process, and it is sent SIGINT if this process dies.
+fn start(spec: &RunSpec, runner: Runner, resume: bool, logs: &Path) -> anyhow::Result<Child> {
+    let exe = std::env::current_exe().context("cannot find the rewsac executable")?;
+    let command_name = match runner {
+        Runner::Train => "train",
+        Runner::Launch => "launch",
+    };
+    let mut command = Command::new(exe);
+    command.arg(command_name);
+    if resume {
+        command.arg("--resume").arg(&spec.dir);
+    } else {
+        if spec.dir.exists() {
+            // A run stopped before its first checkpoint: nothing of it can be used.
+            std::fs::remove_dir_all(&spec.dir)
+                .with_context(|| format!("cannot clear {}", spec.dir.display()))?;
+        }
+        command.args(&spec.args);
+    }
+    let log_path = logs.join(format!("{}.log", spec.name));
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .with_context(|| format!("cannot open {}", log_path.display()))?;
+    writeln!(log, "== rewsac {command_name} {}", if resume { "--resume" } else { "(new)" })?;
+    command.stdin(Stdio::null()).stdout(log.try_clone()?).stderr(log).process_group(0);
+    // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
+    unsafe {
+        command.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGINT);
+            Ok(())
+        });
+    }
+    command.spawn().with_context(|| format!("cannot start run {}", spec.name))
+}
+
+/// A line above the bar, or on stderr when there is no bar (not a terminal).
+fn say(bar: &ProgressBar, line: impl AsRef<str>) {
+    match bar.is_hidden() {
+        true => eprintln!("{}", line.as_ref()),
+        false => bar.println(line),
+    }
+}
+
+fn progress_bar(total: u64) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    let style = ProgressStyle::with_template("{bar:30} {pos}/{len} env steps  ETA {eta}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar
+}
+
+/// The env steps of the grid done so far: whole finished runs, and what the others logged.
+fn steps_done(plan: &Plan, finished: &[bool]) -> u64 {
+    plan.runs
+        .iter()
+        .zip(finished)
+        .map(|(r, &done)| {
+            let steps = r.config.run.steps;
+            if done { steps } else { env_steps_of(&r.dir).min(steps) }
+        })
+        .sum()
+}
+
+/// The env steps a run has logged (its last `train.jsonl` row; 0 before the first).
+fn env_steps_of(dir: &Path) -> u64 {
+    let text = std::fs::read_to_string(dir.join("metrics/train.jsonl")).unwrap_or_default();
+    text.lines()
+        .rev()
+        .find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .and_then(|row| row["env_step"].as_u64())
+        .unwrap_or(0)
+}
+
+/// A finished run's final evaluation, from its `summary.json`.
+fn result_line(dir: &Path) -> String {
+    let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap_or_default();
+    let Ok(s) = serde_json::from_str::<serde_json::Value>(&summary) else {
+        return "no summary.json".into();
+    };
+    let f = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    format!(
+        "eval return {:.1} ± {:.1} after {} env steps, {:.0} s",
+        f("final_eval_return_mean"),
+        f("final_eval_return_std"),
+        s["env_steps"],
+        f("wall_s")
+    )
+}
+
+fn last_lines(path: &Path, n: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..].iter().map(|l| format!("  {l}\n")).collect()
+}

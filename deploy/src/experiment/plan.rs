@@ -1,0 +1,218 @@
+//! An experiment file (`deploy/experiments/<name>.toml`) and the grid of runs it stands for:
+//! algorithm × task × seed × variant, each run resolved and validated before anything starts.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use rewsac_common::config::{Algo, Config, Overrides, Preset, resolve};
+use rewsac_common::train::RunDir;
+use serde::Deserialize;
+
+/// The file's `[experiment]` table: what every run shares.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Common {
+    /// The preset under every run (`paper`, `fast`, `smoke`).
+    preset: String,
+    /// Env steps of every run.
+    steps: u64,
+    /// A partial config file over the preset, relative to the experiment file.
+    config: Option<PathBuf>,
+    /// `key=value` sets after the file, for every run.
+    #[serde(default)]
+    sets: Vec<String>,
+    /// Runs at a time, unless `--jobs` says otherwise.
+    #[serde(default = "one")]
+    jobs: usize,
+    /// `train` (one process a run) or `launch` (the pipeline).
+    #[serde(default)]
+    runner: Runner,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// The file's `[grid]` table.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Grid {
+    algos: Vec<String>,
+    tasks: Vec<String>,
+    seeds: Vec<u64>,
+}
+
+/// One `[[variants]]` entry: more sets, for all algorithms or the ones named.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Variant {
+    name: String,
+    #[serde(default)]
+    sets: Vec<String>,
+    algos: Option<Vec<String>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    experiment: Common,
+    grid: Grid,
+    #[serde(default)]
+    variants: Vec<Variant>,
+}
+
+/// How a run is trained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Runner {
+    /// `rewsac train`.
+    #[default]
+    Train,
+    /// `rewsac launch` (its processes take both cores: one job at a time).
+    Launch,
+}
+
+/// One run of the grid.
+#[derive(Debug, Clone)]
+pub struct RunSpec {
+    /// `<algo>-<task>[-<variant>]-seed<seed>`: its directory's name.
+    pub name: String,
+    /// Its directory.
+    pub dir: PathBuf,
+    /// The flags after `rewsac train` or `rewsac launch` for a fresh start.
+    pub args: Vec<String>,
+    /// Its resolved config.
+    pub config: Config,
+}
+
+/// Where a run stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// It has its summary.
+    Finished,
+    /// It has a checkpoint to resume from.
+    Interrupted,
+    /// Nothing of it is kept (a directory without a checkpoint is started again).
+    Fresh,
+}
+
+/// The runs of an experiment file.
+#[derive(Debug)]
+pub struct Plan {
+    /// The experiment's directory: every run's directory, and `logs/`.
+    pub out: PathBuf,
+    /// Runs at a time from the file.
+    pub jobs: usize,
+    /// How runs are trained.
+    pub runner: Runner,
+    /// Every run, in the file's order: algorithms, then tasks, variants, seeds.
+    pub runs: Vec<RunSpec>,
+}
+
+impl Plan {
+    /// Reads `file` and resolves every run, its directory under `out` (default:
+    /// `runs/experiments/<file stem>`).
+    ///
+    /// # Errors
+    /// If the file cannot be read or parsed, or any run's config is invalid: named.
+    pub fn load(file: &Path, out: Option<&Path>) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(file)
+            .with_context(|| format!("cannot read the experiment file {}", file.display()))?;
+        let parsed: File = toml::from_str(&text)
+            .with_context(|| format!("{} is not an experiment file", file.display()))?;
+        let stem = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let out = out.map_or_else(|| Path::new("runs/experiments").join(&stem), Path::to_path_buf);
+        let base = file.parent().unwrap_or(Path::new("."));
+        let runs = expand(&parsed, base, &out)
+            .with_context(|| format!("in the experiment file {}", file.display()))?;
+        let jobs = parsed.experiment.jobs.max(1);
+        Ok(Self { out, jobs, runner: parsed.experiment.runner, runs })
+    }
+}
+
+fn expand(file: &File, base: &Path, out: &Path) -> anyhow::Result<Vec<RunSpec>> {
+    let c = &file.experiment;
+    let preset: Preset = c.preset.parse().map_err(|e| anyhow::anyhow!("experiment.preset: {e}"))?;
+    let config_file = c.config.as_ref().map(|p| base.join(p));
+    let default = [Variant { name: String::new(), sets: Vec::new(), algos: None }];
+    let variants = if file.variants.is_empty() { &default[..] } else { &file.variants[..] };
+    let mut runs = Vec::new();
+    for algo_name in &file.grid.algos {
+        let algo: Algo = algo_name.parse().map_err(|e| anyhow::anyhow!("grid.algos: {e}"))?;
+        for task in &file.grid.tasks {
+            for variant in variants {
+                if variant.algos.as_ref().is_some_and(|a| !a.contains(algo_name)) {
+                    continue;
+                }
+                for &seed in &file.grid.seeds {
+                    let suffix = match variant.name.as_str() {
+                        "" | "default" => String::new(),
+                        v => format!("-{v}"),
+                    };
+                    let name = format!("{}-{task}{suffix}-seed{seed}", algo.name());
+                    let sets: Vec<String> = c.sets.iter().chain(&variant.sets).cloned().collect();
+                    let overrides = Overrides {
+                        file: config_file.clone(),
+                        sets: sets.clone(),
+                        algo: Some(algo),
+                        task: Some(task.clone()),
+                        seed: Some(seed),
+                        steps: Some(c.steps),
+                    };
+                    let config =
+                        resolve(preset, &overrides).with_context(|| format!("run {name}"))?;
+                    let dir = out.join(&name);
+                    let mut args = vec!["--preset".into(), c.preset.clone()];
+                    if let Some(f) = &config_file {
+                        args.extend(["--config".into(), f.display().to_string()]);
+                    }
+                    for s in &sets {
+                        args.extend(["--set".into(), s.clone()]);
+                    }
+                    args.extend([
+                        "--algo".into(),
+                        algo.name().into(),
+                        "--task".into(),
+                        task.clone(),
+                        "--seed".into(),
+                        seed.to_string(),
+                        "--steps".into(),
+                        c.steps.to_string(),
+                        "--run-dir".into(),
+                        dir.display().to_string(),
+                    ]);
+                    runs.push(RunSpec { name, dir, args, config });
+                }
+            }
+        }
+    }
+    if runs.is_empty() {
+        anyhow::bail!("the grid has no runs: give grid.algos, grid.tasks and grid.seeds");
+    }
+    Ok(runs)
+}
+
+impl RunSpec {
+    /// Where the run stands, from its directory.
+    ///
+    /// # Errors
+    /// If its directory exists but is not a run directory (nothing there is touched).
+    pub fn state(&self) -> anyhow::Result<State> {
+        let dir = RunDir::at(&self.dir);
+        if !self.dir.exists() {
+            return Ok(State::Fresh);
+        }
+        if !dir.config_path().exists() {
+            anyhow::bail!(
+                "{} exists but is not a run directory (no config.toml); move it away",
+                self.dir.display()
+            );
+        }
+        if dir.summary_path().exists() {
+            return Ok(State::Finished);
+        }
+        let resumable =
+            dir.latest_checkpoint().exists() || dir.checkpoints_dir().join("parts").exists();
+        Ok(if resumable { State::Interrupted } else { State::Fresh })
+    }
+}

@@ -1,0 +1,112 @@
+//! `rewsac experiment` as a user runs it: the shipped smoke grid runs end to end, a second call
+//! redoes nothing, and an interrupted experiment resumes its interrupted run and keeps its
+//! finished ones.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant, SystemTime};
+
+use rewsac_tests::{bin, stderr};
+use serde_json::Value;
+
+fn out_dir(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("experiment-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&p);
+    p
+}
+
+fn experiment(file: &Path, out: &Path) -> Command {
+    let mut c = Command::new(bin("rewsac"));
+    c.arg("experiment").arg(file).arg("--out").arg(out);
+    c
+}
+
+fn summary(run: &Path) -> Value {
+    let text = std::fs::read_to_string(run.join("summary.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+fn modified(path: &Path) -> SystemTime {
+    std::fs::metadata(path).unwrap().modified().unwrap()
+}
+
+/// How many times the experiment started `run` (each start opens its log with a `==` line).
+fn starts(out: &Path, run: &str) -> Vec<String> {
+    let log = std::fs::read_to_string(out.join(format!("logs/{run}.log"))).unwrap();
+    log.lines().filter(|l| l.starts_with("== rewsac")).map(str::to_string).collect()
+}
+
+#[test]
+fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/experiments/smoke.toml");
+    let out = out_dir("smoke");
+    let first = experiment(&file, &out).output().unwrap();
+    assert!(first.status.success(), "{}", stderr(&first));
+    let mut runs = Vec::new();
+    for algo in ["sac", "pe-sac", "rew-pe-sac"] {
+        for seed in [1, 2] {
+            let name = format!("{algo}-InvertedPendulum-v5-seed{seed}");
+            let s = summary(&out.join(&name));
+            assert_eq!((s["algo"].as_str(), s["seed"].as_u64()), (Some(algo), Some(seed)), "{s}");
+            assert_eq!(s["env_steps"], 300, "{name}");
+            assert!(s["final_eval_return_mean"].as_f64().is_some_and(f64::is_finite), "{name}");
+            runs.push(name);
+        }
+    }
+    assert!(out.join("experiment.toml").exists(), "the experiment file is kept with its runs");
+    let before: Vec<SystemTime> =
+        runs.iter().map(|r| modified(&out.join(r).join("summary.json"))).collect();
+    let second = experiment(&file, &out).output().unwrap();
+    assert!(second.status.success(), "{}", stderr(&second));
+    assert!(stderr(&second).contains("6 finished, 0 to resume, 0 to start"), "{}", stderr(&second));
+    let after: Vec<SystemTime> =
+        runs.iter().map(|r| modified(&out.join(r).join("summary.json"))).collect();
+    assert_eq!(before, after, "a finished run was run again");
+    assert!(runs.iter().all(|r| starts(&out, r).len() == 1));
+}
+
+#[test]
+fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
+    let out = out_dir("interrupted");
+    std::fs::create_dir_all(&out).unwrap();
+    let file = out.join("two-seeds.toml");
+    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 3000\njobs = 1\n\
+                sets = [\"checkpoint.every=100\", \"log.train_every=100\"]\n\
+                [grid]\nalgos = [\"sac\"]\ntasks = [\"InvertedPendulum-v5\"]\nseeds = [1, 2]\n";
+    std::fs::write(&file, grid).unwrap();
+    let runs = out.join("runs");
+    let (done, interrupted) = ("sac-InvertedPendulum-v5-seed1", "sac-InvertedPendulum-v5-seed2");
+    let mut child = experiment(&file, &runs).stderr(Stdio::piped()).spawn().unwrap();
+    // Once the first run is finished and the second has trained a little, stop the experiment.
+    let start = Instant::now();
+    let train_rows = runs.join(interrupted).join("metrics/train.jsonl");
+    while !(runs.join(done).join("summary.json").exists()
+        && std::fs::read_to_string(&train_rows).is_ok_and(|t| t.lines().count() >= 2))
+    {
+        assert!(child.try_wait().unwrap().is_none(), "the experiment ended before it was stopped");
+        assert!(start.elapsed() < Duration::from_secs(120), "the second run did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let finished_at = modified(&runs.join(done).join("summary.json"));
+    assert!(
+        Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success()
+    );
+    let stopped = child.wait_with_output().unwrap();
+    assert_eq!(stopped.status.code(), Some(130), "{}", stderr(&stopped));
+    assert!(stderr(&stopped).contains("1 of 2 runs not finished"), "{}", stderr(&stopped));
+    assert!(!runs.join(interrupted).join("summary.json").exists(), "stopped too late to test");
+
+    let resumed = experiment(&file, &runs).output().unwrap();
+    assert!(resumed.status.success(), "{}", stderr(&resumed));
+    assert!(
+        stderr(&resumed).contains("1 finished, 1 to resume, 0 to start"),
+        "{}",
+        stderr(&resumed)
+    );
+    assert_eq!(modified(&runs.join(done).join("summary.json")), finished_at);
+    assert_eq!(starts(&runs, done).len(), 1, "the finished run was started again");
+    let second: Vec<String> = starts(&runs, interrupted);
+    assert_eq!(second, ["== rewsac train (new)", "== rewsac train --resume"]);
+    assert_eq!(summary(&runs.join(interrupted))["env_steps"], 3000);
+}
