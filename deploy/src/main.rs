@@ -3,12 +3,14 @@
 //! `rewsac tasks` (every task with its dimensions), `rewsac rollout` (seeded random-policy
 //! episodes with their return and speed), `rewsac train` (the single-process trainer),
 //! `rewsac launch` (the multi-process pipeline), `rewsac eval` (a run's policy) and
-//! `rewsac experiment` (a grid of runs from an experiment file).
+//! `rewsac experiment` (a grid of runs from an experiment file) and `rewsac report` (its
+//! table).
 
 mod config_args;
 mod eval;
 mod experiment;
 mod launch;
+mod report;
 mod rollout;
 mod train;
 
@@ -35,6 +37,8 @@ enum Command {
     Launch(launch::Args),
     /// Run every run of an experiment file's grid; skips finished runs, resumes interrupted ones.
     Experiment(experiment::Args),
+    /// The paper's table (final return, mean ± std over seeds) of an experiment's runs.
+    Report(report::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -53,6 +57,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(args) => eval::run(&args).map(|()| std::process::ExitCode::SUCCESS),
         Command::Launch(args) => launch::run(&args),
         Command::Experiment(args) => experiment::run(&args),
+        Command::Report(args) => report::run(&args).map(|()| std::process::ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

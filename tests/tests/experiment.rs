@@ -1,6 +1,6 @@
-//! `rewsac experiment` as a user runs it: the shipped smoke grid runs end to end, a second call
-//! redoes nothing, and an interrupted experiment resumes its interrupted run and keeps its
-//! finished ones.
+//! `rewsac experiment` and `rewsac report` as a user runs them: the shipped smoke grid runs end
+//! to end, a second call redoes nothing, its table is the runs' own numbers, and an
+//! interrupted experiment resumes its interrupted run and keeps its finished ones.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -64,6 +64,29 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
         runs.iter().map(|r| modified(&out.join(r).join("summary.json"))).collect();
     assert_eq!(before, after, "a finished run was run again");
     assert!(runs.iter().all(|r| starts(&out, r).len() == 1));
+
+    let report = Command::new(bin("rewsac")).arg("report").arg(&out).output().unwrap();
+    assert!(report.status.success(), "{}", stderr(&report));
+    let table = std::fs::read_to_string(out.join("report/table.md")).unwrap();
+    let lines: Vec<&str> = table.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(lines[0], "| task | sac | pe-sac | rew-pe-sac |", "{table}");
+    assert_eq!(lines.len(), 3, "a header, its rule and one row per task: {table}");
+    assert!(lines[2].starts_with("| InvertedPendulum-v5 |"), "{table}");
+    // The CSV's SAC cell from the runs' own evaluations (all within the last 5000 steps).
+    let final_return = |run: &str| {
+        let evals = std::fs::read_to_string(out.join(run).join("metrics/eval.jsonl")).unwrap();
+        let values: Vec<f64> = evals
+            .lines()
+            .map(|l| serde_json::from_str::<Value>(l).unwrap()["return_mean"].as_f64().unwrap())
+            .collect();
+        values.iter().sum::<f64>() / values.len() as f64
+    };
+    let sac = [1, 2].map(|seed| final_return(&format!("sac-InvertedPendulum-v5-seed{seed}")));
+    let csv = std::fs::read_to_string(out.join("report/table.csv")).unwrap();
+    let row: Vec<&str> = csv.lines().find(|l| l.contains(",sac,")).unwrap().split(',').collect();
+    assert_eq!(row[2], "2");
+    let mean: f64 = row[3].parse().unwrap();
+    assert!((mean - (sac[0] + sac[1]) / 2.0).abs() < 1e-9, "{csv}");
 }
 
 #[test]
