@@ -6,6 +6,8 @@
 #   .deps/mujoco/assets/*.xml                                    Gymnasium 1.4.0's MJCF assets
 #   .deps/venv/                                                  Python venv: gymnasium[mujoco]==1.4.0, mujoco==3.17.0
 #                                                                (the reference for the parity tests)
+#   .deps/fonts/DejaVuSans.ttf                                   the font of `rewsac report`'s figures
+#                                                                (Debian's fonts-dejavu-core)
 # Idempotent: prints nothing and exits 0 when everything is already in place.
 # usage: deploy/setup.sh [--quiet]
 set -euo pipefail
@@ -18,11 +20,12 @@ mj="$deps/mujoco"
 venv="$deps/venv"
 stamp_mj="$mj/.installed-$MUJOCO_VERSION-gym-$GYMNASIUM_VERSION"
 stamp_venv="$venv/.installed-$MUJOCO_VERSION-gym-$GYMNASIUM_VERSION"
+font="$deps/fonts/DejaVuSans.ttf"
 
 say() { echo "setup: $*" >&2; }
 need() { command -v "$1" >/dev/null 2>&1 || { say "'$1' is missing: $2"; exit 1; }; }
 
-if [ -f "$stamp_mj" ] && [ -f "$stamp_venv" ] && [ -e "$deps/run-deploy-setup.sh/libmujoco.so" ]; then
+if [ -f "$stamp_mj" ] && [ -f "$stamp_venv" ] && [ -e "$deps/run-deploy-setup.sh/libmujoco.so" ] && [ -f "$font" ]; then
   exit 0
 fi
 
@@ -77,4 +80,24 @@ if [ ! -f "$stamp_venv" ]; then
   "$venv/bin/python" -c "import gymnasium, mujoco; assert mujoco.__version__ == '$MUJOCO_VERSION', mujoco.__version__"
   touch "$stamp_venv"
   say "venv ready"
+fi
+
+if [ ! -f "$font" ]; then
+  mkdir -p "$(dirname "$font")"
+  system=/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf
+  if [ -f "$system" ]; then
+    cp "$system" "$font"
+  else
+    need apt-get "install Debian's fonts-dejavu-core by hand (the figures of rewsac report use DejaVu Sans)"
+    need dpkg-deb "install Debian's fonts-dejavu-core by hand (the figures of rewsac report use DejaVu Sans)"
+    tmp=$(mktemp -d "$deps/fonts.XXXXXX")
+    trap 'rm -rf "$tmp"' EXIT
+    (cd "$tmp" && { apt-get download fonts-dejavu-core >/dev/null 2>&1 ||
+      { apt-get update -qq && apt-get download fonts-dejavu-core >/dev/null; }; })
+    dpkg-deb -x "$tmp"/fonts-dejavu-core_*.deb "$tmp/unpacked"
+    cp "$tmp/unpacked/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf" "$font"
+    rm -rf "$tmp"
+    trap - EXIT
+  fi
+  say "DejaVu Sans for the figures in $(dirname "$font")"
 fi

@@ -1,6 +1,7 @@
 //! `rewsac experiment` and `rewsac report` as a user runs them: the shipped smoke grid runs end
-//! to end, a second call redoes nothing, its table is the runs' own numbers, and an
-//! interrupted experiment resumes its interrupted run and keeps its finished ones.
+//! to end, a second call redoes nothing, its table is the runs' own numbers and its figures
+//! decode, and an interrupted experiment resumes its interrupted run and keeps its finished
+//! ones.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -87,6 +88,14 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     assert_eq!(row[2], "2");
     let mean: f64 = row[3].parse().unwrap();
     assert!((mean - (sac[0] + sac[1]) / 2.0).abs() < 1e-9, "{csv}");
+    // The learning curves: a whole PNG, not blank.
+    let figure = std::fs::File::open(out.join("report/curves-InvertedPendulum-v5.png")).unwrap();
+    let mut reader = png::Decoder::new(figure).read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut pixels).unwrap();
+    assert_eq!((frame.width, frame.height), (960, 600));
+    let distinct: std::collections::HashSet<&[u8]> = pixels.chunks(3).collect();
+    assert!(distinct.len() > 10, "the figure has {} colours", distinct.len());
 }
 
 #[test]

@@ -1,0 +1,119 @@
+//! `rewsac report EXPERIMENT_DIR`: the paper's table and figures from an experiment's run
+//! directories, into `EXPERIMENT_DIR/report/`. The table: per task and algorithm (with its
+//! variant), the final performance, the evaluation return averaged over each run's last 5000
+//! env steps (the paper's Table 1), as mean ± std over seeds (`table.md`, `table.csv`, and
+//! printed). The figures: learning curves per task (`curves-<task>.png`).
+
+mod figures;
+mod table;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use rewsac_common::config::load_resolved;
+use rewsac_common::train::RunDir;
+
+/// The env steps at the end of a run over which the final performance is averaged.
+pub const FINAL_WINDOW: u64 = 5000;
+
+/// Arguments of `rewsac report`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// An experiment's directory (`rewsac experiment`'s `--out`).
+    dir: PathBuf,
+}
+
+/// One run's final performance.
+#[derive(Debug, Clone)]
+pub(crate) struct RunResult {
+    task: String,
+    /// The algorithm, with the variant's name if the run has one.
+    label: String,
+    seed: u64,
+    /// The mean evaluation return over the final window.
+    final_return: f64,
+    /// Every evaluation: env step and mean return.
+    evals: Vec<(u64, f64)>,
+    finished: bool,
+    /// The task's place in `rewsac tasks` and the algorithm's in [`Algo`](rewsac_common::config::Algo).
+    order: (usize, usize),
+}
+
+/// Writes and prints the experiment's table.
+///
+/// # Errors
+/// If the directory holds no run with an evaluation, or a run's files cannot be read.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let results = collect(&args.dir)?;
+    if results.is_empty() {
+        anyhow::bail!(
+            "{} holds no run with an evaluation; give the directory of `rewsac experiment --out`",
+            args.dir.display()
+        );
+    }
+    let (markdown, csv) = table::tables(&results);
+    let out = args.dir.join("report");
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    std::fs::write(out.join("table.md"), &markdown)?;
+    std::fs::write(out.join("table.csv"), &csv)?;
+    print!("{markdown}");
+    let figures = figures::learning_curves(&results, &out)?;
+    eprintln!(
+        "rewsac report: {} and table.csv; figures: {}",
+        out.join("table.md").display(),
+        figures.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
+    );
+    Ok(())
+}
+
+/// Every run directory under `dir` that has evaluations, sorted by name.
+fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
+    let task_order: Vec<String> =
+        rewsac_common::env::task_infos()?.into_iter().map(|i| i.name.to_string()).collect();
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read the experiment directory {}", dir.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.join("config.toml").exists())
+        .collect();
+    entries.sort();
+    let mut results = Vec::new();
+    for path in entries {
+        let run = RunDir::at(&path);
+        let config = load_resolved(&run.config_path())?;
+        let evals = std::fs::read_to_string(run.metrics_path("eval")).unwrap_or_default();
+        let from = config.run.steps.saturating_sub(FINAL_WINDOW);
+        let evals: Vec<(u64, f64)> = evals
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter_map(|r| Some((r["env_step"].as_u64()?, r["return_mean"].as_f64()?)))
+            .collect();
+        let window: Vec<f64> =
+            evals.iter().filter(|(step, _)| *step >= from).map(|(_, r)| *r).collect();
+        if window.is_empty() {
+            continue;
+        }
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let algo = config.run.algo.name();
+        // `<algo>-<task>[-<variant>]-seed<seed>`, as `rewsac experiment` names runs.
+        let variant = name
+            .strip_prefix(&format!("{algo}-{}", config.run.task))
+            .and_then(|rest| rest.strip_suffix(&format!("-seed{}", config.run.seed)))
+            .unwrap_or("");
+        results.push(RunResult {
+            task: config.run.task.clone(),
+            label: format!("{algo}{variant}"),
+            seed: config.run.seed,
+            final_return: window.iter().sum::<f64>() / window.len() as f64,
+            evals,
+            finished: run.summary_path().exists(),
+            order: (
+                task_order.iter().position(|t| *t == config.run.task).unwrap_or(usize::MAX),
+                config.run.algo as usize,
+            ),
+        });
+    }
+    // Tasks in the paper's order, algorithms as SAC, PE-SAC, ReW-PE-SAC, variants by name.
+    results.sort_by(|a, b| (a.order, &a.label, a.seed).cmp(&(b.order, &b.label, b.seed)));
+    Ok(results)
+}
