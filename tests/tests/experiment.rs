@@ -88,14 +88,17 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     assert_eq!(row[2], "2");
     let mean: f64 = row[3].parse().unwrap();
     assert!((mean - (sac[0] + sac[1]) / 2.0).abs() < 1e-9, "{csv}");
-    // The learning curves: a whole PNG, not blank.
-    let figure = std::fs::File::open(out.join("report/curves-InvertedPendulum-v5.png")).unwrap();
-    let mut reader = png::Decoder::new(figure).read_info().unwrap();
-    let mut pixels = vec![0; reader.output_buffer_size()];
-    let frame = reader.next_frame(&mut pixels).unwrap();
-    assert_eq!((frame.width, frame.height), (960, 600));
-    let distinct: std::collections::HashSet<&[u8]> = pixels.chunks(3).collect();
-    assert!(distinct.len() > 10, "the figure has {} colours", distinct.len());
+    // Learning curves, critic loss and ReW-PE-SAC's weights: whole PNGs, not blank.
+    for figure in ["curves", "critic-loss", "weights"] {
+        let path = out.join(format!("report/{figure}-InvertedPendulum-v5.png"));
+        let file = std::fs::File::open(&path).unwrap();
+        let mut reader = png::Decoder::new(file).read_info().unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size()];
+        let frame = reader.next_frame(&mut pixels).unwrap();
+        assert_eq!((frame.width, frame.height), (960, 600), "{}", path.display());
+        let colours: std::collections::HashSet<&[u8]> = pixels.chunks(3).collect();
+        assert!(colours.len() > 10, "{} has {} colours", path.display(), colours.len());
+    }
 }
 
 #[test]

@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use anyhow::anyhow;
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::RunResult;
@@ -48,84 +50,202 @@ fn load_font() -> anyhow::Result<()> {
     loaded.clone().map_err(|e| anyhow!(e))
 }
 
-/// One algorithm's curve on one task: per evaluation step, the mean, min and max over the
-/// seeds evaluated there, and how many seeds there are.
+/// One line of a figure: per bin of env steps, the mean, min and max over the runs that have
+/// values there, each run's values averaged within the bin; and how many runs there are.
 struct Curve {
     label: String,
-    seeds: usize,
+    runs: usize,
     points: Vec<(f64, f64, f64, f64)>,
 }
 
-fn curve(label: &str, runs: &[&RunResult]) -> Curve {
-    let mut steps: Vec<u64> = runs.iter().flat_map(|r| r.evals.iter().map(|e| e.0)).collect();
+/// `series` of several runs, binned by `bin` env steps (1: every step its own, for
+/// evaluations, which all runs share; wider for episodes, which end at different steps).
+fn curve(label: String, series: &[&[(u64, f64)]], bin: u64) -> Curve {
+    let binned: Vec<Vec<(u64, f64)>> = series.iter().map(|s| bin_means(s, bin)).collect();
+    let mut steps: Vec<u64> = binned.iter().flat_map(|s| s.iter().map(|p| p.0)).collect();
     steps.sort_unstable();
     steps.dedup();
     let points = steps
         .into_iter()
         .map(|step| {
-            let at: Vec<f64> = runs
-                .iter()
-                .filter_map(|r| r.evals.iter().find(|e| e.0 == step).map(|e| e.1))
-                .collect();
+            let at: Vec<f64> =
+                binned.iter().filter_map(|s| s.iter().find(|p| p.0 == step).map(|p| p.1)).collect();
             let mean = at.iter().sum::<f64>() / at.len() as f64;
             let (lo, hi) = at.iter().fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
             (step as f64, mean, lo, hi)
         })
         .collect();
-    Curve { label: label.to_string(), seeds: runs.len(), points }
+    Curve { label, runs: series.len(), points }
 }
 
-/// Draws `curves-<task>.png` for every task in `results`; returns the files.
+/// The mean of `series` within each bin of `bin` env steps, at the bin's end.
+fn bin_means(series: &[(u64, f64)], bin: u64) -> Vec<(u64, f64)> {
+    let mut out: Vec<(u64, f64, usize)> = Vec::new();
+    for &(step, value) in series {
+        let end = step.div_ceil(bin) * bin;
+        match out.last_mut() {
+            Some(last) if last.0 == end => {
+                last.1 += value;
+                last.2 += 1;
+            }
+            _ => out.push((end, value, 1)),
+        }
+    }
+    out.into_iter().map(|(end, sum, n)| (end, sum / n as f64)).collect()
+}
+
+/// What one figure shows.
+struct Figure<'a> {
+    title: String,
+    y_desc: &'a str,
+    log_y: bool,
+    /// Where the legend covers the least: the curves start high on the left in some figures.
+    legend: SeriesLabelPosition,
+    curves: Vec<Curve>,
+}
+
+/// Draws every figure of `results` into `out`; returns the files.
 ///
 /// # Errors
 /// If the font is missing or a file cannot be drawn.
-pub fn learning_curves(results: &[RunResult], out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn draw_all(results: &[RunResult], out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     load_font()?;
     let mut files = Vec::new();
     for task in distinct(results.iter().map(|r| &r.task)) {
         let of_task: Vec<&RunResult> = results.iter().filter(|r| &r.task == task).collect();
-        let curves: Vec<Curve> = distinct(of_task.iter().map(|r| &r.label))
-            .into_iter()
-            .map(|label| {
-                let runs: Vec<&RunResult> =
-                    of_task.iter().copied().filter(|r| &r.label == label).collect();
-                curve(label, &runs)
-            })
-            .collect();
-        let path = out.join(format!("curves-{task}.png"));
-        draw_curves(task, &curves, &path)
-            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-        files.push(path);
+        let labels = distinct(of_task.iter().map(|r| &r.label));
+        let per_label = |pick: &dyn Fn(&RunResult) -> &[(u64, f64)], bin: u64| -> Vec<Curve> {
+            labels
+                .iter()
+                .filter_map(|label| {
+                    let series: Vec<&[(u64, f64)]> = of_task
+                        .iter()
+                        .filter(|r| &r.label == *label)
+                        .map(|r| pick(r))
+                        .filter(|s| !s.is_empty())
+                        .collect();
+                    (!series.is_empty()).then(|| curve(label.to_string(), &series, bin))
+                })
+                .collect()
+        };
+        let mut figures = vec![(
+            format!("curves-{task}.png"),
+            Figure {
+                title: format!("{task}: evaluation return"),
+                y_desc: "return (mean of the evaluation episodes)",
+                log_y: false,
+                legend: SeriesLabelPosition::UpperLeft,
+                curves: per_label(&|r| &r.evals, 1),
+            },
+        )];
+        let critic_loss = per_label(&|r| &r.critic_loss, 1000);
+        if !critic_loss.is_empty() {
+            figures.push((
+                format!("critic-loss-{task}.png"),
+                Figure {
+                    title: format!("{task}: critic loss on real samples, per 1000 env steps"),
+                    y_desc: "critic loss (log scale)",
+                    log_y: true,
+                    legend: SeriesLabelPosition::UpperRight,
+                    curves: critic_loss,
+                },
+            ));
+        }
+        for label in labels.iter().filter(|l| l.starts_with("rew-pe-sac")) {
+            let runs: Vec<&&RunResult> = of_task.iter().filter(|r| &r.label == *label).collect();
+            let curves: Vec<Curve> = ["25 %", "median", "75 %"]
+                .iter()
+                .enumerate()
+                .map(|(q, name)| {
+                    let series: Vec<&[(u64, f64)]> =
+                        runs.iter().map(|r| r.weight_quartiles[q].as_slice()).collect();
+                    curve(format!("{name} of the weights"), &series, 250)
+                })
+                .filter(|c| !c.points.is_empty())
+                .collect();
+            if !curves.is_empty() {
+                figures.push((
+                    format!("weights-{task}{}.png", &label["rew-pe-sac".len()..]),
+                    Figure {
+                        title: format!("{task}: {label}'s predicted weights, per 250 env steps"),
+                        y_desc: "weight",
+                        log_y: false,
+                        legend: SeriesLabelPosition::UpperRight,
+                        curves,
+                    },
+                ));
+            }
+        }
+        for (name, figure) in figures {
+            let path = out.join(name);
+            draw(&figure, &path).map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+            files.push(path);
+        }
     }
     Ok(files)
 }
 
-fn draw_curves(
-    task: &str,
-    curves: &[Curve],
-    path: &Path,
-) -> Result<(), Box<dyn std::error::Error>> {
+fn draw(figure: &Figure, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    let curves = &figure.curves;
     let all = curves.iter().flat_map(|c| c.points.iter());
     let x_max = all.clone().map(|p| p.0).fold(1.0, f64::max);
     let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(l, h), p| (l.min(p.2), h.max(p.3)));
-    let margin = ((hi - lo) * 0.08).max(1.0);
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{task}: evaluation return"), (FONT, 26))
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .caption(&figure.title, (FONT, 24))
         .margin(16)
         .x_label_area_size(56)
-        .y_label_area_size(84)
-        .build_cartesian_2d(0.0..x_max, (lo - margin)..(hi + margin))?;
+        .y_label_area_size(84);
+    if figure.log_y {
+        let (lo, hi) = (lo.max(1e-6) / 1.5, hi.max(1e-6) * 1.5);
+        let mut chart = builder.build_cartesian_2d(0.0..x_max, (lo..hi).log_scale())?;
+        mesh(&mut chart, figure.y_desc, |y| match y.abs() {
+            v if v >= 10.0 => format!("{y:.0}"),
+            v if v >= 1.0 => format!("{y:.1}"),
+            _ => format!("{y:.3}"),
+        })?;
+        lines(&mut chart, curves, figure.legend.clone())?;
+    } else {
+        let margin = ((hi - lo) * 0.08).max(1e-3);
+        let mut chart = builder.build_cartesian_2d(0.0..x_max, (lo - margin)..(hi + margin))?;
+        let digits = if hi - lo < 10.0 { 2 } else { 0 };
+        mesh(&mut chart, figure.y_desc, move |y| format!("{y:.digits$}"))?;
+        lines(&mut chart, curves, figure.legend.clone())?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+type Chart<'a, 'b, Y> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, Y>>;
+
+/// A y axis: linear or logarithmic, over `f64`.
+trait YAxis: Ranged<ValueType = f64> + ValueFormatter<f64> {}
+impl<Y: Ranged<ValueType = f64> + ValueFormatter<f64>> YAxis for Y {}
+
+fn mesh<'a, 'b: 'a, Y: YAxis>(
+    chart: &mut Chart<'a, 'b, Y>,
+    y_desc: &str,
+    y_format: impl Fn(&f64) -> String,
+) -> Result<(), Box<dyn std::error::Error>> {
     chart
         .configure_mesh()
         .x_desc("env steps")
-        .y_desc("return (mean of the evaluation episodes)")
+        .y_desc(y_desc)
         .x_label_formatter(&|x| format!("{x:.0}"))
-        .y_label_formatter(&|y| format!("{y:.0}"))
+        .y_label_formatter(&y_format)
         .label_style((FONT, 16))
         .axis_desc_style((FONT, 18))
         .draw()?;
+    Ok(())
+}
+
+fn lines<'a, 'b: 'a, Y: YAxis>(
+    chart: &mut Chart<'a, 'b, Y>,
+    curves: &[Curve],
+    legend: SeriesLabelPosition,
+) -> Result<(), Box<dyn std::error::Error>> {
     // Every band before any line, so that no band veils another algorithm's line.
     for (curve, colour) in curves.iter().zip(COLOURS.iter().cycle()) {
         let band: Vec<(f64, f64)> = curve
@@ -142,16 +262,30 @@ fn draw_curves(
         chart.draw_series(marks)?;
         chart
             .draw_series(LineSeries::new(curve.points.iter().map(|p| (p.0, p.1)), line))?
-            .label(format!("{} (mean and min–max of {} seeds)", curve.label, curve.seeds))
+            .label(format!("{} (mean and min–max of {} runs)", curve.label, curve.runs))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], line));
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(legend)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((FONT, 16))
         .draw()?;
-    root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bins_average_within_and_curves_span_the_runs() {
+        let a = [(100, 1.0), (900, 3.0), (1000, 5.0), (1500, 7.0)];
+        assert_eq!(bin_means(&a, 1000), [(1000, 3.0), (2000, 7.0)]);
+        let b = [(400, 11.0), (1800, 1.0)];
+        let c = curve("x".into(), &[&a, &b], 1000);
+        assert_eq!(c.runs, 2);
+        assert_eq!(c.points, [(1000.0, 7.0, 3.0, 11.0), (2000.0, 4.0, 1.0, 7.0)]);
+    }
 }

@@ -2,7 +2,9 @@
 //! directories, into `EXPERIMENT_DIR/report/`. The table: per task and algorithm (with its
 //! variant), the final performance, the evaluation return averaged over each run's last 5000
 //! env steps (the paper's Table 1), as mean ± std over seeds (`table.md`, `table.csv`, and
-//! printed). The figures: learning curves per task (`curves-<task>.png`).
+//! printed). The figures, per task: learning curves (`curves-<task>.png`), the real-sample
+//! critic loss (`critic-loss-<task>.png`) and ReW-PE-SAC's weight quartiles over training
+//! (`weights-<task>.png`).
 
 mod figures;
 mod table;
@@ -34,6 +36,10 @@ pub(crate) struct RunResult {
     final_return: f64,
     /// Every evaluation: env step and mean return.
     evals: Vec<(u64, f64)>,
+    /// The real-sample critic loss of every episode that has one: env step and loss.
+    critic_loss: Vec<(u64, f64)>,
+    /// ReW-PE-SAC's predicted weights: their 25, 50 and 75 % points by env step.
+    weight_quartiles: [Vec<(u64, f64)>; 3],
     finished: bool,
     /// The task's place in `rewsac tasks` and the algorithm's in [`Algo`](rewsac_common::config::Algo).
     order: (usize, usize),
@@ -57,13 +63,22 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::write(out.join("table.md"), &markdown)?;
     std::fs::write(out.join("table.csv"), &csv)?;
     print!("{markdown}");
-    let figures = figures::learning_curves(&results, &out)?;
+    let figures = figures::draw_all(&results, &out)?;
     eprintln!(
         "rewsac report: {} and table.csv; figures: {}",
         out.join("table.md").display(),
         figures.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
     );
     Ok(())
+}
+
+/// `(env_step, field)` of every row of a run's metrics `stream` where the field is a number.
+fn series(run: &RunDir, stream: &str, field: &str) -> Vec<(u64, f64)> {
+    let text = std::fs::read_to_string(run.metrics_path(stream)).unwrap_or_default();
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|r| Some((r["env_step"].as_u64()?, r[field].as_f64()?)))
+        .collect()
 }
 
 /// Every run directory under `dir` that has evaluations, sorted by name.
@@ -81,13 +96,8 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
     for path in entries {
         let run = RunDir::at(&path);
         let config = load_resolved(&run.config_path())?;
-        let evals = std::fs::read_to_string(run.metrics_path("eval")).unwrap_or_default();
         let from = config.run.steps.saturating_sub(FINAL_WINDOW);
-        let evals: Vec<(u64, f64)> = evals
-            .lines()
-            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-            .filter_map(|r| Some((r["env_step"].as_u64()?, r["return_mean"].as_f64()?)))
-            .collect();
+        let evals = series(&run, "eval", "return_mean");
         let window: Vec<f64> =
             evals.iter().filter(|(step, _)| *step >= from).map(|(_, r)| *r).collect();
         if window.is_empty() {
@@ -106,6 +116,9 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
             seed: config.run.seed,
             final_return: window.iter().sum::<f64>() / window.len() as f64,
             evals,
+            critic_loss: series(&run, "episodes", "real_critic_loss"),
+            weight_quartiles: ["weight_q25", "weight_q50", "weight_q75"]
+                .map(|q| series(&run, "weights", q)),
             finished: run.summary_path().exists(),
             order: (
                 task_order.iter().position(|t| *t == config.run.task).unwrap_or(usize::MAX),

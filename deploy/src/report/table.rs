@@ -81,6 +81,8 @@ mod tests {
             seed,
             final_return,
             evals: Vec::new(),
+            critic_loss: Vec::new(),
+            weight_quartiles: Default::default(),
             finished: true,
             order: (0, 0),
         }
