@@ -237,6 +237,18 @@ fn sigterm_stops_every_process_and_leaves_nothing() {
     assert_nothing_left(&dir, &run_id);
 }
 
+/// The runs the resume tests stop and resume: a checkpoint part every 100 iterations of 2 actors.
+const RESUMED_RUN: [&str; 8] = [
+    "--algo",
+    "rew-pe-sac",
+    "--task",
+    "Hopper",
+    "--steps",
+    "1200",
+    "--set",
+    "checkpoint.every=200",
+];
+
 /// Launches a run with `args` (its `checkpoint.every` 200 env steps, 2 actors) and stops it
 /// with SIGTERM once each of `processes` has written its part of iteration 99.
 fn interrupt_after_first_part(dir: &Path, args: &[&str], processes: &[&str]) {
@@ -273,16 +285,7 @@ fn resume(dir: &Path) -> Command {
 #[test]
 fn an_interrupted_run_resumes_to_the_same_end() {
     let (dir, single) = (run_path("resumed"), run_path("resumed-single"));
-    let args = [
-        "--algo",
-        "rew-pe-sac",
-        "--task",
-        "Hopper",
-        "--steps",
-        "1200",
-        "--set",
-        "checkpoint.every=200",
-    ];
+    let args = RESUMED_RUN;
     interrupt_after_first_part(&dir, &[&args[..], &["--actors", "2"]].concat(), &["learner"]);
     let out = output(resume(&dir));
     assert!(out.status.success(), "{}", stderr(&out));
@@ -354,24 +357,9 @@ fn bad_configs_start_nothing() {
 #[test]
 fn an_interrupted_async_run_resumes_to_its_end() {
     let dir = run_path("resumed-async");
-    let args = [
-        "--algo",
-        "rew-pe-sac",
-        "--task",
-        "Hopper",
-        "--steps",
-        "1200",
-        "--set",
-        "checkpoint.every=200",
-        "--actors",
-        "2",
-        "--mode",
-        "async",
-        "--max-staleness",
-        "2",
-    ];
+    let args = ["--actors", "2", "--mode", "async", "--max-staleness", "2"];
     let everyone = ["actor-0", "actor-1", "model-trainer", "weight-meta", "learner"];
-    interrupt_after_first_part(&dir, &args, &everyone);
+    interrupt_after_first_part(&dir, &[&RESUMED_RUN[..], &args].concat(), &everyone);
     let out = output(resume(&dir));
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
