@@ -89,7 +89,7 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     let mean: f64 = row[3].parse().unwrap();
     assert!((mean - (sac[0] + sac[1]) / 2.0).abs() < 1e-9, "{csv}");
     // Learning curves, critic loss and ReW-PE-SAC's weights: whole PNGs, not blank.
-    for figure in ["curves", "critic-loss", "weights"] {
+    for figure in ["curves", "critic-loss", "weights", "weight-by-depth", "weight-by-temperature"] {
         let path = out.join(format!("report/{figure}-InvertedPendulum-v5.png"));
         let file = std::fs::File::open(&path).unwrap();
         let mut reader = png::Decoder::new(file).read_info().unwrap();

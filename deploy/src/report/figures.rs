@@ -1,5 +1,7 @@
-//! The report's figures, drawn with plotters into PNG files: per task, each algorithm's
-//! evaluation return over env steps, its mean over seeds as a line and its min–max as a band.
+//! The report's figures, drawn with plotters into PNG files, per task: evaluation return and
+//! real-sample critic loss over env steps for each algorithm, and ReW-PE-SAC's weights (their
+//! quartiles over env steps; the median by rollout depth and by `λ_e`). Each line is a mean
+//! over seeds and its band the min–max.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -97,6 +99,9 @@ fn bin_means(series: &[(u64, f64)], bin: u64) -> Vec<(u64, f64)> {
 /// What one figure shows.
 struct Figure<'a> {
     title: String,
+    x_desc: &'a str,
+    /// The x axis's tick labels; `None`: whole env steps, from 0.
+    x_ticks: Option<Box<dyn Fn(f64) -> String + 'a>>,
     y_desc: &'a str,
     log_y: bool,
     /// Where the legend covers the least: the curves start high on the left in some figures.
@@ -113,67 +118,15 @@ pub fn draw_all(results: &[RunResult], out: &Path) -> anyhow::Result<Vec<PathBuf
     let mut files = Vec::new();
     for task in distinct(results.iter().map(|r| &r.task)) {
         let of_task: Vec<&RunResult> = results.iter().filter(|r| &r.task == task).collect();
-        let labels = distinct(of_task.iter().map(|r| &r.label));
-        let per_label = |pick: &dyn Fn(&RunResult) -> &[(u64, f64)], bin: u64| -> Vec<Curve> {
-            labels
-                .iter()
-                .filter_map(|label| {
-                    let series: Vec<&[(u64, f64)]> = of_task
-                        .iter()
-                        .filter(|r| &r.label == *label)
-                        .map(|r| pick(r))
-                        .filter(|s| !s.is_empty())
-                        .collect();
-                    (!series.is_empty()).then(|| curve(label.to_string(), &series, bin))
-                })
-                .collect()
-        };
-        let mut figures = vec![(
-            format!("curves-{task}.png"),
-            Figure {
-                title: format!("{task}: evaluation return"),
-                y_desc: "return (mean of the evaluation episodes)",
-                log_y: false,
-                legend: SeriesLabelPosition::UpperLeft,
-                curves: per_label(&|r| &r.evals, 1),
-            },
-        )];
-        let critic_loss = per_label(&|r| &r.critic_loss, 1000);
-        if !critic_loss.is_empty() {
-            figures.push((
-                format!("critic-loss-{task}.png"),
-                Figure {
-                    title: format!("{task}: critic loss on real samples, per 1000 env steps"),
-                    y_desc: "critic loss (log scale)",
-                    log_y: true,
-                    legend: SeriesLabelPosition::UpperRight,
-                    curves: critic_loss,
-                },
-            ));
-        }
-        for label in labels.iter().filter(|l| l.starts_with("rew-pe-sac")) {
-            let runs: Vec<&&RunResult> = of_task.iter().filter(|r| &r.label == *label).collect();
-            let curves: Vec<Curve> = ["25 %", "median", "75 %"]
-                .iter()
-                .enumerate()
-                .map(|(q, name)| {
-                    let series: Vec<&[(u64, f64)]> =
-                        runs.iter().map(|r| r.weight_quartiles[q].as_slice()).collect();
-                    curve(format!("{name} of the weights"), &series, 250)
-                })
-                .filter(|c| !c.points.is_empty())
-                .collect();
-            if !curves.is_empty() {
-                figures.push((
-                    format!("weights-{task}{}.png", &label["rew-pe-sac".len()..]),
-                    Figure {
-                        title: format!("{task}: {label}'s predicted weights, per 250 env steps"),
-                        y_desc: "weight",
-                        log_y: false,
-                        legend: SeriesLabelPosition::UpperRight,
-                        curves,
-                    },
-                ));
+        let mut figures = vec![(format!("curves-{task}.png"), learning_curves(task, &of_task))];
+        figures.extend(critic_loss(task, &of_task).map(|f| (format!("critic-loss-{task}.png"), f)));
+        for label in distinct(of_task.iter().map(|r| &r.label)) {
+            if let Some(variant) = label.strip_prefix("rew-pe-sac") {
+                let runs: Vec<&RunResult> =
+                    of_task.iter().copied().filter(|r| &r.label == label).collect();
+                for (kind, figure) in weight_figures(task, label, &runs) {
+                    figures.push((format!("{kind}-{task}{variant}.png"), figure));
+                }
             }
         }
         for (name, figure) in figures {
@@ -185,10 +138,136 @@ pub fn draw_all(results: &[RunResult], out: &Path) -> anyhow::Result<Vec<PathBuf
     Ok(files)
 }
 
+/// A curve per algorithm of `pick`'s series, binned by `bin` env steps.
+fn per_label(
+    runs: &[&RunResult],
+    pick: impl Fn(&RunResult) -> &[(u64, f64)],
+    bin: u64,
+) -> Vec<Curve> {
+    distinct(runs.iter().map(|r| &r.label))
+        .into_iter()
+        .filter_map(|label| {
+            let series: Vec<&[(u64, f64)]> = runs
+                .iter()
+                .filter(|r| &r.label == label)
+                .map(|r| pick(r))
+                .filter(|s| !s.is_empty())
+                .collect();
+            (!series.is_empty()).then(|| curve(label.to_string(), &series, bin))
+        })
+        .collect()
+}
+
+fn over_env_steps<'a>(title: String, y_desc: &'a str, curves: Vec<Curve>) -> Figure<'a> {
+    Figure {
+        title,
+        x_desc: "env steps",
+        x_ticks: None,
+        y_desc,
+        log_y: false,
+        legend: SeriesLabelPosition::UpperLeft,
+        curves,
+    }
+}
+
+fn learning_curves(task: &str, runs: &[&RunResult]) -> Figure<'static> {
+    let curves = per_label(runs, |r| &r.evals, 1);
+    let title = format!("{task}: evaluation return");
+    over_env_steps(title, "return (mean of the evaluation episodes)", curves)
+}
+
+fn critic_loss(task: &str, runs: &[&RunResult]) -> Option<Figure<'static>> {
+    let curves = per_label(runs, |r| &r.critic_loss, 1000);
+    let title = format!("{task}: critic loss on real samples, per 1000 env steps");
+    let figure = over_env_steps(title, "critic loss (log scale)", curves);
+    (!figure.curves.is_empty()).then_some(Figure {
+        log_y: true,
+        legend: SeriesLabelPosition::UpperRight,
+        ..figure
+    })
+}
+
+/// ReW-PE-SAC's (`label`'s) weight figures: quartiles over env steps, the median by depth
+/// and by `λ_e`; each with its file's first word.
+fn weight_figures<'a>(
+    task: &str,
+    label: &str,
+    runs: &[&'a RunResult],
+) -> Vec<(&'static str, Figure<'a>)> {
+    let mut figures = Vec::new();
+    let quartiles: Vec<Curve> = ["25 %", "median", "75 %"]
+        .iter()
+        .enumerate()
+        .map(|(q, name)| {
+            let series: Vec<&[(u64, f64)]> =
+                runs.iter().map(|r| r.weight_quartiles[q].as_slice()).collect();
+            curve(format!("{name} of the weights"), &series, 250)
+        })
+        .filter(|c| !c.points.is_empty())
+        .collect();
+    if !quartiles.is_empty() {
+        let title = format!("{task}: {label}'s predicted weights, per 250 env steps");
+        let figure = over_env_steps(title, "weight", quartiles);
+        figures.push(("weights", Figure { legend: SeriesLabelPosition::UpperRight, ..figure }));
+    }
+    let integer = |x: f64| match (x - x.round()).abs() < 1e-6 {
+        true => format!("{x:.0}"),
+        false => String::new(),
+    };
+    let by_depth: Vec<&[(u64, f64)]> = runs.iter().map(|r| r.weight_by_depth.as_slice()).collect();
+    let depth = curve(label.to_string(), &by_depth, 1);
+    if !depth.points.is_empty() {
+        figures.push((
+            "weight-by-depth",
+            Figure {
+                title: format!("{task}: {label}'s weights by rollout depth"),
+                x_desc: "depth h of the imaginary transition",
+                x_ticks: Some(Box::new(integer)),
+                y_desc: "median weight, last 5000 env steps",
+                log_y: false,
+                legend: SeriesLabelPosition::UpperRight,
+                curves: vec![depth],
+            },
+        ));
+    }
+    let by_temperature: Vec<&[(u64, f64)]> =
+        runs.iter().map(|r| r.weight_by_temperature.as_slice()).collect();
+    let temperature = curve(label.to_string(), &by_temperature, 1);
+    if let (false, Some(first)) = (temperature.points.is_empty(), runs.first()) {
+        let temperatures = first.temperatures.clone();
+        let tick = move |x: f64| match integer(x)
+            .parse::<usize>()
+            .ok()
+            .and_then(|i| temperatures.get(i))
+        {
+            Some(t) => format!("{t}"),
+            None => String::new(),
+        };
+        figures.push((
+            "weight-by-temperature",
+            Figure {
+                title: format!("{task}: {label}'s weights of sets explored with temperature λ_e"),
+                x_desc: "λ_e of the probe sets",
+                x_ticks: Some(Box::new(tick)),
+                y_desc: "median weight, last 5000 env steps",
+                log_y: false,
+                legend: SeriesLabelPosition::UpperRight,
+                curves: vec![temperature],
+            },
+        ));
+    }
+    figures
+}
+
 fn draw(figure: &Figure, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
     let curves = &figure.curves;
     let all = curves.iter().flat_map(|c| c.points.iter());
     let x_max = all.clone().map(|p| p.0).fold(1.0, f64::max);
+    // Env steps from 0; a profile (depth, λ_e) with room around its first and last point.
+    let x_range = match figure.x_ticks {
+        None => 0.0..x_max,
+        Some(_) => all.clone().map(|p| p.0).fold(f64::MAX, f64::min) - 0.3..x_max + 0.3,
+    };
     let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(l, h), p| (l.min(p.2), h.max(p.3)));
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
@@ -200,8 +279,8 @@ fn draw(figure: &Figure, path: &Path) -> Result<(), Box<dyn std::error::Error>> 
         .y_label_area_size(84);
     if figure.log_y {
         let (lo, hi) = (lo.max(1e-6) / 1.5, hi.max(1e-6) * 1.5);
-        let mut chart = builder.build_cartesian_2d(0.0..x_max, (lo..hi).log_scale())?;
-        mesh(&mut chart, figure.y_desc, |y| match y.abs() {
+        let mut chart = builder.build_cartesian_2d(x_range, (lo..hi).log_scale())?;
+        mesh(&mut chart, figure, |y| match y.abs() {
             v if v >= 10.0 => format!("{y:.0}"),
             v if v >= 1.0 => format!("{y:.1}"),
             _ => format!("{y:.3}"),
@@ -209,9 +288,10 @@ fn draw(figure: &Figure, path: &Path) -> Result<(), Box<dyn std::error::Error>> 
         lines(&mut chart, curves, figure.legend.clone())?;
     } else {
         let margin = ((hi - lo) * 0.08).max(1e-3);
-        let mut chart = builder.build_cartesian_2d(0.0..x_max, (lo - margin)..(hi + margin))?;
-        let digits = if hi - lo < 10.0 { 2 } else { 0 };
-        mesh(&mut chart, figure.y_desc, move |y| format!("{y:.digits$}"))?;
+        let mut chart = builder.build_cartesian_2d(x_range, (lo - margin)..(hi + margin))?;
+        // Enough decimals that neighbouring ticks differ.
+        let digits = (1.0 - (hi - lo).max(1e-9).log10()).ceil().max(0.0) as usize;
+        mesh(&mut chart, figure, move |y| format!("{y:.digits$}"))?;
         lines(&mut chart, curves, figure.legend.clone())?;
     }
     root.present()?;
@@ -226,14 +306,18 @@ impl<Y: Ranged<ValueType = f64> + ValueFormatter<f64>> YAxis for Y {}
 
 fn mesh<'a, 'b: 'a, Y: YAxis>(
     chart: &mut Chart<'a, 'b, Y>,
-    y_desc: &str,
+    figure: &Figure,
     y_format: impl Fn(&f64) -> String,
 ) -> Result<(), Box<dyn std::error::Error>> {
+    let x_format = |x: &f64| match &figure.x_ticks {
+        Some(tick) => tick(*x),
+        None => format!("{x:.0}"),
+    };
     chart
         .configure_mesh()
-        .x_desc("env steps")
-        .y_desc(y_desc)
-        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_desc(figure.x_desc)
+        .y_desc(figure.y_desc)
+        .x_label_formatter(&x_format)
         .y_label_formatter(&y_format)
         .label_style((FONT, 16))
         .axis_desc_style((FONT, 18))

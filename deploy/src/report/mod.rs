@@ -3,8 +3,9 @@
 //! variant), the final performance, the evaluation return averaged over each run's last 5000
 //! env steps (the paper's Table 1), as mean ± std over seeds (`table.md`, `table.csv`, and
 //! printed). The figures, per task: learning curves (`curves-<task>.png`), the real-sample
-//! critic loss (`critic-loss-<task>.png`) and ReW-PE-SAC's weight quartiles over training
-//! (`weights-<task>.png`).
+//! critic loss (`critic-loss-<task>.png`), and ReW-PE-SAC's weight quartiles over training
+//! (`weights-<task>.png`) and median weights by rollout depth and by `λ_e` over the final
+//! window (`weight-by-depth-<task>.png`, `weight-by-temperature-<task>.png`).
 
 mod figures;
 mod table;
@@ -40,6 +41,13 @@ pub(crate) struct RunResult {
     critic_loss: Vec<(u64, f64)>,
     /// ReW-PE-SAC's predicted weights: their 25, 50 and 75 % points by env step.
     weight_quartiles: [Vec<(u64, f64)>; 3],
+    /// ReW-PE-SAC's median weight by depth `h` of the rollout, averaged over the final window.
+    weight_by_depth: Vec<(u64, f64)>,
+    /// ReW-PE-SAC's median weight of the probe sets by the index of their `λ_e` in
+    /// `temperatures`, averaged over the final window.
+    weight_by_temperature: Vec<(u64, f64)>,
+    /// The probes' `λ_e`.
+    temperatures: Vec<f64>,
     finished: bool,
     /// The task's place in `rewsac tasks` and the algorithm's in [`Algo`](rewsac_common::config::Algo).
     order: (usize, usize),
@@ -72,12 +80,31 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The rows of a run's metrics `stream` (none if it has no such file).
+fn rows(run: &RunDir, stream: &str) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(run.metrics_path(stream)).unwrap_or_default();
+    text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
+}
+
 /// `(env_step, field)` of every row of a run's metrics `stream` where the field is a number.
 fn series(run: &RunDir, stream: &str, field: &str) -> Vec<(u64, f64)> {
-    let text = std::fs::read_to_string(run.metrics_path(stream)).unwrap_or_default();
-    text.lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+    rows(run, stream)
+        .iter()
         .filter_map(|r| Some((r["env_step"].as_u64()?, r[field].as_f64()?)))
+        .collect()
+}
+
+/// `(i, mean of field[i])` over the rows of `stream` from env step `from` on, where `field` is
+/// an array of numbers (of the same length in every row).
+fn profile(run: &RunDir, stream: &str, field: &str, from: u64) -> Vec<(u64, f64)> {
+    let arrays: Vec<Vec<f64>> = rows(run, stream)
+        .iter()
+        .filter(|r| r["env_step"].as_u64().is_some_and(|s| s >= from))
+        .filter_map(|r| r[field].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()))
+        .collect();
+    let width = arrays.iter().map(Vec::len).min().unwrap_or(0);
+    (0..width)
+        .map(|i| (i as u64, arrays.iter().map(|a| a[i]).sum::<f64>() / arrays.len() as f64))
         .collect()
 }
 
@@ -119,6 +146,13 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
             critic_loss: series(&run, "episodes", "real_critic_loss"),
             weight_quartiles: ["weight_q25", "weight_q50", "weight_q75"]
                 .map(|q| series(&run, "weights", q)),
+            weight_by_depth: profile(&run, "weights", "median_weight_by_depth", from),
+            weight_by_temperature: profile(&run, "probes", "median_weight", from),
+            temperatures: rows(&run, "probes")
+                .first()
+                .and_then(|r| r["temperatures"].as_array().cloned())
+                .map(|t| t.iter().filter_map(serde_json::Value::as_f64).collect())
+                .unwrap_or_default(),
             finished: run.summary_path().exists(),
             order: (
                 task_order.iter().position(|t| *t == config.run.task).unwrap_or(usize::MAX),

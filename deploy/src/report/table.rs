@@ -83,6 +83,9 @@ mod tests {
             evals: Vec::new(),
             critic_loss: Vec::new(),
             weight_quartiles: Default::default(),
+            weight_by_depth: Vec::new(),
+            weight_by_temperature: Vec::new(),
+            temperatures: Vec::new(),
             finished: true,
             order: (0, 0),
         }
