@@ -45,9 +45,11 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     let first = experiment(&file, &out).output().unwrap();
     assert!(first.status.success(), "{}", stderr(&first));
     let mut runs = Vec::new();
-    for algo in ["sac", "pe-sac", "rew-pe-sac"] {
+    for (algo, variant) in
+        [("sac", ""), ("pe-sac", ""), ("pe-sac", "-model-1-layer"), ("rew-pe-sac", "")]
+    {
         for seed in [1, 2] {
-            let name = format!("{algo}-InvertedPendulum-v5-seed{seed}");
+            let name = format!("{algo}-InvertedPendulum-v5{variant}-seed{seed}");
             let s = summary(&out.join(&name));
             assert_eq!((s["algo"].as_str(), s["seed"].as_u64()), (Some(algo), Some(seed)), "{s}");
             assert_eq!(s["env_steps"], 300, "{name}");
@@ -60,7 +62,7 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
         runs.iter().map(|r| modified(&out.join(r).join("summary.json"))).collect();
     let second = experiment(&file, &out).output().unwrap();
     assert!(second.status.success(), "{}", stderr(&second));
-    assert!(stderr(&second).contains("6 finished, 0 to resume, 0 to start"), "{}", stderr(&second));
+    assert!(stderr(&second).contains("8 finished, 0 to resume, 0 to start"), "{}", stderr(&second));
     let after: Vec<SystemTime> =
         runs.iter().map(|r| modified(&out.join(r).join("summary.json"))).collect();
     assert_eq!(before, after, "a finished run was run again");
@@ -70,7 +72,7 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     assert!(report.status.success(), "{}", stderr(&report));
     let table = std::fs::read_to_string(out.join("report/table.md")).unwrap();
     let lines: Vec<&str> = table.lines().filter(|l| l.starts_with('|')).collect();
-    assert_eq!(lines[0], "| task | sac | pe-sac | rew-pe-sac |", "{table}");
+    assert_eq!(lines[0], "| task | sac | pe-sac | pe-sac-model-1-layer | rew-pe-sac |", "{table}");
     assert_eq!(lines.len(), 3, "a header, its rule and one row per task: {table}");
     assert!(lines[2].starts_with("| InvertedPendulum-v5 |"), "{table}");
     // The CSV's SAC cell from the runs' own evaluations (all within the last 5000 steps).
@@ -88,8 +90,17 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     assert_eq!(row[2], "2");
     let mean: f64 = row[3].parse().unwrap();
     assert!((mean - (sac[0] + sac[1]) / 2.0).abs() < 1e-9, "{csv}");
-    // Learning curves, critic loss and ReW-PE-SAC's weights: whole PNGs, not blank.
-    for figure in ["curves", "critic-loss", "weights", "weight-by-depth", "weight-by-temperature"] {
+    // Learning curves (also by model depth), critic loss and ReW-PE-SAC's weights: whole PNGs,
+    // not blank.
+    let figures = [
+        "curves",
+        "critic-loss",
+        "model-depth",
+        "weights",
+        "weight-by-depth",
+        "weight-by-temperature",
+    ];
+    for figure in figures {
         let path = out.join(format!("report/{figure}-InvertedPendulum-v5.png"));
         let file = std::fs::File::open(&path).unwrap();
         let mut reader = png::Decoder::new(file).read_info().unwrap();

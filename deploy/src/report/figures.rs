@@ -120,6 +120,7 @@ pub fn draw_all(results: &[RunResult], out: &Path) -> anyhow::Result<Vec<PathBuf
         let of_task: Vec<&RunResult> = results.iter().filter(|r| &r.task == task).collect();
         let mut figures = vec![(format!("curves-{task}.png"), learning_curves(task, &of_task))];
         figures.extend(critic_loss(task, &of_task).map(|f| (format!("critic-loss-{task}.png"), f)));
+        figures.extend(model_depth(task, &of_task).map(|f| (format!("model-depth-{task}.png"), f)));
         for label in distinct(of_task.iter().map(|r| &r.label)) {
             if let Some(variant) = label.strip_prefix("rew-pe-sac") {
                 let runs: Vec<&RunResult> =
@@ -185,6 +186,34 @@ fn critic_loss(task: &str, runs: &[&RunResult]) -> Option<Figure<'static>> {
         legend: SeriesLabelPosition::UpperRight,
         ..figure
     })
+}
+
+/// The paper's robustness experiment: learning curves of the model-based runs by the number
+/// of hidden layers of their ensemble, if they differ in it.
+fn model_depth(task: &str, runs: &[&RunResult]) -> Option<Figure<'static>> {
+    let mut depths: Vec<usize> = runs.iter().filter_map(|r| r.model_layers).collect();
+    depths.sort_unstable();
+    depths.dedup();
+    if depths.len() < 2 {
+        return None;
+    }
+    let mut curves = Vec::new();
+    for algo in distinct(runs.iter().filter(|r| r.model_layers.is_some()).map(|r| &r.algo)) {
+        for &depth in &depths {
+            let series: Vec<&[(u64, f64)]> = runs
+                .iter()
+                .filter(|r| &r.algo == algo && r.model_layers == Some(depth))
+                .map(|r| r.evals.as_slice())
+                .collect();
+            if !series.is_empty() {
+                let layers = if depth == 1 { "layer" } else { "layers" };
+                let label = format!("{algo}, model of {depth} hidden {layers}");
+                curves.push(curve(label, &series, 1));
+            }
+        }
+    }
+    let title = format!("{task}: evaluation return by the depth of the model");
+    Some(over_env_steps(title, "return (mean of the evaluation episodes)", curves))
 }
 
 /// ReW-PE-SAC's (`label`'s) weight figures: quartiles over env steps, the median by depth

@@ -5,7 +5,9 @@
 //! printed). The figures, per task: learning curves (`curves-<task>.png`), the real-sample
 //! critic loss (`critic-loss-<task>.png`), and ReW-PE-SAC's weight quartiles over training
 //! (`weights-<task>.png`) and median weights by rollout depth and by `λ_e` over the final
-//! window (`weight-by-depth-<task>.png`, `weight-by-temperature-<task>.png`).
+//! window (`weight-by-depth-<task>.png`, `weight-by-temperature-<task>.png`); where model-based
+//! runs differ in the depth of their ensemble, the learning curves by that depth
+//! (`model-depth-<task>.png`).
 
 mod figures;
 mod table;
@@ -30,6 +32,8 @@ pub struct Args {
 #[derive(Debug, Clone)]
 pub(crate) struct RunResult {
     task: String,
+    /// The algorithm's name.
+    algo: String,
     /// The algorithm, with the variant's name if the run has one.
     label: String,
     seed: u64,
@@ -48,6 +52,9 @@ pub(crate) struct RunResult {
     weight_by_temperature: Vec<(u64, f64)>,
     /// The probes' `λ_e`.
     temperatures: Vec<f64>,
+    /// Hidden layers of the ensemble's members (model-based algorithms), for the model-depth
+    /// figure.
+    model_layers: Option<usize>,
     finished: bool,
     /// The task's place in `rewsac tasks` and the algorithm's in [`Algo`](rewsac_common::config::Algo).
     order: (usize, usize),
@@ -139,6 +146,7 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
             .unwrap_or("");
         results.push(RunResult {
             task: config.run.task.clone(),
+            algo: algo.to_string(),
             label: format!("{algo}{variant}"),
             seed: config.run.seed,
             final_return: window.iter().sum::<f64>() / window.len() as f64,
@@ -153,6 +161,8 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
                 .and_then(|r| r["temperatures"].as_array().cloned())
                 .map(|t| t.iter().filter_map(serde_json::Value::as_f64).collect())
                 .unwrap_or_default(),
+            model_layers: (config.run.algo != rewsac_common::config::Algo::Sac)
+                .then_some(config.model.hidden.len()),
             finished: run.summary_path().exists(),
             order: (
                 task_order.iter().position(|t| *t == config.run.task).unwrap_or(usize::MAX),

@@ -77,6 +77,7 @@ mod tests {
     fn result(task: &str, label: &str, seed: u64, final_return: f64) -> RunResult {
         RunResult {
             task: task.into(),
+            algo: label.into(),
             label: label.into(),
             seed,
             final_return,
@@ -86,6 +87,7 @@ mod tests {
             weight_by_depth: Vec::new(),
             weight_by_temperature: Vec::new(),
             temperatures: Vec::new(),
+            model_layers: None,
             finished: true,
             order: (0, 0),
         }
