@@ -54,6 +54,27 @@ impl ConfigArgs {
     }
 }
 
+impl ConfigArgs {
+    /// The flags that make the same choices on another `rewsac` command line, but for
+    /// `--algo`, `--steps` and `--run-dir`.
+    pub fn forwarded(&self) -> Vec<String> {
+        let mut args = vec!["--preset".to_string(), self.preset.name().to_string()];
+        if let Some(task) = &self.task {
+            args.extend(["--task".into(), task.clone()]);
+        }
+        if let Some(seed) = self.seed {
+            args.extend(["--seed".into(), seed.to_string()]);
+        }
+        if let Some(file) = &self.config {
+            args.extend(["--config".into(), file.display().to_string()]);
+        }
+        for set in &self.sets {
+            args.extend(["--set".into(), set.clone()]);
+        }
+        args
+    }
+}
+
 /// `runs/<algo>-<task>-seed<seed>`, with `-2`, `-3`, … if it is taken.
 fn default_run_dir(config: &Config) -> PathBuf {
     let base =

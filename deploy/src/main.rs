@@ -3,9 +3,10 @@
 //! `rewsac tasks` (every task with its dimensions), `rewsac rollout` (seeded random-policy
 //! episodes with their return and speed), `rewsac train` (the single-process trainer),
 //! `rewsac launch` (the multi-process pipeline), `rewsac eval` (a run's policy) and
-//! `rewsac experiment` (a grid of runs from an experiment file) and `rewsac report` (its
-//! table).
+//! `rewsac experiment` (a grid of runs from an experiment file), `rewsac report` (its table
+//! and figures) and `rewsac bench` (end-to-end throughput).
 
+mod bench;
 mod config_args;
 mod eval;
 mod experiment;
@@ -37,8 +38,10 @@ enum Command {
     Launch(launch::Args),
     /// Run every run of an experiment file's grid; skips finished runs, resumes interrupted ones.
     Experiment(experiment::Args),
-    /// The paper's table (final return, mean ± std over seeds) of an experiment's runs.
+    /// The paper's table (final return, mean ± std over seeds) and figures of an experiment.
     Report(report::Args),
+    /// End-to-end throughput of each algorithm, in one process and in the pipeline.
+    Bench(bench::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -58,6 +61,7 @@ fn main() -> std::process::ExitCode {
         Command::Launch(args) => launch::run(&args),
         Command::Experiment(args) => experiment::run(&args),
         Command::Report(args) => report::run(&args).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Bench(args) => bench::run(&args),
     };
     match result {
         Ok(code) => code,
