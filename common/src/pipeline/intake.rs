@@ -129,7 +129,7 @@ pub struct RealIntake {
 }
 
 impl RealIntake {
-    /// Subscribes to the `real` services of `config`'s actors, for a task of these dimensions.
+    /// Subscribes to the `real` services of `actors` actors, for a task of these dimensions.
     ///
     /// # Errors
     /// If a subscriber cannot be made.
