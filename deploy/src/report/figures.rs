@@ -246,18 +246,9 @@ fn weight_figures<'a>(
     let by_depth: Vec<&[(u64, f64)]> = runs.iter().map(|r| r.weight_by_depth.as_slice()).collect();
     let depth = curve(label.to_string(), &by_depth, 1);
     if !depth.points.is_empty() {
-        figures.push((
-            "weight-by-depth",
-            Figure {
-                title: format!("{task}: {label}'s weights by rollout depth"),
-                x_desc: "depth h of the imaginary transition",
-                x_ticks: Some(Box::new(integer)),
-                y_desc: "median weight, last 5000 env steps",
-                log_y: false,
-                legend: SeriesLabelPosition::UpperRight,
-                curves: vec![depth],
-            },
-        ));
+        let title = format!("{task}: {label}'s weights by rollout depth");
+        let x_desc = "depth h of the imaginary transition";
+        figures.push(("weight-by-depth", profile(title, x_desc, integer, depth)));
     }
     let by_temperature: Vec<&[(u64, f64)]> =
         runs.iter().map(|r| r.weight_by_temperature.as_slice()).collect();
@@ -272,20 +263,30 @@ fn weight_figures<'a>(
             Some(t) => format!("{t}"),
             None => String::new(),
         };
-        figures.push((
-            "weight-by-temperature",
-            Figure {
-                title: format!("{task}: {label}'s weights of sets explored with temperature λ_e"),
-                x_desc: "λ_e of the probe sets",
-                x_ticks: Some(Box::new(tick)),
-                y_desc: "median weight, last 5000 env steps",
-                log_y: false,
-                legend: SeriesLabelPosition::UpperRight,
-                curves: vec![temperature],
-            },
-        ));
+        let title = format!("{task}: {label}'s weights of sets explored with temperature λ_e");
+        let x_desc = "λ_e of the probe sets";
+        figures.push(("weight-by-temperature", profile(title, x_desc, tick, temperature)));
     }
     figures
+}
+
+/// A figure of a median weight over the final window against a profile axis (depth, λ_e)
+/// labelled by `ticks`.
+fn profile<'a>(
+    title: String,
+    x_desc: &'a str,
+    ticks: impl Fn(f64) -> String + 'a,
+    curve: Curve,
+) -> Figure<'a> {
+    Figure {
+        title,
+        x_desc,
+        x_ticks: Some(Box::new(ticks)),
+        y_desc: "median weight, last 5000 env steps",
+        log_y: false,
+        legend: SeriesLabelPosition::UpperRight,
+        curves: vec![curve],
+    }
 }
 
 fn draw(figure: &Figure, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
