@@ -481,6 +481,17 @@ fn load_resolved_is_strict() {
     assert_ne!(older, full);
     let config = load_resolved(&temp_file("older-run", &older)).unwrap();
     assert!(!config.reweight.normalize_weights);
+    // So is the `[pipeline]` section as a whole: a run from before it stepped one actor.
+    let start = full.find("[pipeline]").unwrap();
+    let end = full[start..].find("\n\n").map_or(full.len(), |e| start + e + 2);
+    let single = format!("{}{}", &full[..start], &full[end..]);
+    assert!(!single.contains("[pipeline]") && single.contains("[run]"), "{single}");
+    let config = load_resolved(&temp_file("before-pipeline", &single)).unwrap();
+    let pipeline = &resolve(Preset::Fast, &Overrides::default()).unwrap().pipeline;
+    assert_eq!(&config.pipeline, pipeline);
+    let partial = full.replace("steps_per_actor = 1\n", "");
+    let err = load_resolved(&temp_file("partial-pipeline", &partial)).unwrap_err();
+    assert_contains(&err, &["`pipeline.steps_per_actor`"]);
     let newer = full.replace("normalize_weights = false", "normalize_weights = true");
     assert!(load_resolved(&temp_file("newer-run", &newer)).unwrap().reweight.normalize_weights);
 

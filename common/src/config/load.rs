@@ -159,8 +159,23 @@ fn check_value(
 /// still an error: only a key listed here has a value that is known to be the old behaviour.
 const ADDED_KEYS: &[(&str, &str, bool)] = &[("reweight", "normalize_weights", false)];
 
-/// Fills the [`ADDED_KEYS`] an older run's `config.toml` lacks, with a warning naming each.
+/// The `[pipeline]` section of a run written before it existed: one actor of one env step an
+/// iteration, which is exactly how those runs stepped (and every preset's value).
+const ADDED_PIPELINE: &str = "actors = 1\nsteps_per_actor = 1\nmode = \"sync\"\n\
+                              max_staleness = 0\ndeadline_s = 600.0\n";
+
+/// Fills the [`ADDED_KEYS`] and the `[pipeline]` section ([`ADDED_PIPELINE`]) an older run's
+/// `config.toml` lacks, with a warning naming each.
 fn fill_added_keys(table: &mut Table, origin: &str) {
+    if !table.contains_key("pipeline")
+        && let Ok(pipeline) = ADDED_PIPELINE.parse::<Table>()
+    {
+        tracing::warn!(
+            "{origin} predates `[pipeline]`; reading it as one actor of one env step an \
+             iteration, the way it ran"
+        );
+        table.insert("pipeline".to_string(), Value::Table(pipeline));
+    }
     for &(section, key, old_behaviour) in ADDED_KEYS {
         let Some(Value::Table(section_table)) = table.get_mut(section) else { continue };
         if !section_table.contains_key(key) {
