@@ -12,7 +12,8 @@ use std::process::{Command, ExitCode, Stdio};
 use anyhow::Context;
 use rewsac_common::config::Algo;
 
-use crate::config_args::ConfigArgs;
+use crate::config_args::{ConfigArgs, numbered};
+use crate::report::jsonl;
 
 /// Arguments of `rewsac bench`.
 #[derive(clap::Args)]
@@ -127,20 +128,6 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     std::fs::write(out.join("bench.md"), &table)?;
     print!("{table}");
     Ok(ExitCode::SUCCESS)
-}
-
-/// `base`, or `base-2`, `base-3`, … if it is taken.
-fn numbered(base: &str) -> PathBuf {
-    let first = PathBuf::from(base);
-    if !first.exists() {
-        return first;
-    }
-    (2..).map(|i| PathBuf::from(format!("{base}-{i}"))).find(|p| !p.exists()).unwrap_or(first)
-}
-
-fn jsonl(path: &Path) -> Vec<serde_json::Value> {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
 }
 
 /// The rates of the windows that start after the random steps.

@@ -1,6 +1,6 @@
 //! The flags that choose a run's configuration, shared by `rewsac train` and `rewsac launch`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use rewsac_common::config::{Algo, Config, ConfigError, Overrides, Preset, resolve};
 
@@ -77,12 +77,19 @@ impl ConfigArgs {
 
 /// `runs/<algo>-<task>-seed<seed>`, with `-2`, `-3`, … if it is taken.
 fn default_run_dir(config: &Config) -> PathBuf {
-    let base =
-        format!("runs/{}-{}-seed{}", config.run.algo.name(), config.run.task, config.run.seed);
-    let taken = |p: &Path| p.exists();
-    let first = PathBuf::from(&base);
-    if !taken(&first) {
+    numbered(&format!(
+        "runs/{}-{}-seed{}",
+        config.run.algo.name(),
+        config.run.task,
+        config.run.seed
+    ))
+}
+
+/// `base`, or `base-2`, `base-3`, … if it is taken.
+pub fn numbered(base: &str) -> PathBuf {
+    let first = PathBuf::from(base);
+    if !first.exists() {
         return first;
     }
-    (2..).map(|i| PathBuf::from(format!("{base}-{i}"))).find(|p| !taken(p)).unwrap_or(first)
+    (2..).map(|i| PathBuf::from(format!("{base}-{i}"))).find(|p| !p.exists()).unwrap_or(first)
 }

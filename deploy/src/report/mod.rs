@@ -87,10 +87,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The rows of a JSON-lines file (none if there is no such file).
+pub(crate) fn jsonl(path: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
+}
+
 /// The rows of a run's metrics `stream` (none if it has no such file).
 fn rows(run: &RunDir, stream: &str) -> Vec<serde_json::Value> {
-    let text = std::fs::read_to_string(run.metrics_path(stream)).unwrap_or_default();
-    text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
+    jsonl(&run.metrics_path(stream))
 }
 
 /// `(env_step, field)` of every row of a run's metrics `stream` where the field is a number.
