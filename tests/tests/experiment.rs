@@ -156,3 +156,32 @@ fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
     assert_eq!(second, ["== rewsac train (new)", "== rewsac train --resume"]);
     assert_eq!(summary(&runs.join(interrupted))["env_steps"], 3000);
 }
+
+#[test]
+fn a_kept_run_of_another_config_is_refused_and_left_as_it_is() {
+    let out = out_dir("changed");
+    std::fs::create_dir_all(&out).unwrap();
+    let file = out.join("one-run.toml");
+    let grid = |sets: &str| {
+        format!(
+            "[experiment]\npreset = \"smoke\"\nsteps = 300\nsets = [{sets}]\n\
+             [grid]\nalgos = [\"sac\"]\ntasks = [\"InvertedPendulum-v5\"]\nseeds = [1]\n"
+        )
+    };
+    std::fs::write(&file, grid("")).unwrap();
+    let runs = out.join("runs");
+    let first = experiment(&file, &runs).output().unwrap();
+    assert!(first.status.success(), "{}", stderr(&first));
+    let run = runs.join("sac-InvertedPendulum-v5-seed1");
+    let finished_at = modified(&run.join("summary.json"));
+
+    std::fs::write(&file, grid("\"sac.lr=3e-4\"")).unwrap();
+    let changed = experiment(&file, &runs).output().unwrap();
+    assert_eq!(changed.status.code(), Some(1), "{}", stderr(&changed));
+    let message = stderr(&changed);
+    assert!(message.contains("run sac-InvertedPendulum-v5-seed1"), "{message}");
+    assert!(message.contains("sac.lr: 0.001 → 0.0003"), "{message}");
+    assert!(message.contains("move the directory away"), "{message}");
+    assert_eq!(modified(&run.join("summary.json")), finished_at, "the kept run was touched");
+    assert_eq!(starts(&runs, "sac-InvertedPendulum-v5-seed1").len(), 1);
+}

@@ -1,8 +1,9 @@
-//! `rewsac experiment FILE`: every run of an experiment file's grid (algorithm × task × seed ×
-//! variant), `--jobs` at a time, each a `rewsac train` (or `rewsac launch`) child with its own
-//! run directory under the experiment's directory. Finished runs are skipped and interrupted
-//! ones resumed, so the command can be run again after any stop. One progress bar covers the
-//! grid's env steps.
+//! `rewsac experiment FILE`: every run of an experiment file's grid (task × algorithm ×
+//! variant × seed, in that order), `--jobs` at a time, each a `rewsac train` (or `rewsac
+//! launch`) child with its own run directory under the experiment's directory. Finished runs
+//! are skipped and interrupted ones resumed, so the command can be run again after any stop; a
+//! kept run whose config the file no longer gives is refused, not reused. One progress bar
+//! covers the grid's env steps.
 
 mod plan;
 

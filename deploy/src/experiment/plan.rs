@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use rewsac_common::config::{Algo, Config, Overrides, Preset, resolve};
+use rewsac_common::config::{Algo, Config, Overrides, Preset, load_resolved, resolve};
 use rewsac_common::train::RunDir;
 use serde::Deserialize;
 
@@ -105,7 +105,7 @@ pub struct Plan {
     pub jobs: usize,
     /// How runs are trained.
     pub runner: Runner,
-    /// Every run, in the file's order: algorithms, then tasks, variants, seeds.
+    /// Every run, in the file's order: tasks, then algorithms, variants, seeds.
     pub runs: Vec<RunSpec>,
 }
 
@@ -137,9 +137,10 @@ fn expand(file: &File, base: &Path, out: &Path) -> anyhow::Result<Vec<RunSpec>> 
     let default = [Variant { name: String::new(), sets: Vec::new(), algos: None }];
     let variants = if file.variants.is_empty() { &default[..] } else { &file.variants[..] };
     let mut runs = Vec::new();
-    for algo_name in &file.grid.algos {
-        let algo: Algo = algo_name.parse().map_err(|e| anyhow::anyhow!("grid.algos: {e}"))?;
-        for task in &file.grid.tasks {
+    // Task-major: a task's row of the table is complete before the next task starts.
+    for task in &file.grid.tasks {
+        for algo_name in &file.grid.algos {
+            let algo: Algo = algo_name.parse().map_err(|e| anyhow::anyhow!("grid.algos: {e}"))?;
             for variant in variants {
                 if variant.algos.as_ref().is_some_and(|a| !a.contains(algo_name)) {
                     continue;
@@ -196,7 +197,8 @@ impl RunSpec {
     /// Where the run stands, from its directory.
     ///
     /// # Errors
-    /// If its directory exists but is not a run directory (nothing there is touched).
+    /// If its directory exists but is not a run directory, or was run with another config
+    /// than the file now gives it (the keys that differ are named): nothing there is touched.
     pub fn state(&self) -> anyhow::Result<State> {
         let dir = RunDir::at(&self.dir);
         if !self.dir.exists() {
@@ -208,6 +210,19 @@ impl RunSpec {
                 self.dir.display()
             );
         }
+        // A kept run stands in the table for this cell, so it must be this cell's run.
+        let kept = load_resolved(&dir.config_path())
+            .with_context(|| format!("run {}: its config.toml cannot be read", self.name))?;
+        let changed = differing_keys(&kept, &self.config)?;
+        if !changed.is_empty() {
+            anyhow::bail!(
+                "run {} in {} was run with another config than the experiment file gives it ({}); \
+                 move the directory away to run it again, or give the file its old values",
+                self.name,
+                self.dir.display(),
+                changed.join(", ")
+            );
+        }
         if dir.summary_path().exists() {
             return Ok(State::Finished);
         }
@@ -215,4 +230,30 @@ impl RunSpec {
             dir.latest_checkpoint().exists() || dir.checkpoints_dir().join("parts").exists();
         Ok(if resumable { State::Interrupted } else { State::Fresh })
     }
+}
+
+/// The dotted keys whose values differ between two configs, each as `key: kept → planned`.
+fn differing_keys(kept: &Config, planned: &Config) -> anyhow::Result<Vec<String>> {
+    fn walk(path: &str, a: &toml::Value, b: &toml::Value, out: &mut Vec<String>) {
+        match (a, b) {
+            (toml::Value::Table(ta), toml::Value::Table(tb)) => {
+                let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                for k in keys {
+                    let sub = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                    match (ta.get(k), tb.get(k)) {
+                        (Some(x), Some(y)) => walk(&sub, x, y, out),
+                        (x, y) => out.push(format!("{sub}: {x:?} → {y:?}")),
+                    }
+                }
+            }
+            _ if a != b => out.push(format!("{path}: {a} → {b}")),
+            _ => {}
+        }
+    }
+    let value = |c: &Config| toml::Value::try_from(c).context("cannot write a config as TOML");
+    let mut out = Vec::new();
+    walk("", &value(kept)?, &value(planned)?, &mut out);
+    Ok(out)
 }
