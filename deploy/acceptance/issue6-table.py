@@ -1,6 +1,8 @@
-"""Issue 6's acceptance tables from the run directories of issue6-runs.sh.
+"""Issue 6's acceptance tables from experiment directories: quick.toml's Hopper and Swimmer
+rows and the one ablation of normalize-weights.toml.
 
-usage: python3 deploy/acceptance/issue6-table.py [RUNS]   (default runs/issue6)
+usage: python3 deploy/acceptance/issue6-table.py [DIR...]
+       (default deploy/results/quick deploy/results/normalize-weights)
 
 Prints, per task: each algorithm's evaluation return at 20k env steps per seed (a run not yet
 finished: its last evaluation, marked) with mean ± std over finished seeds, and the same
@@ -14,11 +16,19 @@ import pathlib
 import statistics
 import sys
 
-runs = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "runs/issue6")
-# rew-pe-sac-normalized: the one ablation (Hopper, seed 1) of issue6-runs.sh.
+dirs = [pathlib.Path(d) for d in sys.argv[1:]] or [
+    pathlib.Path("deploy/results/quick"), pathlib.Path("deploy/results/normalize-weights")]
+# rew-pe-sac-normalized: the ablation (Hopper, seed 1; README, ReW-PE-SAC).
 ALGOS = ["rew-pe-sac", "pe-sac", "sac", "rew-pe-sac-normalized"]
 TASKS = ["Hopper", "Swimmer"]
 SEEDS = [1, 2, 3]
+
+
+def run(algo, task, seed):
+    """The run's directory, as `rewsac experiment` names it, in the first DIR that has it."""
+    name = (f"rew-pe-sac-{task}-normalized-seed{seed}" if algo == "rew-pe-sac-normalized"
+            else f"{algo}-{task}-seed{seed}")
+    return next((d / name for d in dirs if (d / name).exists()), dirs[0] / name)
 
 
 def rows(d, stream):
@@ -72,7 +82,7 @@ def returns_table(task, title, cell):
     print("| algorithm | seed 1 | seed 2 | seed 3 | mean ± std |")
     print("|---|---|---|---|---|")
     for algo in ALGOS:
-        cells = [cell(runs / f"{algo}-{task}-{seed}") for seed in SEEDS]
+        cells = [cell(run(algo, task, seed)) for seed in SEEDS]
         finished = [value for _, value in cells if value is not None]
         print(f"| {algo} | " + " | ".join(text for text, _ in cells) + f" | {mean_std(finished)} |")
 
@@ -85,7 +95,7 @@ for task in TASKS:
 
     print(f"\n## {task}: ReW-PE-SAC's weights (per seed; steps binned by 2.5k)")
     for seed in SEEDS:
-        w = rows(runs / f"rew-pe-sac-{task}-{seed}", "weights")
+        w = rows(run("rew-pe-sac", task, seed), "weights")
         if not w:
             continue
         print(f"seed {seed}: median weight by depth h = 0..H-1, and 25/50/75 % points")
@@ -100,7 +110,7 @@ for task in TASKS:
             q = [statistics.median(r[k] for r in rs) for k in ("weight_q25", "weight_q50", "weight_q75")]
             print(f"  {b * 2.5:>5.1f}k–: by depth " + " ".join(f"{x:.3g}" for x in by_h)
                   + "   q25/50/75 " + " ".join(f"{x:.3g}" for x in q))
-        probes = rows(runs / f"rew-pe-sac-{task}-{seed}", "probes")
+        probes = rows(run("rew-pe-sac", task, seed), "probes")
         if probes:
             temps = probes[0]["temperatures"]
             print("  probes, median weight by λ_e " + " ".join(f"{t:g}" for t in temps))
@@ -110,7 +120,7 @@ for task in TASKS:
     print(f"\n## {task}: real-sample critic loss per episode (mean per 2.5k env steps)")
     for seed in SEEDS:
         losses = {algo: {e["env_step"]: e["real_critic_loss"]
-                         for e in rows(runs / f"{algo}-{task}-{seed}", "episodes")
+                         for e in rows(run(algo, task, seed), "episodes")
                          if e.get("real_critic_loss") is not None}
                   for algo in ("rew-pe-sac", "pe-sac", "rew-pe-sac-normalized")}
         if not any(losses.values()):
@@ -133,14 +143,14 @@ for task in TASKS:
 
     print(f"\n## {task}: the paper's findings, per seed")
     for seed in SEEDS:
-        w = [r for r in rows(runs / f"rew-pe-sac-{task}-{seed}", "weights")
+        w = [r for r in rows(run("rew-pe-sac", task, seed), "weights")
              if None not in r["median_weight_by_depth"]]
         if w:
             # Compared, not differenced, as the weights span decades: deepest against shallowest.
             lower = sum(r["median_weight_by_depth"][-1] < r["median_weight_by_depth"][0] for r in w)
             findings.append((0, seed, f"median weight at depth H−1 below depth 0 in {lower} of "
                                       f"{len(w)} iterations"))
-        probes = rows(runs / f"rew-pe-sac-{task}-{seed}", "probes")[1:]  # the first is at init
+        probes = rows(run("rew-pe-sac", task, seed), "probes")[1:]  # the first is at init
         if probes:
             rhos = [spearman(p["temperatures"], p["median_weight"]) for p in probes]
             negative = sum(rho < 0 for rho in rhos)
