@@ -1,7 +1,8 @@
 //! Embeds the run-time search path of libmujoco (see `.cargo/config.toml`), so test and bench
 //! binaries of this package find it with nothing exported, and the build's provenance
 //! (`REWSAC_BUILD`: version, commit, whether tracked files differed from it) that every run
-//! records in its `summary.json`.
+//! records in its `summary.json`, and the compiler's version (`REWSAC_RUSTC`) for `rewsac
+//! report`'s Results section.
 use std::path::Path;
 use std::process::Command;
 
@@ -11,6 +12,16 @@ fn main() {
         println!("cargo::rustc-link-arg=-Wl,-rpath,{dir}");
     }
     println!("cargo::rustc-env=REWSAC_BUILD={}", provenance());
+    println!("cargo::rustc-env=REWSAC_RUSTC={}", rustc_version());
+}
+
+/// `rustc --version` of the compiler building this package, for a report's provenance.
+fn rustc_version() -> String {
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
+    Command::new(rustc).arg("--version").output().ok().filter(|o| o.status.success()).map_or_else(
+        || "rustc (unknown)".into(),
+        |o| String::from_utf8_lossy(&o.stdout).trim().into(),
+    )
 }
 
 /// `"<version> <commit>"`, with ` (modified)` when tracked files differ from the commit, or

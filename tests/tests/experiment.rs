@@ -90,6 +90,34 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     assert_eq!(row[2], "2");
     let mean: f64 = row[3].parse().unwrap();
     assert!((mean - (sac[0] + sac[1]) / 2.0).abs() < 1e-9, "{csv}");
+    // The Results section: provenance, the table, and links that reach the figures.
+    let results = std::fs::read_to_string(out.join("report/results.md")).unwrap();
+    assert!(results.starts_with("## Results\n"), "{results}");
+    for part in
+        ["- **Machine:** ", "logical CPUs", "MuJoCo 3.", "rustc ", "(8 runs)", table.as_str()]
+    {
+        assert!(results.contains(part), "no {part:?} in {results}");
+    }
+    let readme = out.join("README.md");
+    let markers = "<!-- rewsac report: begin -->\nold\n<!-- rewsac report: end -->";
+    std::fs::write(&readme, format!("# Title\n\n{markers}\n\n## After\n")).unwrap();
+    let into = Command::new(bin("rewsac"))
+        .args(["report".as_ref(), out.as_os_str(), "--readme".as_ref(), readme.as_os_str()])
+        .output()
+        .unwrap();
+    assert!(into.status.success(), "{}", stderr(&into));
+    let text = std::fs::read_to_string(&readme).unwrap();
+    assert!(text.starts_with("# Title\n\n<!-- rewsac report: begin -->\n## Results\n"), "{text}");
+    assert!(text.ends_with("<!-- rewsac report: end -->\n\n## After\n") && !text.contains("old"));
+    let link = text.split("](").nth(1).and_then(|rest| rest.split(')').next()).unwrap();
+    assert_eq!(link, "report/curves-InvertedPendulum-v5.png", "relative to the README: {text}");
+    std::fs::write(&readme, "# no markers\n").unwrap();
+    let unmarked = Command::new(bin("rewsac"))
+        .args(["report".as_ref(), out.as_os_str(), "--readme".as_ref(), readme.as_os_str()])
+        .output()
+        .unwrap();
+    assert_eq!(unmarked.status.code(), Some(1));
+    assert!(stderr(&unmarked).contains("lacks the marker lines"), "{}", stderr(&unmarked));
     // Learning curves (also by model depth), critic loss and ReW-PE-SAC's weights: whole PNGs,
     // not blank.
     let figures = [

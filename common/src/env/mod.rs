@@ -41,3 +41,8 @@ pub use assets::assets_dir;
 pub use error::EnvError;
 pub use registry::{TaskInfo, make_task, task_infos, task_names};
 pub use task::{Step, Task, TaskSpec, TaskState};
+
+/// The version of the MuJoCo library this build runs (`"3.17.0"`), for a report's provenance.
+pub fn mujoco_version() -> &'static str {
+    mujoco_rs::mujoco_version()
+}

@@ -109,11 +109,11 @@ struct Figure<'a> {
     curves: Vec<Curve>,
 }
 
-/// Draws every figure of `results` into `out`; returns the files.
+/// Draws every figure of `results` into `out`; returns each file with its task.
 ///
 /// # Errors
 /// If the font is missing or a file cannot be drawn.
-pub fn draw_all(results: &[RunResult], out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn draw_all(results: &[RunResult], out: &Path) -> anyhow::Result<Vec<(String, PathBuf)>> {
     load_font()?;
     let mut files = Vec::new();
     for task in distinct(results.iter().map(|r| &r.task)) {
@@ -133,7 +133,7 @@ pub fn draw_all(results: &[RunResult], out: &Path) -> anyhow::Result<Vec<PathBuf
         for (name, figure) in figures {
             let path = out.join(name);
             draw(&figure, &path).map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-            files.push(path);
+            files.push((task.clone(), path));
         }
     }
     Ok(files)

@@ -7,9 +7,11 @@
 //! (`weights-<task>.png`) and median weights by rollout depth and by `λ_e` over the final
 //! window (`weight-by-depth-<task>.png`, `weight-by-temperature-<task>.png`); where model-based
 //! runs differ in the depth of their ensemble, the learning curves by that depth
-//! (`model-depth-<task>.png`).
+//! (`model-depth-<task>.png`). And `results.md`: all of it as a README's Results section, with
+//! the machine, the date and the versions; `--readme FILE` writes that section into `FILE`.
 
 mod figures;
+mod results;
 mod table;
 
 use std::path::{Path, PathBuf};
@@ -26,6 +28,10 @@ pub const FINAL_WINDOW: u64 = 5000;
 pub struct Args {
     /// An experiment's directory (`rewsac experiment`'s `--out`).
     dir: PathBuf,
+    /// Also write the Results section into this Markdown file, between its lines
+    /// `<!-- rewsac report: begin -->` and `<!-- rewsac report: end -->`.
+    #[arg(long)]
+    readme: Option<PathBuf>,
 }
 
 /// One run's final performance.
@@ -56,6 +62,10 @@ pub(crate) struct RunResult {
     /// figure.
     model_layers: Option<usize>,
     finished: bool,
+    /// The build that finished the run (`summary.json`), if it did.
+    build: Option<String>,
+    /// The GEMM kernel it ran (`summary.json`), if it finished.
+    gemm_kernel: Option<String>,
     /// The task's place in `rewsac tasks` and the algorithm's in [`Algo`](rewsac_common::config::Algo).
     order: (usize, usize),
 }
@@ -79,11 +89,19 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::write(out.join("table.csv"), &csv)?;
     print!("{markdown}");
     let figures = figures::draw_all(&results, &out)?;
+    let section = results::section(&args.dir, &results, &markdown, &figures, &out);
+    std::fs::write(out.join("results.md"), section)?;
     eprintln!(
-        "rewsac report: {} and table.csv; figures: {}",
+        "rewsac report: {}, table.csv and results.md; figures: {}",
         out.join("table.md").display(),
-        figures.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
+        figures.iter().map(|(_, f)| f.display().to_string()).collect::<Vec<_>>().join(", ")
     );
+    if let Some(readme) = &args.readme {
+        let base = readme.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let section = results::section(&args.dir, &results, &markdown, &figures, base);
+        results::write_into(readme, &section)?;
+        eprintln!("rewsac report: the Results section of {} rewritten", readme.display());
+    }
     Ok(())
 }
 
@@ -144,6 +162,10 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
         }
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let algo = config.run.algo.name();
+        let summary: serde_json::Value = std::fs::read_to_string(run.summary_path())
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
         // `<algo>-<task>[-<variant>]-seed<seed>`, as `rewsac experiment` names runs.
         let variant = name
             .strip_prefix(&format!("{algo}-{}", config.run.task))
@@ -169,6 +191,8 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
             model_layers: (config.run.algo != rewsac_common::config::Algo::Sac)
                 .then_some(config.model.hidden.len()),
             finished: run.summary_path().exists(),
+            build: summary["build"].as_str().map(str::to_string),
+            gemm_kernel: summary["gemm_kernel"].as_str().map(str::to_string),
             order: (
                 task_order.iter().position(|t| *t == config.run.task).unwrap_or(usize::MAX),
                 config.run.algo as usize,

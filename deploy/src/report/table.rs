@@ -89,6 +89,8 @@ mod tests {
             temperatures: Vec::new(),
             model_layers: None,
             finished: true,
+            build: None,
+            gemm_kernel: None,
             order: (0, 0),
         }
     }

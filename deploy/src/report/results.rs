@@ -1,0 +1,145 @@
+//! `report/results.md`: the experiment as a README's Results section — the machine, the date,
+//! the versions, the table and the figures — and, with `rewsac report --readme FILE`, that
+//! section written into `FILE` between its two marker lines.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use super::RunResult;
+use super::table::distinct;
+
+/// The line after which `--readme` writes the section.
+pub const BEGIN: &str = "<!-- rewsac report: begin -->";
+/// The line before which the section ends.
+pub const END: &str = "<!-- rewsac report: end -->";
+
+/// The section, its figure links relative to `link_base` (the directory of the Markdown file
+/// that will hold it).
+pub(crate) fn section(
+    dir: &Path,
+    results: &[RunResult],
+    table: &str,
+    figures: &[(String, PathBuf)],
+    link_base: &Path,
+) -> String {
+    let finished = results.iter().filter(|r| r.finished).count();
+    let mut md = String::from("## Results\n\n");
+    let _ = writeln!(
+        md,
+        "Made by `rewsac report {}` on {} from the {} runs there with an evaluation in their \
+         final window ({finished} finished).\n",
+        dir.display(),
+        now_utc(),
+        results.len()
+    );
+    let _ = writeln!(md, "- **Machine:** {}.", machine());
+    let _ = writeln!(
+        md,
+        "- **Versions:** {}; GEMM kernel {}; MuJoCo {}; {}.\n",
+        counted("rewsac", results.iter().filter_map(|r| r.build.as_ref())),
+        counted("", results.iter().filter_map(|r| r.gemm_kernel.as_ref())).trim(),
+        rewsac_common::env::mujoco_version(),
+        env!("REWSAC_RUSTC"),
+    );
+    md.push_str(table);
+    for task in distinct(results.iter().map(|r| &r.task)) {
+        let link = |f: &PathBuf| relative(f, link_base);
+        let of_task = figures.iter().filter(|(t, _)| t == task).map(|(_, f)| f);
+        let (curves, others): (Vec<&PathBuf>, Vec<&PathBuf>) = of_task.partition(|f| {
+            f.file_name().is_some_and(|n| n.to_string_lossy().starts_with("curves-"))
+        });
+        let _ = writeln!(md, "\n**{task}**\n");
+        for f in curves {
+            let _ = writeln!(md, "![{task}: evaluation return over env steps]({})", link(f));
+        }
+        let others: Vec<String> = others
+            .iter()
+            .map(|f| {
+                let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned());
+                format!("[{}]({})", stem.unwrap_or_default(), link(f))
+            })
+            .collect();
+        if !others.is_empty() {
+            let _ = writeln!(md, "\nAlso: {}.", others.join(", "));
+        }
+    }
+    md
+}
+
+/// Replaces what lies between the [`BEGIN`] and [`END`] lines of `readme` with `section`.
+///
+/// # Errors
+/// If the file cannot be read or written, or lacks either marker line (the message says what to
+/// add).
+pub(crate) fn write_into(readme: &Path, section: &str) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(readme)
+        .with_context(|| format!("cannot read {}", readme.display()))?;
+    let (Some(begin), Some(end)) = (text.find(BEGIN), text.find(END)) else {
+        anyhow::bail!(
+            "{} lacks the marker lines; put a line `{BEGIN}` and a line `{END}` where the Results section goes",
+            readme.display()
+        );
+    };
+    if end < begin {
+        anyhow::bail!("{}: `{END}` comes before `{BEGIN}`; swap them", readme.display());
+    }
+    let head = &text[..begin + BEGIN.len()];
+    let tail = &text[end..];
+    std::fs::write(readme, format!("{head}\n{section}{tail}"))
+        .with_context(|| format!("cannot write {}", readme.display()))
+}
+
+/// `path` relative to `base` where it lies under it, else as it is.
+fn relative(path: &Path, base: &Path) -> String {
+    let absolute = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let (path_abs, base_abs) = (absolute(path), absolute(base));
+    path_abs.strip_prefix(&base_abs).unwrap_or(&path_abs).display().to_string()
+}
+
+/// Distinct values with the number of runs of each: `rewsac 0.1.0 abc (3 runs), …`.
+fn counted<'a>(prefix: &str, values: impl Iterator<Item = &'a String> + Clone) -> String {
+    let all: Vec<&String> = values.clone().collect();
+    let parts: Vec<String> = distinct(values)
+        .into_iter()
+        .map(|v| {
+            let n = all.iter().filter(|&&w| w == v).count();
+            format!("{prefix} {v} ({n} run{})", if n == 1 { "" } else { "s" })
+        })
+        .collect();
+    if parts.is_empty() { format!("{prefix} (no finished run)") } else { parts.join(", ") }
+}
+
+/// CPU model, logical CPUs, memory and kernel, from `/proc` (what is missing is left out).
+fn machine() -> String {
+    let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
+    let cpuinfo = read("/proc/cpuinfo");
+    let field = |text: &str, key: &str| {
+        text.lines()
+            .find(|l| l.starts_with(key))
+            .and_then(|l| l.split(':').nth(1))
+            .map(|v| v.trim().to_string())
+    };
+    let mut parts = Vec::new();
+    let cpus = std::thread::available_parallelism().map_or(0, usize::from);
+    let model = field(&cpuinfo, "model name").unwrap_or_else(|| "unknown CPU".into());
+    parts.push(format!("{model} ({cpus} logical CPUs)"));
+    let kib = field(&read("/proc/meminfo"), "MemTotal")
+        .and_then(|v| v.trim_end_matches("kB").trim().parse::<f64>().ok());
+    if let Some(kib) = kib {
+        parts.push(format!("{:.1} GiB", kib / 1024.0 / 1024.0));
+    }
+    let kernel = read("/proc/sys/kernel/osrelease");
+    if !kernel.trim().is_empty() {
+        parts.push(format!("Linux {}", kernel.trim()));
+    }
+    parts.join(", ")
+}
+
+/// The current time to the minute, UTC: `2026-12-22 06:40 UTC`.
+fn now_utc() -> String {
+    let stamp = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+    // `2026-12-22T06:40:12Z`
+    format!("{} {} UTC", &stamp[..10], &stamp[11..16])
+}
