@@ -186,7 +186,7 @@ fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
 }
 
 #[test]
-fn a_kept_run_of_another_config_is_refused_and_left_as_it_is() {
+fn a_kept_run_of_another_config_is_refused_and_left_as_it_is_but_thread_counts_may_differ() {
     let out = out_dir("changed");
     std::fs::create_dir_all(&out).unwrap();
     let file = out.join("one-run.toml");
@@ -212,4 +212,14 @@ fn a_kept_run_of_another_config_is_refused_and_left_as_it_is() {
     assert!(message.contains("move the directory away"), "{message}");
     assert_eq!(modified(&run.join("summary.json")), finished_at, "the kept run was touched");
     assert_eq!(starts(&runs, "sac-InvertedPendulum-v5-seed1").len(), 1);
+
+    // Thread counts set speed, not results: a run kept from one thread stands for two.
+    std::fs::write(&file, grid("")).unwrap();
+    let threads = experiment(&file, &runs).args(["--threads", "2"]).output().unwrap();
+    assert!(threads.status.success(), "{}", stderr(&threads));
+    assert!(
+        stderr(&threads).contains("1 finished, 0 to resume, 0 to start"),
+        "{}",
+        stderr(&threads)
+    );
 }

@@ -31,6 +31,10 @@ pub struct Args {
     /// The experiment's directory (default: runs/experiments/<file name>).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Threads of each run it starts (`sac.threads` and `model.threads`, 1 or 2): results do
+    /// not depend on them, so a grid can take both cores for its last run.
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// A run in progress.
@@ -43,7 +47,7 @@ struct Running {
 /// in progress write their checkpoints), 1 when a run failed (the others in progress end
 /// first).
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    let plan = Plan::load(&args.file, args.out.as_deref())?;
+    let plan = Plan::load(&args.file, args.out.as_deref(), args.threads)?;
     let jobs = args.jobs.unwrap_or(plan.jobs);
     if jobs == 0 {
         anyhow::bail!("--jobs 0: give at least 1");

@@ -111,11 +111,12 @@ pub struct Plan {
 
 impl Plan {
     /// Reads `file` and resolves every run, its directory under `out` (default:
-    /// `runs/experiments/<file stem>`).
+    /// `runs/experiments/<file stem>`); `threads` replaces `sac.threads` and `model.threads`
+    /// in the runs it starts.
     ///
     /// # Errors
     /// If the file cannot be read or parsed, or any run's config is invalid: named.
-    pub fn load(file: &Path, out: Option<&Path>) -> anyhow::Result<Self> {
+    pub fn load(file: &Path, out: Option<&Path>, threads: Option<usize>) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("cannot read the experiment file {}", file.display()))?;
         let parsed: File = toml::from_str(&text)
@@ -123,6 +124,10 @@ impl Plan {
         let stem = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let out = out.map_or_else(|| Path::new("runs/experiments").join(&stem), Path::to_path_buf);
         let base = file.parent().unwrap_or(Path::new("."));
+        let mut parsed = parsed;
+        if let Some(n) = threads {
+            parsed.experiment.sets.extend(THREAD_KEYS.map(|k| format!("{k}={n}")));
+        }
         let runs = expand(&parsed, base, &out)
             .with_context(|| format!("in the experiment file {}", file.display()))?;
         let jobs = parsed.experiment.jobs.max(1);
@@ -232,7 +237,13 @@ impl RunSpec {
     }
 }
 
-/// The dotted keys whose values differ between two configs, each as `key: kept → planned`.
+/// Keys that set how fast a run goes, not what it computes: two threads give every result
+/// bit for bit as one does (tests `two_threads_fit_exactly_what_one_does` and
+/// `two_threads_compute_exactly_what_one_does`), so a kept run may differ in them.
+const THREAD_KEYS: [&str; 2] = ["sac.threads", "model.threads"];
+
+/// The dotted keys whose values differ between two configs, each as `key: kept → planned`,
+/// except [`THREAD_KEYS`].
 fn differing_keys(kept: &Config, planned: &Config) -> anyhow::Result<Vec<String>> {
     fn walk(path: &str, a: &toml::Value, b: &toml::Value, out: &mut Vec<String>) {
         match (a, b) {
@@ -248,7 +259,7 @@ fn differing_keys(kept: &Config, planned: &Config) -> anyhow::Result<Vec<String>
                     }
                 }
             }
-            _ if a != b => out.push(format!("{path}: {a} → {b}")),
+            _ if a != b && !THREAD_KEYS.contains(&path) => out.push(format!("{path}: {a} → {b}")),
             _ => {}
         }
     }
