@@ -194,6 +194,38 @@ fn long_run(dir: &Path) -> Vec<String> {
     fixed.iter().chain(&rest).map(|s| s.to_string()).chain([dir.display().to_string()]).collect()
 }
 
+/// While a run trains, a second `rewsac train` on its directory is refused and names the
+/// process; once that one has stopped, `--resume` takes it over.
+#[test]
+fn a_run_in_progress_is_not_run_twice() {
+    let dir = run_path("held");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rewsac"))
+        .args(long_run(&dir))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !dir.join("checkpoints/latest.bin").exists() {
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let in_use = format!("is in use: process {} is running it", child.id());
+    let again = rewsac(&["train", "--resume", dir.to_str().unwrap()]);
+    assert_eq!(again.status.code(), Some(1), "{}", stderr(&again));
+    assert!(stderr(&again).contains(&in_use), "{}", stderr(&again));
+    let fresh = smoke(&dir, &[]);
+    assert_eq!(fresh.status.code(), Some(1), "{}", stderr(&fresh));
+    assert!(stderr(&fresh).contains(&in_use), "{}", stderr(&fresh));
+    assert!(child.try_wait().unwrap().is_none(), "the first run was disturbed");
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    let resumed = rewsac(&["train", "--resume", dir.to_str().unwrap()]);
+    assert!(resumed.status.success(), "{}", stderr(&resumed));
+    assert!(dir.join("summary.json").exists());
+}
+
 /// Ctrl-C at an arbitrary step writes a checkpoint and `--resume` finishes the run exactly as
 /// an uninterrupted one; after a hard kill, `--resume` continues from the last periodic
 /// checkpoint, rewinding the metrics written after it, to the same end.

@@ -223,3 +223,28 @@ fn a_kept_run_of_another_config_is_refused_and_left_as_it_is_but_thread_counts_m
         stderr(&threads)
     );
 }
+
+#[test]
+fn a_run_another_process_holds_is_left_alone() {
+    let out = out_dir("held");
+    std::fs::create_dir_all(&out).unwrap();
+    let file = out.join("two-seeds.toml");
+    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 300\n\
+                [grid]\nalgos = [\"sac\"]\ntasks = [\"InvertedPendulum-v5\"]\nseeds = [1, 2]\n";
+    std::fs::write(&file, grid).unwrap();
+    let runs = out.join("runs");
+    // This test process plays the other one, holding seed 2's directory before it has a config.
+    let held = runs.join("sac-InvertedPendulum-v5-seed2");
+    let lock = rewsac_common::train::RunDir::at(&held).lock().unwrap();
+    let first = experiment(&file, &runs).output().unwrap();
+    assert_eq!(first.status.code(), Some(75), "{}", stderr(&first));
+    let message = stderr(&first);
+    assert!(message.contains("1 to start, 1 running in another process"), "{message}");
+    assert!(message.contains("another process is running them"), "{message}");
+    assert!(runs.join("sac-InvertedPendulum-v5-seed1/summary.json").exists(), "{message}");
+    assert!(held.join("run.lock").exists() && !held.join("config.toml").exists());
+    drop(lock);
+    let second = experiment(&file, &runs).output().unwrap();
+    assert!(second.status.success(), "{}", stderr(&second));
+    assert!(held.join("summary.json").exists());
+}

@@ -39,5 +39,5 @@ pub use checkpoint::{CHECKPOINT_VERSION, Checkpoint, CheckpointError, load_frame
 pub use evaluate::{CriticCheck, EvalResult, evaluate};
 pub use metrics::MetricsWriter;
 pub use model_based::ModelBasedState;
-pub use run_dir::{ParamChecksums, RunDir, Summary, checksum_hex};
+pub use run_dir::{ParamChecksums, RunDir, RunLock, Summary, checksum_hex};
 pub use trainer::{Outcome, Progress, TrainOptions, Trainer, train};

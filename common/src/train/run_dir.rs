@@ -9,6 +9,7 @@
 //! RUN_DIR/checkpoints/policy-<step>.bin  the policy at every checkpoint (nn::snapshot)
 //! RUN_DIR/logs/                  process logs
 //! RUN_DIR/summary.json           written when the run completes
+//! RUN_DIR/run.lock               held by the process running it (see [`RunLock`])
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -79,6 +80,14 @@ pub struct RunDir {
     root: PathBuf,
 }
 
+/// A run directory held by this process: an advisory lock on `RUN_DIR/run.lock`, which the
+/// OS drops when the process ends, however it ends. While it is held no other process trains,
+/// resumes or launches the run, so two writers never interleave its checkpoints and metrics.
+#[derive(Debug)]
+pub struct RunLock {
+    _file: std::fs::File,
+}
+
 impl RunDir {
     /// The run directory at `root` (nothing is created).
     pub fn at(root: &Path) -> Self {
@@ -100,6 +109,56 @@ impl RunDir {
         }
         write_atomically(&dir.config_path(), config.to_toml()?.as_bytes())?;
         Ok(dir)
+    }
+
+    /// Takes the run's lock (making the directory if need be) for as long as the result
+    /// lives, and writes this process's id into the lock file for the next one to name.
+    ///
+    /// # Errors
+    /// If another process holds it (its id is named, with what to do), or the file cannot be
+    /// made.
+    pub fn lock(&self) -> anyhow::Result<RunLock> {
+        std::fs::create_dir_all(&self.root)
+            .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", self.root.display()))?;
+        let path = self.lock_path();
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| anyhow::anyhow!("cannot open {}: {e}", path.display()))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let holder = std::fs::read_to_string(&path).unwrap_or_default();
+                anyhow::bail!(
+                    "{} is in use: process {} is running it; wait for it to end, or stop it \
+                     (Ctrl-C or kill -INT, which writes a checkpoint) and then --resume",
+                    self.root.display(),
+                    holder.trim()
+                );
+            }
+            Err(std::fs::TryLockError::Error(e)) => {
+                anyhow::bail!("cannot lock {}: {e}", path.display())
+            }
+        }
+        use std::io::Write as _;
+        file.set_len(0)
+            .and_then(|()| file.write_all(std::process::id().to_string().as_bytes()))
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        Ok(RunLock { _file: file })
+    }
+
+    /// Whether another process holds the run's lock now.
+    pub fn is_locked(&self) -> bool {
+        std::fs::File::open(self.lock_path())
+            .is_ok_and(|f| matches!(f.try_lock(), Err(std::fs::TryLockError::WouldBlock)))
+    }
+
+    /// `run.lock`.
+    pub fn lock_path(&self) -> PathBuf {
+        self.root.join("run.lock")
     }
 
     /// The directory.

@@ -194,9 +194,10 @@ pub struct Trainer {
     buffers: StepBuffers,
 }
 
-/// Trains `config` (SAC, PE-SAC or ReW-PE-SAC), writing the run directory; resumes from its
-/// latest checkpoint if asked.
+/// Trains `config` (SAC, PE-SAC or ReW-PE-SAC), writing the run directory, which it holds
+/// ([`RunDir::lock`]) until it returns; resumes from its latest checkpoint if asked.
 pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outcome> {
+    let _lock = RunDir::at(options.run_dir).lock()?;
     let mut trainer = if options.resume {
         Trainer::resume(config, options.run_dir)?
     } else {

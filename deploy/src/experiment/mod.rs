@@ -43,9 +43,12 @@ struct Running {
     child: Child,
 }
 
+/// sysexits' "temporary failure, try again later".
+const EX_TEMPFAIL: u8 = 75;
+
 /// Runs the experiment; exit status 0 when every run is finished, 130 when stopped (the runs
 /// in progress write their checkpoints), 1 when a run failed (the others in progress end
-/// first).
+/// first), 75 when the runs left are held by another process.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let plan = Plan::load(&args.file, args.out.as_deref(), args.threads)?;
     let jobs = args.jobs.unwrap_or(plan.jobs);
@@ -61,8 +64,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         format!("cannot copy {} into {}", args.file.display(), plan.out.display())
     })?;
     let count = |s: State| states.iter().filter(|&&t| t == s).count();
+    let elsewhere = match count(State::Elsewhere) {
+        0 => String::new(),
+        n => format!(", {n} running in another process"),
+    };
     eprintln!(
-        "rewsac experiment: {} runs ({} finished, {} to resume, {} to start), {jobs} at a time -> {}",
+        "rewsac experiment: {} runs ({} finished, {} to resume, {} to start{elsewhere}), {jobs} at a time -> {}",
         plan.runs.len(),
         count(State::Finished),
         count(State::Interrupted),
@@ -76,8 +83,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
 
     let total: u64 = plan.runs.iter().map(|r| r.config.run.steps).sum();
     let bar = progress_bar(total);
-    let mut pending: VecDeque<usize> =
-        (0..plan.runs.len()).filter(|&i| states[i] != State::Finished).collect();
+    let mut pending: VecDeque<usize> = (0..plan.runs.len())
+        .filter(|&i| !matches!(states[i], State::Finished | State::Elsewhere))
+        .collect();
     let mut finished: Vec<bool> = states.iter().map(|&s| s == State::Finished).collect();
     // The ETA counts from what is left, not from the runs done before.
     bar.set_position(steps_done(&plan, &finished));
@@ -95,7 +103,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         while running.len() < jobs && !stopping && failed.is_none() {
             let Some(i) = pending.pop_front() else { break };
             let spec = &plan.runs[i];
-            let resume = spec.state()? == State::Interrupted;
+            let state = spec.state()?;
+            if state == State::Elsewhere {
+                say(&bar, format!("left alone {}: another process started it", spec.name));
+                continue;
+            }
+            let resume = state == State::Interrupted;
             let child = start(spec, plan.runner, resume, &logs)?;
             say(&bar, format!("{} {}", if resume { "resumed" } else { "started" }, spec.name));
             running.push(Running { run: i, child });
@@ -143,6 +156,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             plan.runs.len()
         );
         return Ok(ExitCode::FAILURE);
+    }
+    if left > 0 && !stopping {
+        // What this process could do is done; the rest belongs to another one.
+        eprintln!(
+            "rewsac experiment: {left} of {} runs not finished: another process is running them; run the same command again when it ends",
+            plan.runs.len()
+        );
+        return Ok(ExitCode::from(EX_TEMPFAIL));
     }
     if left > 0 {
         eprintln!(

@@ -94,6 +94,8 @@ pub enum State {
     Interrupted,
     /// Nothing of it is kept (a directory without a checkpoint is started again).
     Fresh,
+    /// Another process holds its run directory ([`RunDir::lock`]): left alone.
+    Elsewhere,
 }
 
 /// The runs of an experiment file.
@@ -209,7 +211,18 @@ impl RunSpec {
         if !self.dir.exists() {
             return Ok(State::Fresh);
         }
+        if dir.is_locked() {
+            return Ok(State::Elsewhere);
+        }
         if !dir.config_path().exists() {
+            // Left by a process that ended before it wrote the config: nothing to keep.
+            let only_lock = std::fs::read_dir(&self.dir)
+                .with_context(|| format!("cannot read {}", self.dir.display()))?
+                .flatten()
+                .all(|e| e.path() == dir.lock_path());
+            if only_lock {
+                return Ok(State::Fresh);
+            }
             anyhow::bail!(
                 "{} exists but is not a run directory (no config.toml); move it away",
                 self.dir.display()

@@ -67,6 +67,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         }
         None => args.config.resolve(&extra)?,
     };
+    // Held until the supervisor ends: its processes write this run, nobody else.
+    let _lock = RunDir::at(&dir).lock()?;
     let mut specs = processes::plan(&config, cores);
     let bin_dir = processes::binary_dir()?;
     processes::check_binaries(&specs, &bin_dir)?;
