@@ -13,6 +13,7 @@ mod experiment;
 mod launch;
 mod report;
 mod rollout;
+mod tail;
 mod train;
 
 use clap::{Parser, Subcommand};

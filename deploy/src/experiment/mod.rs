@@ -60,7 +60,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&logs).with_context(|| {
         format!("cannot create the experiment directory {}", plan.out.display())
     })?;
-    std::fs::copy(&args.file, plan.out.join("experiment.toml")).with_context(|| {
+    let text = std::fs::read_to_string(&args.file)
+        .with_context(|| format!("cannot read {}", args.file.display()))?;
+    // Its `config` path is relative to the original's folder, which the copy must say.
+    let origin = format!(
+        "# {} as `rewsac experiment` last ran it here; its paths are relative to that file.\n",
+        args.file.display()
+    );
+    std::fs::write(plan.out.join("experiment.toml"), origin + &text).with_context(|| {
         format!("cannot copy {} into {}", args.file.display(), plan.out.display())
     })?;
     let count = |s: State| states.iter().filter(|&&t| t == s).count();
@@ -137,7 +144,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                             "failed {} ({status}); the end of {}:\n{}",
                             spec.name,
                             log.display(),
-                            last_lines(&log, 15)
+                            crate::tail::last_lines(&log, 15)
                         ),
                     );
                     failed.get_or_insert(r.run);
@@ -269,10 +276,4 @@ fn result_line(dir: &Path) -> String {
         s["env_steps"],
         f("wall_s")
     )
-}
-
-fn last_lines(path: &Path, n: usize) -> String {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    let lines: Vec<&str> = text.lines().collect();
-    lines[lines.len().saturating_sub(n)..].iter().map(|l| format!("  {l}\n")).collect()
 }

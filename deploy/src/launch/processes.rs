@@ -125,15 +125,12 @@ pub fn last_lines(run_dir: &Path, name: &str, n: usize) -> String {
     let mut out = String::new();
     for file in [format!("{name}.log"), format!("{name}.stderr")] {
         let path = run_dir.join("logs").join(&file);
-        let text = std::fs::read_to_string(&path).unwrap_or_default();
-        let lines: Vec<&str> = text.lines().collect();
-        if lines.is_empty() {
+        let tail = crate::tail::last_lines(&path, n);
+        if tail.is_empty() {
             continue;
         }
-        out.push_str(&format!("  --- {} (last {} lines)\n", path.display(), n.min(lines.len())));
-        for line in &lines[lines.len().saturating_sub(n)..] {
-            out.push_str(&format!("  {line}\n"));
-        }
+        let shown = tail.lines().count();
+        out.push_str(&format!("  --- {} (last {shown} lines)\n{tail}", path.display()));
     }
     out
 }
