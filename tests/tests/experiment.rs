@@ -243,6 +243,13 @@ fn a_run_another_process_holds_is_left_alone() {
     assert!(message.contains("another process is running them"), "{message}");
     assert!(runs.join("sac-InvertedPendulum-v5-seed1/summary.json").exists(), "{message}");
     assert!(held.join("run.lock").exists() && !held.join("config.toml").exists());
+    // The report says which run of the grid its table lacks.
+    let report = Command::new(bin("rewsac")).arg("report").arg(&runs).output().unwrap();
+    assert!(report.status.success(), "{}", stderr(&report));
+    let results = std::fs::read_to_string(runs.join("report/results.md")).unwrap();
+    let lacks = "Of the 2 runs of the grid in its `experiment.toml`, these are not in the table yet: \
+                 `sac-InvertedPendulum-v5-seed2`.";
+    assert!(results.contains(lacks), "{results}");
     drop(lock);
     let second = experiment(&file, &runs).output().unwrap();
     assert!(second.status.success(), "{}", stderr(&second));

@@ -18,6 +18,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
+pub use plan::run_names;
 use plan::{Plan, RunSpec, Runner, State};
 
 /// Arguments of `rewsac experiment`.

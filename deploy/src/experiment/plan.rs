@@ -137,14 +137,21 @@ impl Plan {
     }
 }
 
-fn expand(file: &File, base: &Path, out: &Path) -> anyhow::Result<Vec<RunSpec>> {
-    let c = &file.experiment;
-    let preset: Preset = c.preset.parse().map_err(|e| anyhow::anyhow!("experiment.preset: {e}"))?;
-    let config_file = c.config.as_ref().map(|p| base.join(p));
-    let default = [Variant { name: String::new(), sets: Vec::new(), algos: None }];
+/// One cell of the grid, before its config is resolved.
+struct Cell<'a> {
+    task: &'a str,
+    algo: Algo,
+    variant: &'a Variant,
+    seed: u64,
+    /// `<algo>-<task>[-<variant>]-seed<seed>`.
+    name: String,
+}
+
+/// The grid's cells in the order they run. Task-major: a task's row of the table is complete
+/// before the next task starts.
+fn cells<'a>(file: &'a File, default: &'a [Variant; 1]) -> anyhow::Result<Vec<Cell<'a>>> {
     let variants = if file.variants.is_empty() { &default[..] } else { &file.variants[..] };
-    let mut runs = Vec::new();
-    // Task-major: a task's row of the table is complete before the next task starts.
+    let mut cells = Vec::new();
     for task in &file.grid.tasks {
         for algo_name in &file.grid.algos {
             let algo: Algo = algo_name.parse().map_err(|e| anyhow::anyhow!("grid.algos: {e}"))?;
@@ -158,44 +165,73 @@ fn expand(file: &File, base: &Path, out: &Path) -> anyhow::Result<Vec<RunSpec>> 
                         v => format!("-{v}"),
                     };
                     let name = format!("{}-{task}{suffix}-seed{seed}", algo.name());
-                    let sets: Vec<String> = c.sets.iter().chain(&variant.sets).cloned().collect();
-                    let overrides = Overrides {
-                        file: config_file.clone(),
-                        sets: sets.clone(),
-                        algo: Some(algo),
-                        task: Some(task.clone()),
-                        seed: Some(seed),
-                        steps: Some(c.steps),
-                    };
-                    let config =
-                        resolve(preset, &overrides).with_context(|| format!("run {name}"))?;
-                    let dir = out.join(&name);
-                    let mut args = vec!["--preset".into(), c.preset.clone()];
-                    if let Some(f) = &config_file {
-                        args.extend(["--config".into(), f.display().to_string()]);
-                    }
-                    for s in &sets {
-                        args.extend(["--set".into(), s.clone()]);
-                    }
-                    args.extend([
-                        "--algo".into(),
-                        algo.name().into(),
-                        "--task".into(),
-                        task.clone(),
-                        "--seed".into(),
-                        seed.to_string(),
-                        "--steps".into(),
-                        c.steps.to_string(),
-                        "--run-dir".into(),
-                        dir.display().to_string(),
-                    ]);
-                    runs.push(RunSpec { name, dir, args, config });
+                    cells.push(Cell { task, algo, variant, seed, name });
                 }
             }
         }
     }
-    if runs.is_empty() {
+    if cells.is_empty() {
         anyhow::bail!("the grid has no runs: give grid.algos, grid.tasks and grid.seeds");
+    }
+    Ok(cells)
+}
+
+fn no_variant() -> [Variant; 1] {
+    [Variant { name: String::new(), sets: Vec::new(), algos: None }]
+}
+
+/// The names of the runs of the experiment file at `path`, in the order they run (nothing is
+/// resolved, so a copy whose relative paths no longer reach their files still reads).
+///
+/// # Errors
+/// If the file cannot be read or is not an experiment file.
+pub fn run_names(path: &Path) -> anyhow::Result<Vec<String>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the experiment file {}", path.display()))?;
+    let file: File = toml::from_str(&text)
+        .with_context(|| format!("{} is not an experiment file", path.display()))?;
+    let default = no_variant();
+    Ok(cells(&file, &default)?.into_iter().map(|c| c.name).collect())
+}
+
+fn expand(file: &File, base: &Path, out: &Path) -> anyhow::Result<Vec<RunSpec>> {
+    let c = &file.experiment;
+    let preset: Preset = c.preset.parse().map_err(|e| anyhow::anyhow!("experiment.preset: {e}"))?;
+    let config_file = c.config.as_ref().map(|p| base.join(p));
+    let default = no_variant();
+    let mut runs = Vec::new();
+    for Cell { task, algo, variant, seed, name } in cells(file, &default)? {
+        let sets: Vec<String> = c.sets.iter().chain(&variant.sets).cloned().collect();
+        let overrides = Overrides {
+            file: config_file.clone(),
+            sets: sets.clone(),
+            algo: Some(algo),
+            task: Some(task.to_string()),
+            seed: Some(seed),
+            steps: Some(c.steps),
+        };
+        let config = resolve(preset, &overrides).with_context(|| format!("run {name}"))?;
+        let dir = out.join(&name);
+        let mut args = vec!["--preset".into(), c.preset.clone()];
+        if let Some(f) = &config_file {
+            args.extend(["--config".into(), f.display().to_string()]);
+        }
+        for s in &sets {
+            args.extend(["--set".into(), s.clone()]);
+        }
+        args.extend([
+            "--algo".into(),
+            algo.name().into(),
+            "--task".into(),
+            task.to_string(),
+            "--seed".into(),
+            seed.to_string(),
+            "--steps".into(),
+            c.steps.to_string(),
+            "--run-dir".into(),
+            dir.display().to_string(),
+        ]);
+        runs.push(RunSpec { name, dir, args, config });
     }
     Ok(runs)
 }

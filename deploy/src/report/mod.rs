@@ -37,6 +37,8 @@ pub struct Args {
 /// One run's final performance.
 #[derive(Debug, Clone)]
 pub(crate) struct RunResult {
+    /// Its directory's name.
+    run: String,
     task: String,
     /// The algorithm's name.
     algo: String,
@@ -172,6 +174,7 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
             .and_then(|rest| rest.strip_suffix(&format!("-seed{}", config.run.seed)))
             .unwrap_or("");
         results.push(RunResult {
+            run: name.clone(),
             task: config.run.task.clone(),
             algo: algo.to_string(),
             label: format!("{algo}{variant}"),

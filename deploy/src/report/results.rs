@@ -29,10 +29,11 @@ pub(crate) fn section(
     let _ = writeln!(
         md,
         "Made by `rewsac report {}` on {} from the {} runs there with an evaluation in their \
-         final window ({finished} finished).\n",
+         final window ({finished} finished).{}\n",
         dir.display(),
         now_utc(),
-        results.len()
+        results.len(),
+        missing(dir, results)
     );
     let _ = writeln!(md, "- **Machine:** {}.", machine());
     let _ = writeln!(
@@ -89,6 +90,27 @@ pub(crate) fn write_into(readme: &Path, section: &str) -> anyhow::Result<()> {
     let tail = &text[end..];
     std::fs::write(readme, format!("{head}\n{section}{tail}"))
         .with_context(|| format!("cannot write {}", readme.display()))
+}
+
+/// The runs of the experiment's grid (its `experiment.toml`) that the table lacks, as a
+/// sentence (empty if it lacks none, or there is no such file).
+fn missing(dir: &Path, results: &[RunResult]) -> String {
+    let Ok(names) = crate::experiment::run_names(&dir.join("experiment.toml")) else {
+        return String::new();
+    };
+    let absent: Vec<String> = names
+        .iter()
+        .filter(|n| !results.iter().any(|r| &r.run == *n))
+        .map(|n| format!("`{n}`"))
+        .collect();
+    if absent.is_empty() {
+        return String::new();
+    }
+    format!(
+        " Of the {} runs of the grid in its `experiment.toml`, these are not in the table yet: {}.",
+        names.len(),
+        absent.join(", ")
+    )
 }
 
 /// `path` relative to `base` where it lies under it, else as it is.

@@ -76,6 +76,7 @@ mod tests {
 
     fn result(task: &str, label: &str, seed: u64, final_return: f64) -> RunResult {
         RunResult {
+            run: format!("{label}-{task}-seed{seed}"),
             task: task.into(),
             algo: label.into(),
             label: label.into(),
