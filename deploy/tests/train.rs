@@ -2,7 +2,7 @@
 //! Ctrl-C and bit-exact resume, and bad configs refused before training starts.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
@@ -164,9 +164,8 @@ fn evaluations_and_checkpoints_do_not_change_training() {
     }
 }
 
-/// Starts a long smoke run in `dir`, waits for its first checkpoint and a little more, then
-/// sends `signal`; returns the finished process's output.
-fn interrupt(dir: &Path, signal: &str) -> Output {
+/// Starts a long smoke run in `dir` and waits for its first checkpoint.
+fn start_long_run(dir: &Path) -> Child {
     let child = Command::new(env!("CARGO_BIN_EXE_rewsac"))
         .args(long_run(dir))
         .stdout(Stdio::null())
@@ -178,6 +177,13 @@ fn interrupt(dir: &Path, signal: &str) -> Output {
         assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
         std::thread::sleep(Duration::from_millis(20));
     }
+    child
+}
+
+/// Starts a long smoke run in `dir`, waits for its first checkpoint and a little more, then
+/// sends `signal`; returns the finished process's output.
+fn interrupt(dir: &Path, signal: &str) -> Output {
+    let child = start_long_run(dir);
     // Somewhere inside the next checkpoint interval.
     std::thread::sleep(Duration::from_millis(150));
     let kill = Command::new("kill").args([signal, &child.id().to_string()]).status().unwrap();
@@ -199,17 +205,7 @@ fn long_run(dir: &Path) -> Vec<String> {
 #[test]
 fn a_run_in_progress_is_not_run_twice() {
     let dir = run_path("held");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_rewsac"))
-        .args(long_run(&dir))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while !dir.join("checkpoints/latest.bin").exists() {
-        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let mut child = start_long_run(&dir);
     let in_use = format!("is in use: process {} is running it", child.id());
     let again = rewsac(&["train", "--resume", dir.to_str().unwrap()]);
     assert_eq!(again.status.code(), Some(1), "{}", stderr(&again));
