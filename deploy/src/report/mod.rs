@@ -91,7 +91,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::write(out.join("table.csv"), &csv)?;
     print!("{markdown}");
     let figures = figures::draw_all(&results, &out)?;
-    let section = results::section(&args.dir, &results, &markdown, &figures, &out);
+    let header = results::header(&args.dir, &results);
+    let section = results::section(&header, &results, &markdown, &figures, &out);
     std::fs::write(out.join("results.md"), section)?;
     eprintln!(
         "rewsac report: {}, table.csv and results.md; figures: {}",
@@ -100,7 +101,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     if let Some(readme) = &args.readme {
         let base = readme.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let section = results::section(&args.dir, &results, &markdown, &figures, base);
+        let section = results::section(&header, &results, &markdown, &figures, base);
         results::write_into(readme, &section)?;
         eprintln!("rewsac report: the Results section of {} rewritten", readme.display());
     }

@@ -15,15 +15,9 @@ pub const BEGIN: &str = "<!-- rewsac report: begin -->";
 /// The line before which the section ends.
 pub const END: &str = "<!-- rewsac report: end -->";
 
-/// The section, its figure links relative to `link_base` (the directory of the Markdown file
-/// that will hold it).
-pub(crate) fn section(
-    dir: &Path,
-    results: &[RunResult],
-    table: &str,
-    figures: &[(String, PathBuf)],
-    link_base: &Path,
-) -> String {
+/// The section's opening: where and when it was made, from which runs, on what machine and
+/// with which versions. Computed once, so every copy of the section says the same.
+pub(crate) fn header(dir: &Path, results: &[RunResult]) -> String {
     let finished = results.iter().filter(|r| r.finished).count();
     let mut md = String::from("## Results\n\n");
     let _ = writeln!(
@@ -36,14 +30,29 @@ pub(crate) fn section(
         missing(dir, results)
     );
     let _ = writeln!(md, "- **Machine:** {}.", machine());
+    let builds = results.iter().filter_map(|r| r.build.as_ref()).map(|b| format!("rewsac {b}"));
+    let kernels = results.iter().filter_map(|r| r.gemm_kernel.clone());
     let _ = writeln!(
         md,
         "- **Versions:** {}; GEMM kernel {}; MuJoCo {}; {}.\n",
-        counted("rewsac", results.iter().filter_map(|r| r.build.as_ref())),
-        counted("", results.iter().filter_map(|r| r.gemm_kernel.as_ref())).trim(),
+        counted(builds.collect()),
+        counted(kernels.collect()),
         rewsac_common::env::mujoco_version(),
         env!("REWSAC_RUSTC"),
     );
+    md
+}
+
+/// The section: `header`, the table, and the figures with links relative to `link_base` (the
+/// directory of the Markdown file that will hold it).
+pub(crate) fn section(
+    header: &str,
+    results: &[RunResult],
+    table: &str,
+    figures: &[(String, PathBuf)],
+    link_base: &Path,
+) -> String {
+    let mut md = header.to_string();
     md.push_str(table);
     for task in distinct(results.iter().map(|r| &r.task)) {
         let link = |f: &PathBuf| relative(f, link_base);
@@ -121,16 +130,15 @@ fn relative(path: &Path, base: &Path) -> String {
 }
 
 /// Distinct values with the number of runs of each: `rewsac 0.1.0 abc (3 runs), …`.
-fn counted<'a>(prefix: &str, values: impl Iterator<Item = &'a String> + Clone) -> String {
-    let all: Vec<&String> = values.clone().collect();
-    let parts: Vec<String> = distinct(values)
+fn counted(values: Vec<String>) -> String {
+    let parts: Vec<String> = distinct(values.iter())
         .into_iter()
         .map(|v| {
-            let n = all.iter().filter(|&&w| w == v).count();
-            format!("{prefix} {v} ({n} run{})", if n == 1 { "" } else { "s" })
+            let n = values.iter().filter(|w| *w == v).count();
+            format!("{v} ({n} run{})", if n == 1 { "" } else { "s" })
         })
         .collect();
-    if parts.is_empty() { format!("{prefix} (no finished run)") } else { parts.join(", ") }
+    if parts.is_empty() { "(no finished run)".into() } else { parts.join(", ") }
 }
 
 /// CPU model, logical CPUs, memory and kernel, from `/proc` (what is missing is left out).
