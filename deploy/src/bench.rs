@@ -82,7 +82,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let out =
         args.out.clone().unwrap_or_else(|| numbered(&format!("runs/bench/{}", base.run.task)));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    let exe = std::env::current_exe().context("cannot find the rewsac executable")?;
+    let exe = crate::exe::this_executable()?;
     let mut rows = Vec::new();
     for &algo in &args.algos {
         for runner in &args.runners {

@@ -9,6 +9,7 @@
 mod bench;
 mod config_args;
 mod eval;
+mod exe;
 mod experiment;
 mod launch;
 mod report;

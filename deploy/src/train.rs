@@ -18,9 +18,14 @@ pub struct Args {
     #[command(flatten)]
     config: ConfigArgs,
     /// Continue the run in this directory from its latest checkpoint (its config.toml is used;
-    /// only --steps may change).
+    /// only --steps and --threads may change).
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["algo", "task", "seed", "preset", "config", "sets", "run_dir"])]
     resume: Option<PathBuf>,
+    /// Threads of this process, 1 or 2 (sets sac.threads and model.threads). Every result is
+    /// the same for either, so a resumed run may take both cores once another has finished;
+    /// its config.toml keeps the count it started with.
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
 }
 
 /// Runs `rewsac train`; exit status 0 when the run completed, 130 when Ctrl-C stopped it
@@ -41,6 +46,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             (config, dir, false)
         }
     };
+    let mut config = config;
+    if let Some(n) = args.threads {
+        config.sac.threads = n;
+        config.model.threads = n;
+        config.validate().context("--threads")?;
+    }
     let stop = Arc::new(AtomicBool::new(false));
     let handler_flag = stop.clone();
     ctrlc::set_handler(move || handler_flag.store(true, Ordering::Relaxed))

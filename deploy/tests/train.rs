@@ -258,13 +258,14 @@ fn interrupted_and_killed_runs_resume_bit_exactly() {
 
 #[test]
 fn bad_configs_fail_before_training_and_name_the_key() {
-    let cases: [(&[&str], &[&str]); 6] = [
+    let cases: [(&[&str], &[&str]); 7] = [
         (&["--set", "sac.lrr=1e-3"], &["sac.lrr", "keys of [sac]"]),
         (&["--set", "sac.batch_size=abc"], &["sac.batch_size", "integer"]),
         (&["--set", "sac.batch_size=-5"], &["sac.batch_size"]),
         (&["--set", "sac.gamma=1.5"], &["sac.gamma"]),
         (&["--task", "Nope"], &["Nope", "Hopper-v5"]),
         (&["--set", "nonsense"], &["key=value"]),
+        (&["--threads", "3"], &["--threads", "sac.threads", "1 or 2"]),
     ];
     for (i, (extra, needles)) in cases.iter().enumerate() {
         let dir = run_path(&format!("bad{i}"));
@@ -308,7 +309,8 @@ fn broken_resumes_are_clear_errors() {
 }
 
 /// PE-SAC writes its model metrics, repeats by seed, and continues bit-exactly from the
-/// checkpoint at the end of a shorter run (ensemble, imaginary pool and all).
+/// checkpoint at the end of a shorter run (ensemble, imaginary pool and all), here on two
+/// threads where the first part ran on one.
 #[test]
 fn pe_sac_repeats_by_seed_and_resumes_bit_exactly() {
     let pe = ["--algo", "pe-sac", "--task", "Hopper"];
@@ -317,7 +319,8 @@ fn pe_sac_repeats_by_seed_and_resumes_bit_exactly() {
     assert!(smoke(&b, &pe).status.success());
     let first = smoke(&split, &[&pe[..], &["--steps", "300"]].concat());
     assert!(first.status.success(), "{}", stderr(&first));
-    let rest = rewsac(&["train", "--resume", split.to_str().unwrap(), "--steps", "600"]);
+    let rest =
+        rewsac(&["train", "--resume", split.to_str().unwrap(), "--steps", "600", "--threads", "2"]);
     assert!(rest.status.success(), "{}", stderr(&rest));
     let model = rows(&a, "model");
     assert_eq!(model.len(), 6, "a refit every 100 steps after the 100 random ones");

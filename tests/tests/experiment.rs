@@ -1,7 +1,7 @@
 //! `rewsac experiment` and `rewsac report` as a user runs them: the shipped smoke grid runs end
 //! to end, a second call redoes nothing, its table is the runs' own numbers and its figures
-//! decode, and an interrupted experiment resumes its interrupted run and keeps its finished
-//! ones.
+//! decode, an interrupted experiment resumes its interrupted run and keeps its finished
+//! ones, and a rebuild beside a running grid does not stop it.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -171,7 +171,8 @@ fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
     assert!(stderr(&stopped).contains("1 of 2 runs not finished"), "{}", stderr(&stopped));
     assert!(!runs.join(interrupted).join("summary.json").exists(), "stopped too late to test");
 
-    let resumed = experiment(&file, &runs).output().unwrap();
+    // Resumed on both cores: the thread count of a run may change, its results may not.
+    let resumed = experiment(&file, &runs).args(["--threads", "2"]).output().unwrap();
     assert!(resumed.status.success(), "{}", stderr(&resumed));
     assert!(
         stderr(&resumed).contains("1 finished, 1 to resume, 0 to start"),
@@ -181,7 +182,7 @@ fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
     assert_eq!(modified(&runs.join(done).join("summary.json")), finished_at);
     assert_eq!(starts(&runs, done).len(), 1, "the finished run was started again");
     let second: Vec<String> = starts(&runs, interrupted);
-    assert_eq!(second, ["== rewsac train (new)", "== rewsac train --resume"]);
+    assert_eq!(second, ["== rewsac train (new)", "== rewsac train --resume --threads 2"]);
     assert_eq!(summary(&runs.join(interrupted))["env_steps"], 3000);
 }
 
@@ -254,4 +255,39 @@ fn a_run_another_process_holds_is_left_alone() {
     let second = experiment(&file, &runs).output().unwrap();
     assert!(second.status.success(), "{}", stderr(&second));
     assert!(held.join("summary.json").exists());
+}
+
+/// A grid goes on with the build it started with when its executable is replaced or removed
+/// beside it, as `cargo build` does while an experiment runs.
+#[test]
+fn a_grid_outlives_a_rebuild_of_its_executable() {
+    let out = out_dir("rebuilt");
+    std::fs::create_dir_all(&out).unwrap();
+    let file = out.join("two-seeds.toml");
+    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 3000\njobs = 1\n\
+                [grid]\nalgos = [\"sac\"]\ntasks = [\"InvertedPendulum-v5\"]\nseeds = [1, 2]\n";
+    std::fs::write(&file, grid).unwrap();
+    let exe = out.join("rewsac");
+    std::fs::copy(bin("rewsac"), &exe).unwrap();
+    let runs = out.join("runs");
+    let mut child = Command::new(&exe)
+        .arg("experiment")
+        .arg(&file)
+        .arg("--out")
+        .arg(&runs)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let first = runs.join("sac-InvertedPendulum-v5-seed1");
+    let start = Instant::now();
+    while !first.join("config.toml").exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the experiment ended early");
+        assert!(start.elapsed() < Duration::from_secs(120), "the first run did not start");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::fs::remove_file(&exe).unwrap();
+    assert!(!first.join("summary.json").exists(), "removed too late to test");
+    let done = child.wait_with_output().unwrap();
+    assert!(done.status.success(), "{}", stderr(&done));
+    assert_eq!(summary(&runs.join("sac-InvertedPendulum-v5-seed2"))["env_steps"], 3000);
 }

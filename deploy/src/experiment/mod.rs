@@ -32,8 +32,8 @@ pub struct Args {
     /// The experiment's directory (default: runs/experiments/<file name>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Threads of each run it starts (`sac.threads` and `model.threads`, 1 or 2): results do
-    /// not depend on them, so a grid can take both cores for its last run.
+    /// Threads of each run it starts or resumes (`sac.threads` and `model.threads`, 1 or 2):
+    /// results do not depend on them, so a grid can take both cores for its last run.
     #[arg(long)]
     threads: Option<usize>,
 }
@@ -57,6 +57,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         anyhow::bail!("--jobs 0: give at least 1");
     }
     let states: Vec<State> = plan.runs.iter().map(RunSpec::state).collect::<Result<_, _>>()?;
+    if args.threads.is_some()
+        && plan.runner == Runner::Launch
+        && states.contains(&State::Interrupted)
+    {
+        anyhow::bail!(
+            "--threads: a pipeline run resumes on the threads it started with; leave --threads out"
+        );
+    }
     let logs = plan.out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| {
         format!("cannot create the experiment directory {}", plan.out.display())
@@ -117,7 +125,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 continue;
             }
             let resume = state == State::Interrupted;
-            let child = start(spec, plan.runner, resume, &logs)?;
+            let threads = if resume { args.threads } else { None };
+            let child = start(spec, plan.runner, resume, threads, &logs)?;
             say(&bar, format!("{} {}", if resume { "resumed" } else { "started" }, spec.name));
             running.push(Running { run: i, child });
         }
@@ -186,11 +195,17 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Starts `spec` (resumed from its checkpoint, or afresh in an empty directory) with its
-/// output in `logs/<name>.log`. The child has its own process group, so a Ctrl-C reaches it
-/// once, through this process, and it is sent SIGINT if this process dies.
-fn start(spec: &RunSpec, runner: Runner, resume: bool, logs: &Path) -> anyhow::Result<Child> {
-    let exe = std::env::current_exe().context("cannot find the rewsac executable")?;
+/// Starts `spec` (resumed from its checkpoint, on `threads` if given, or afresh in an empty
+/// directory) with its output in `logs/<name>.log`. The child has its own process group, so a
+/// Ctrl-C reaches it once, through this process, and it is sent SIGINT if this process dies.
+fn start(
+    spec: &RunSpec,
+    runner: Runner,
+    resume: bool,
+    threads: Option<usize>,
+    logs: &Path,
+) -> anyhow::Result<Child> {
+    let exe = crate::exe::this_executable()?;
     let command_name = match runner {
         Runner::Train => "train",
         Runner::Launch => "launch",
@@ -199,6 +214,9 @@ fn start(spec: &RunSpec, runner: Runner, resume: bool, logs: &Path) -> anyhow::R
     command.arg(command_name);
     if resume {
         command.arg("--resume").arg(&spec.dir);
+        if let Some(n) = threads {
+            command.arg("--threads").arg(n.to_string());
+        }
     } else {
         if spec.dir.exists() {
             // A run stopped before its first checkpoint: nothing of it can be used.
@@ -213,7 +231,12 @@ fn start(spec: &RunSpec, runner: Runner, resume: bool, logs: &Path) -> anyhow::R
         .append(true)
         .open(&log_path)
         .with_context(|| format!("cannot open {}", log_path.display()))?;
-    writeln!(log, "== rewsac {command_name} {}", if resume { "--resume" } else { "(new)" })?;
+    let how = match (resume, threads) {
+        (false, _) => "(new)".to_string(),
+        (true, None) => "--resume".to_string(),
+        (true, Some(n)) => format!("--resume --threads {n}"),
+    };
+    writeln!(log, "== rewsac {command_name} {how}")?;
     command.stdin(Stdio::null()).stdout(log.try_clone()?).stderr(log).process_group(0);
     // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
     unsafe {

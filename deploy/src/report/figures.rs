@@ -376,7 +376,10 @@ fn lines<'a, 'b: 'a, Y: YAxis>(
         chart.draw_series(marks)?;
         chart
             .draw_series(LineSeries::new(curve.points.iter().map(|p| (p.0, p.1)), line))?
-            .label(format!("{} (mean and min–max of {} runs)", curve.label, curve.runs))
+            .label(match curve.runs {
+                1 => format!("{} (1 run)", curve.label),
+                n => format!("{} (mean and min–max of {n} runs)", curve.label),
+            })
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], line));
     }
     chart
