@@ -1,6 +1,6 @@
 //! Embeds the run-time search path of libmujoco (see `.cargo/config.toml`), so test and bench
 //! binaries of this package find it with nothing exported, and the build's provenance
-//! (`REWSAC_BUILD`: version, commit, whether tracked files differed from it) that every run
+//! (`REWSAC_BUILD`: version, commit, whether its tracked sources differed from it) that every run
 //! records in its `summary.json`, and the compiler's version (`REWSAC_RUSTC`) for `rewsac
 //! report`'s Results section.
 use std::path::Path;
@@ -24,24 +24,31 @@ fn rustc_version() -> String {
     )
 }
 
-/// `"<version> <commit>"`, with ` (modified)` when tracked files differ from the commit, or
-/// `"<version> (no git checkout)"`.
+/// `"<version> <commit>"`, with ` (modified)` when tracked source files differ from the
+/// commit, or `"<version> (no git checkout)"`.
 fn provenance() -> String {
     let version = std::env::var("CARGO_PKG_VERSION").unwrap_or_default();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     // A new commit moves .git/logs/HEAD; an edit anywhere in the workspace's sources makes the
     // `modified` flag stale unless the script reruns, so it watches them too (directories are
     // scanned recursively; `target/` is not among them).
-    for watched in [".git/HEAD", ".git/logs/HEAD", ".git/index", "Cargo.toml", "Cargo.lock"] {
+    for watched in [".git/HEAD", ".git/logs/HEAD", ".git/index"] {
         println!("cargo::rerun-if-changed=../{watched}");
     }
+    // What the build is made of: a change elsewhere (run data in deploy/results, the README)
+    // leaves it the commit's.
+    let mut sources: Vec<String> =
+        ["Cargo.toml", "Cargo.lock", ".cargo/config.toml"].map(String::from).into();
     for member in ["common", "deploy", "actor", "learner", "model-trainer", "weight-meta", "tests"]
     {
         for part in ["src", "Cargo.toml", "build.rs", "benches", "tests", "examples"] {
             if root.join(member).join(part).exists() {
-                println!("cargo::rerun-if-changed=../{member}/{part}");
+                sources.push(format!("{member}/{part}"));
             }
         }
+    }
+    for source in &sources {
+        println!("cargo::rerun-if-changed=../{source}");
     }
     let git = |args: &[&str]| {
         Command::new("git")
@@ -55,8 +62,10 @@ fn provenance() -> String {
     };
     match git(&["rev-parse", "--short=12", "HEAD"]) {
         Some(commit) => {
-            let modified = git(&["status", "--porcelain", "--untracked-files=no"])
-                .is_some_and(|s| !s.is_empty());
+            let status = ["status", "--porcelain", "--untracked-files=no", "--"];
+            let args: Vec<&str> =
+                status.into_iter().chain(sources.iter().map(String::as_str)).collect();
+            let modified = git(&args).is_some_and(|s| !s.is_empty());
             format!("{version} {commit}{}", if modified { " (modified)" } else { "" })
         }
         None => format!("{version} (no git checkout)"),

@@ -42,7 +42,7 @@ pub struct Summary {
     /// Wall-clock seconds of training, summed over resumed segments.
     pub wall_s: f64,
     /// The binary that finished the run: version and commit, ` (modified)` if it was built
-    /// from a tree that differed from the commit (empty in summaries written before it existed).
+    /// from sources that differed from the commit (empty in summaries written before it existed).
     #[serde(default)]
     pub build: String,
     /// The f32 GEMM kernel the run computed with ([`crate::nn::gemm_kernel`]): runs are bit for
