@@ -310,7 +310,7 @@ fn broken_resumes_are_clear_errors() {
 
 /// PE-SAC writes its model metrics, repeats by seed, and continues bit-exactly from the
 /// checkpoint at the end of a shorter run (ensemble, imaginary pool and all), here on two
-/// threads where the first part ran on one.
+/// threads where the first part ran on one; the longer length is kept, a shorter one refused.
 #[test]
 fn pe_sac_repeats_by_seed_and_resumes_bit_exactly() {
     let pe = ["--algo", "pe-sac", "--task", "Hopper"];
@@ -322,6 +322,17 @@ fn pe_sac_repeats_by_seed_and_resumes_bit_exactly() {
     let rest =
         rewsac(&["train", "--resume", split.to_str().unwrap(), "--steps", "600", "--threads", "2"]);
     assert!(rest.status.success(), "{}", stderr(&rest));
+    // The run's config.toml records its new length, so a later --resume keeps it.
+    let config: toml::Table =
+        std::fs::read_to_string(split.join("config.toml")).unwrap().parse().unwrap();
+    assert_eq!(config["run"]["steps"].as_integer(), Some(600));
+    let shorter = rewsac(&["train", "--resume", split.to_str().unwrap(), "--steps", "500"]);
+    assert_eq!(shorter.status.code(), Some(1), "{}", stderr(&shorter));
+    assert!(
+        stderr(&shorter).contains("run.steps = 500 is less than the 600 env steps"),
+        "{}",
+        stderr(&shorter)
+    );
     let model = rows(&a, "model");
     assert_eq!(model.len(), 6, "a refit every 100 steps after the 100 random ones");
     assert!(model.iter().all(|r| r["holdout_mse_mean"].as_f64().is_some_and(f64::is_finite)));

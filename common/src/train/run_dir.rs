@@ -111,6 +111,21 @@ impl RunDir {
         Ok(dir)
     }
 
+    /// Sets `run.steps` in the run's `config.toml` to `steps`, so that a run extended by
+    /// `--resume --steps` keeps its new length when it is resumed again (the file's other keys
+    /// stay as they are). Call it holding the lock.
+    ///
+    /// # Errors
+    /// If `config.toml` cannot be read or written.
+    pub fn record_steps(&self, steps: u64) -> anyhow::Result<()> {
+        let mut config = crate::config::load_resolved(&self.config_path())?;
+        if config.run.steps != steps {
+            config.run.steps = steps;
+            write_atomically(&self.config_path(), config.to_toml()?.as_bytes())?;
+        }
+        Ok(())
+    }
+
     /// Takes the run's lock (making the directory if need be) for as long as the result
     /// lives, and writes this process's id into the lock file for the next one to name.
     ///

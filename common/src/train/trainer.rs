@@ -198,12 +198,21 @@ pub struct Trainer {
 /// ([`RunDir::lock`]) until it returns; resumes from its latest checkpoint if asked.
 pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outcome> {
     let _lock = RunDir::at(options.run_dir).lock()?;
+    let total = config.run.steps;
     let mut trainer = if options.resume {
-        Trainer::resume(config, options.run_dir)?
+        let trainer = Trainer::resume(config, options.run_dir)?;
+        if total < trainer.env_steps {
+            anyhow::bail!(
+                "run.steps = {total} is less than the {} env steps the run in {} has taken; give at least that many",
+                trainer.env_steps,
+                options.run_dir.display()
+            );
+        }
+        trainer.dir.record_steps(total)?;
+        trainer
     } else {
         Trainer::new(config, options.run_dir)?
     };
-    let total = config.run.steps;
     while trainer.env_steps < total {
         if options.stop.load(Ordering::Relaxed) {
             trainer.checkpoint()?;
