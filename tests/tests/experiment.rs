@@ -1,7 +1,8 @@
 //! `rewsac experiment` and `rewsac report` as a user runs them: the shipped smoke grid runs end
 //! to end, a second call redoes nothing, its table is the runs' own numbers and its figures
 //! decode, an interrupted experiment resumes its interrupted run and keeps its finished
-//! ones, and a rebuild beside a running grid does not stop it.
+//! ones (also when the signal went to the run, not the experiment), and a rebuild beside a
+//! running grid does not stop it.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -290,4 +291,39 @@ fn a_grid_outlives_a_rebuild_of_its_executable() {
     let done = child.wait_with_output().unwrap();
     assert!(done.status.success(), "{}", stderr(&done));
     assert_eq!(summary(&runs.join("sac-InvertedPendulum-v5-seed2"))["env_steps"], 3000);
+}
+
+/// A run stopped by a signal sent to it, not to the experiment, is named as such, and the
+/// next call resumes it.
+#[test]
+fn a_run_stopped_from_outside_is_named_and_resumed_next_time() {
+    let out = out_dir("signalled");
+    std::fs::create_dir_all(&out).unwrap();
+    let file = out.join("one-run.toml");
+    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 3000\n\
+                [grid]\nalgos = [\"sac\"]\ntasks = [\"InvertedPendulum-v5\"]\nseeds = [1]\n";
+    std::fs::write(&file, grid).unwrap();
+    let runs = out.join("runs");
+    let run = runs.join("sac-InvertedPendulum-v5-seed1");
+    let mut child = experiment(&file, &runs).stderr(Stdio::piped()).spawn().unwrap();
+    // The run's lock names its process once the run has begun (config.toml is written after).
+    let start = Instant::now();
+    while !run.join("config.toml").exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the experiment ended early");
+        assert!(start.elapsed() < Duration::from_secs(120), "the run did not start");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let pid = std::fs::read_to_string(run.join("run.lock")).unwrap().trim().to_string();
+    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    let stopped = child.wait_with_output().unwrap();
+    assert_eq!(stopped.status.code(), Some(130), "{}", stderr(&stopped));
+    let message = stderr(&stopped);
+    assert!(message.contains("1 of them stopped by a signal sent to the run"), "{message}");
+    assert!(!message.contains("another process"), "{message}");
+    assert!(!run.join("summary.json").exists(), "stopped too late to test");
+
+    let again = experiment(&file, &runs).output().unwrap();
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert!(stderr(&again).contains("0 finished, 1 to resume"), "{}", stderr(&again));
+    assert_eq!(summary(&run)["env_steps"], 3000);
 }

@@ -47,9 +47,9 @@ struct Running {
 /// sysexits' "temporary failure, try again later".
 const EX_TEMPFAIL: u8 = 75;
 
-/// Runs the experiment; exit status 0 when every run is finished, 130 when stopped (the runs
-/// in progress write their checkpoints), 1 when a run failed (the others in progress end
-/// first), 75 when the runs left are held by another process.
+/// Runs the experiment; exit status 0 when every run is finished, 130 when it or a run was
+/// stopped (the runs in progress write their checkpoints), 1 when a run failed (the others in
+/// progress end first), 75 when the runs left are held by another process.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let plan = Plan::load(&args.file, args.out.as_deref(), args.threads)?;
     let jobs = args.jobs.unwrap_or(plan.jobs);
@@ -107,6 +107,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     bar.set_position(steps_done(&plan, &finished));
     bar.reset_eta();
     let (mut running, mut failed, mut stopping) = (Vec::<Running>::new(), None, false);
+    // Runs stopped by a signal sent to them, not to this process.
+    let mut stopped_outside = 0;
     loop {
         if stop.load(Ordering::Relaxed) && !stopping {
             stopping = true;
@@ -144,6 +146,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                     say(&bar, format!("finished {}: {}", spec.name, result_line(&spec.dir)));
                 }
                 Some(status) if status.code() == Some(130) => {
+                    stopped_outside += usize::from(!stopping);
                     say(&bar, format!("interrupted {} (checkpoint written)", spec.name));
                 }
                 Some(status) => {
@@ -174,13 +177,20 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         );
         return Ok(ExitCode::FAILURE);
     }
-    if left > 0 && !stopping {
+    if left > 0 && !stopping && stopped_outside == 0 {
         // What this process could do is done; the rest belongs to another one.
         eprintln!(
             "rewsac experiment: {left} of {} runs not finished: another process is running them; run the same command again when it ends",
             plan.runs.len()
         );
         return Ok(ExitCode::from(EX_TEMPFAIL));
+    }
+    if left > 0 && !stopping {
+        eprintln!(
+            "rewsac experiment: {left} of {} runs not finished, {stopped_outside} of them stopped by a signal sent to the run (checkpoint written); run the same command again to resume",
+            plan.runs.len()
+        );
+        return Ok(ExitCode::from(130));
     }
     if left > 0 {
         eprintln!(
