@@ -152,7 +152,8 @@ fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
     std::fs::write(&file, grid).unwrap();
     let runs = out.join("runs");
     let (done, interrupted) = ("sac-InvertedPendulum-v5-seed1", "sac-InvertedPendulum-v5-seed2");
-    let mut child = experiment(&file, &runs).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child =
+        experiment(&file, &runs).args(["--jobs", "1"]).stderr(Stdio::piped()).spawn().unwrap();
     // Once the first run is finished and the second has trained a little, stop the experiment.
     let start = Instant::now();
     let train_rows = runs.join(interrupted).join("metrics/train.jsonl");
@@ -170,6 +171,12 @@ fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
     let stopped = child.wait_with_output().unwrap();
     assert_eq!(stopped.status.code(), Some(130), "{}", stderr(&stopped));
     assert!(stderr(&stopped).contains("1 of 2 runs not finished"), "{}", stderr(&stopped));
+    let again = format!(
+        "continue with: rewsac experiment {} --out {} --jobs 1",
+        file.display(),
+        runs.display()
+    );
+    assert!(stderr(&stopped).contains(&again), "{}", stderr(&stopped));
     assert!(!runs.join(interrupted).join("summary.json").exists(), "stopped too late to test");
 
     // Resumed on both cores: the thread count of a run may change, its results may not.

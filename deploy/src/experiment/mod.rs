@@ -38,6 +38,23 @@ pub struct Args {
     threads: Option<usize>,
 }
 
+impl Args {
+    /// The command that gives these arguments again.
+    fn command_line(&self) -> String {
+        let mut line = format!("rewsac experiment {}", self.file.display());
+        if let Some(out) = &self.out {
+            line += &format!(" --out {}", out.display());
+        }
+        if let Some(jobs) = self.jobs {
+            line += &format!(" --jobs {jobs}");
+        }
+        if let Some(threads) = self.threads {
+            line += &format!(" --threads {threads}");
+        }
+        line
+    }
+}
+
 /// A run in progress.
 struct Running {
     run: usize,
@@ -194,10 +211,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     }
     if left > 0 {
         eprintln!(
-            "rewsac experiment: stopped with {left} of {} runs not finished; continue with: rewsac experiment {}{}",
+            "rewsac experiment: stopped with {left} of {} runs not finished; continue with: {}",
             plan.runs.len(),
-            args.file.display(),
-            args.out.as_ref().map_or(String::new(), |o| format!(" --out {}", o.display()))
+            args.command_line()
         );
         return Ok(ExitCode::from(130));
     }
