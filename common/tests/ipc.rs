@@ -6,7 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use rewsac_common::ipc::{Channel, Endpoint, FrameHeader, IpcError, Stamp, Topology, run_tag};
+use rewsac_common::ipc::{
+    Channel, Endpoint, FrameHeader, IpcError, Stamp, Topology, ipc_times, run_tag,
+};
 
 /// A topology of its own for each test: its own shared-memory prefix (fixed, so that the
 /// 16-byte file iceoryx2 keeps per prefix does not pile up) and a run id unique to this
@@ -192,8 +194,15 @@ fn a_publisher_does_not_hang_on_a_subscriber_that_stopped_reading() {
     for i in 0..buffer as u64 {
         publisher.send(Stamp { iteration: i, ..Stamp::default() }, &[0.0]).unwrap();
     }
+    let before = ipc_times();
     let started = Instant::now();
     let err = publisher.send(Stamp::default(), &[0.0]).err().unwrap();
+    let took = started.elapsed();
     assert!(err.to_string().contains("stopped taking them"), "{err}");
-    assert!(started.elapsed() >= Duration::from_millis(300));
+    assert!(took >= Duration::from_millis(300));
+    // The 300 ms are counted as blocked, not as the transport's own cost.
+    let after = ipc_times();
+    let blocked = after.blocked_s - before.blocked_s;
+    assert!(blocked >= 0.3, "blocked {blocked} s of a send that took {took:?}");
+    assert!(after.send_s - before.send_s < 0.3, "{before:?} -> {after:?}");
 }

@@ -1,7 +1,9 @@
 //! The sending side of a channel: a frame's header and payload into shared memory, then a
 //! wake-up of the subscribers' listeners.
 
-use std::time::Duration;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
@@ -10,6 +12,10 @@ use super::channel::Channel;
 use super::endpoint::{Element, EventFactory, PubSubFactory};
 use super::error::IpcError;
 use super::frame::FrameHeader;
+use super::stats::{self, Span};
+
+/// `blocked_since` when no delivery of the current `send` has found a buffer full.
+const NOT_BLOCKED: u64 = u64::MAX;
 
 /// Where a frame belongs in the run: everything of its header but what [`FramePublisher`]
 /// fills in itself (kind, producer, run, checksum).
@@ -32,6 +38,11 @@ pub struct FramePublisher<T: Element> {
     run: u64,
     producer: u32,
     max_len: usize,
+    /// The clock `blocked_since` counts on.
+    created: Instant,
+    /// Nanoseconds after `created` at which the current `send` first found a subscriber's
+    /// buffer full (set by the backpressure handler), or `NOT_BLOCKED`.
+    blocked_since: Arc<AtomicU64>,
 }
 
 impl<T: Element> FramePublisher<T> {
@@ -47,8 +58,16 @@ impl<T: Element> FramePublisher<T> {
         deadline: Duration,
     ) -> Result<Self, IpcError> {
         // A subscriber that stops taking frames (dead, or hung) must not block this process
-        // forever: after `deadline` its frame is dropped and `send` fails.
+        // forever: after `deadline` its frame is dropped and `send` fails. The handler also
+        // notes when the block began, so that `send` can tell the stall from its own cost.
+        let created = Instant::now();
+        let blocked_since = Arc::new(AtomicU64::new(NOT_BLOCKED));
+        let since = Arc::clone(&blocked_since);
         let backpressure = move |info: &BackpressureInfo| {
+            if info.retries == 0 {
+                let began = created.elapsed().saturating_sub(info.elapsed_time);
+                since.fetch_min(began.as_nanos() as u64, Ordering::Relaxed);
+            }
             if info.elapsed_time > deadline {
                 BackpressureAction::DiscardDataAndFail
             } else {
@@ -68,7 +87,17 @@ impl<T: Element> FramePublisher<T> {
             .create()
             .map_err(|e| IpcError::iceoryx(&service, "create a notifier", e))?;
         let kind = channel.kind() as u32;
-        Ok(Self { publisher, notifier, service, kind, run, producer, max_len })
+        Ok(Self {
+            publisher,
+            notifier,
+            service,
+            kind,
+            run,
+            producer,
+            max_len,
+            created,
+            blocked_since,
+        })
     }
 
     /// The service's name.
@@ -96,13 +125,29 @@ impl<T: Element> FramePublisher<T> {
     /// If the payload is longer than the publisher's maximum, its length is not a multiple of
     /// `stamp.rows`, or a subscriber has not taken a frame within the deadline.
     pub fn send(&self, stamp: Stamp, payload: &[T]) -> Result<(), IpcError> {
-        let started = std::time::Instant::now();
-        let sent = self.send_untimed(stamp, payload);
-        super::stats::add(super::stats::Span::Send, started);
+        let started = Instant::now();
+        self.blocked_since.store(NOT_BLOCKED, Ordering::Relaxed);
+        let mut blocked = Duration::ZERO;
+        let sent = self.send_untimed(stamp, payload, &mut blocked);
+        stats::add_duration(Span::Send, started.elapsed().saturating_sub(blocked));
+        stats::add_duration(Span::Blocked, blocked);
         sent
     }
 
-    fn send_untimed(&self, stamp: Stamp, payload: &[T]) -> Result<(), IpcError> {
+    /// How long the delivery just made was blocked on full subscriber buffers.
+    fn blocked_time(&self) -> Duration {
+        match self.blocked_since.load(Ordering::Relaxed) {
+            NOT_BLOCKED => Duration::ZERO,
+            since => self.created.elapsed().saturating_sub(Duration::from_nanos(since)),
+        }
+    }
+
+    fn send_untimed(
+        &self,
+        stamp: Stamp,
+        payload: &[T],
+        blocked: &mut Duration,
+    ) -> Result<(), IpcError> {
         if payload.len() > self.max_len {
             return Err(IpcError::TooLong {
                 service: self.service.clone(),
@@ -133,7 +178,9 @@ impl<T: Element> FramePublisher<T> {
             checksum: T::checksum(payload),
             reserved: 0,
         };
-        sample.write_from_slice(payload).send().map_err(|e| {
+        let delivered = sample.write_from_slice(payload).send();
+        *blocked = self.blocked_time();
+        delivered.map_err(|e| {
             IpcError::iceoryx(
                 &self.service,
                 "deliver a frame (a subscriber stopped taking them)",

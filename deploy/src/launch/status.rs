@@ -27,7 +27,8 @@ struct ProcessRow<'a> {
     max_staleness: u64,
     /// CPU use since the previous row, in % of one core.
     cpu_percent: Option<f64>,
-    /// Its time in the transport so far: sending, receiving, waiting blocked.
+    /// Its time in the transport so far: sending, receiving, waiting for a frame, blocked on
+    /// a full subscriber buffer.
     ipc: Option<rewsac_common::ipc::IpcTimes>,
 }
 
