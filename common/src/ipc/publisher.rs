@@ -127,14 +127,16 @@ impl<T: Element> FramePublisher<T> {
     pub fn send(&self, stamp: Stamp, payload: &[T]) -> Result<(), IpcError> {
         let started = Instant::now();
         self.blocked_since.store(NOT_BLOCKED, Ordering::Relaxed);
-        let mut blocked = Duration::ZERO;
-        let sent = self.send_untimed(stamp, payload, &mut blocked);
+        let sent = self.send_untimed(stamp, payload);
+        // Measured after the wake-up, which a blocked send thus books as blocked: a
+        // notification's microseconds against a block of milliseconds.
+        let blocked = self.blocked_time();
         stats::add_duration(Span::Send, started.elapsed().saturating_sub(blocked));
         stats::add_duration(Span::Blocked, blocked);
         sent
     }
 
-    /// How long the delivery just made was blocked on full subscriber buffers.
+    /// How long the `send` just made was blocked on full subscriber buffers.
     fn blocked_time(&self) -> Duration {
         match self.blocked_since.load(Ordering::Relaxed) {
             NOT_BLOCKED => Duration::ZERO,
@@ -142,12 +144,7 @@ impl<T: Element> FramePublisher<T> {
         }
     }
 
-    fn send_untimed(
-        &self,
-        stamp: Stamp,
-        payload: &[T],
-        blocked: &mut Duration,
-    ) -> Result<(), IpcError> {
+    fn send_untimed(&self, stamp: Stamp, payload: &[T]) -> Result<(), IpcError> {
         if payload.len() > self.max_len {
             return Err(IpcError::TooLong {
                 service: self.service.clone(),
@@ -178,9 +175,7 @@ impl<T: Element> FramePublisher<T> {
             checksum: T::checksum(payload),
             reserved: 0,
         };
-        let delivered = sample.write_from_slice(payload).send();
-        *blocked = self.blocked_time();
-        delivered.map_err(|e| {
+        sample.write_from_slice(payload).send().map_err(|e| {
             IpcError::iceoryx(
                 &self.service,
                 "deliver a frame (a subscriber stopped taking them)",
