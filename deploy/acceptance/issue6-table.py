@@ -8,8 +8,10 @@ Prints, per task: each algorithm's evaluation return at 20k env steps per seed (
 finished: its last evaluation, marked) with mean ± std over finished seeds, and the same
 averaged over the last 5000 env steps as the paper's Table 1 does; then ReW-PE-SAC's
 weights against the paper's three findings: median weight by depth h, median weight of the
-probe sets by λ_e, and the real-sample critic loss per episode against PE-SAC's; and a summary
-of each finding per seed (how often it holds), so that the closing note can quote one line.
+probe sets by λ_e, and the real-sample critic loss per episode against PE-SAC's; the critics'
+largest q_mean against the discounted return to go (overestimation); and a summary of each
+finding per seed (how often it holds), so that the closing note can quote one line. The
+ablation (rew-pe-sac-normalized) gets ReW-PE-SAC's rows wherever it has a run.
 """
 import json
 import pathlib
@@ -20,6 +22,8 @@ dirs = [pathlib.Path(d) for d in sys.argv[1:]] or [
     pathlib.Path("deploy/results/quick"), pathlib.Path("deploy/results/normalize-weights")]
 # rew-pe-sac-normalized: the ablation (Hopper, seed 1; README, ReW-PE-SAC).
 ALGOS = ["rew-pe-sac", "pe-sac", "sac", "rew-pe-sac-normalized"]
+# The runs that learn weights; the ablation's rows appear where it has a run (Hopper, seed 1).
+REWEIGHTED = ["rew-pe-sac", "rew-pe-sac-normalized"]
 TASKS = ["Hopper", "Swimmer"]
 SEEDS = [1, 2, 3]
 
@@ -94,11 +98,11 @@ for task in TASKS:
                   last_5000)
 
     print(f"\n## {task}: ReW-PE-SAC's weights (per seed; steps binned by 2.5k)")
-    for seed in SEEDS:
-        w = rows(run("rew-pe-sac", task, seed), "weights")
+    for algo, seed in ((algo, seed) for algo in REWEIGHTED for seed in SEEDS):
+        w = rows(run(algo, task, seed), "weights")
         if not w:
             continue
-        print(f"seed {seed}: median weight by depth h = 0..H-1, and 25/50/75 % points")
+        print(f"{algo} seed {seed}: median weight by depth h = 0..H-1, and 25/50/75 % points")
         bins = {}
         for r in w:
             bins.setdefault(r["env_step"] // 2500, []).append(r)
@@ -110,7 +114,7 @@ for task in TASKS:
             q = [statistics.median(r[k] for r in rs) for k in ("weight_q25", "weight_q50", "weight_q75")]
             print(f"  {b * 2.5:>5.1f}k–: by depth " + " ".join(f"{x:.3g}" for x in by_h)
                   + "   q25/50/75 " + " ".join(f"{x:.3g}" for x in q))
-        probes = rows(run("rew-pe-sac", task, seed), "probes")
+        probes = rows(run(algo, task, seed), "probes")
         if probes:
             temps = probes[0]["temperatures"]
             print("  probes, median weight by λ_e " + " ".join(f"{t:g}" for t in temps))
@@ -135,27 +139,42 @@ for task in TASKS:
             cells = " ".join(f"{b * 2.5:g}k–: {statistics.mean(v):.3g}" for b, v in sorted(bins.items()))
             overall = f"mean {statistics.mean(by_step.values()):.3g} over {len(by_step)}"
             print(f"  {algo:<10} {overall}; {cells}")
-        common = sorted(set(losses["rew-pe-sac"]) & set(losses["pe-sac"]))
-        if common:
-            below = sum(losses["rew-pe-sac"][s] < losses["pe-sac"][s] for s in common)
-            findings.append((2, seed, f"ReW-PE-SAC's real-sample critic loss below PE-SAC's in "
-                                      f"{below} of {len(common)} episodes"))
+        for algo in REWEIGHTED:
+            common = sorted(set(losses[algo]) & set(losses["pe-sac"]))
+            if common:
+                below = sum(losses[algo][s] < losses["pe-sac"][s] for s in common)
+                findings.append((2, seed, f"{algo}'s real-sample critic loss below PE-SAC's in "
+                                          f"{below} of {len(common)} episodes"))
+
+    # The critics' overestimation: the training log's q_mean against the evaluations' return to go.
+    print(f"\n## {task}: the critics' largest q_mean (training log, every 1000 env steps) and the "
+          "evaluations' discounted return to go")
+    for algo, seed in ((algo, seed) for algo in ALGOS for seed in SEEDS):
+        q = [(r["q_mean"], r["env_step"]) for r in rows(run(algo, task, seed), "train")
+             if r.get("q_mean") is not None]
+        go = [e["return_to_go_mean"] for e in rows(run(algo, task, seed), "eval")
+              if e.get("return_to_go_mean") is not None]
+        if q and go:
+            top, at = max(q)
+            print(f"{algo} seed {seed}: q_mean {top:.3g} at {at}, {q[-1][0]:.3g} at the end; "
+                  f"return to go {min(go):.3g} to {max(go):.3g}")
 
     print(f"\n## {task}: the paper's findings, per seed")
-    for seed in SEEDS:
-        w = [r for r in rows(run("rew-pe-sac", task, seed), "weights")
+    for algo, seed in ((algo, seed) for algo in REWEIGHTED for seed in SEEDS):
+        w = [r for r in rows(run(algo, task, seed), "weights")
              if None not in r["median_weight_by_depth"]]
         if w:
             # Compared, not differenced, as the weights span decades: deepest against shallowest.
             lower = sum(r["median_weight_by_depth"][-1] < r["median_weight_by_depth"][0] for r in w)
-            findings.append((0, seed, f"median weight at depth H−1 below depth 0 in {lower} of "
-                                      f"{len(w)} iterations"))
-        probes = rows(run("rew-pe-sac", task, seed), "probes")[1:]  # the first is at init
+            findings.append((0, seed, f"{algo}: median weight at depth H−1 below depth 0 in "
+                                      f"{lower} of {len(w)} iterations"))
+        probes = rows(run(algo, task, seed), "probes")[1:]  # the first is at init
         if probes:
             rhos = [spearman(p["temperatures"], p["median_weight"]) for p in probes]
             negative = sum(rho < 0 for rho in rhos)
-            findings.append((1, seed, f"weights fall with λ_e (Spearman ρ < 0) in {negative} of "
-                                      f"{len(rhos)} probes, mean ρ {statistics.mean(rhos):+.2f}"))
-    # By finding (depth, λ_e, critic loss), then by seed.
-    for _, seed, text in sorted(findings):
+            findings.append((1, seed, f"{algo}: weights fall with λ_e (Spearman ρ < 0) in "
+                                      f"{negative} of {len(rhos)} probes, mean ρ "
+                                      f"{statistics.mean(rhos):+.2f}"))
+    # By finding (depth, λ_e, critic loss), then by seed; ReW-PE-SAC before the ablation.
+    for _, seed, text in sorted(findings, key=lambda f: f[:2]):
         print(f"seed {seed}: {text}")
