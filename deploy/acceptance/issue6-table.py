@@ -13,6 +13,7 @@ largest q_mean against the discounted return to go (overestimation); and a summa
 finding per seed (how often it holds), so that the closing note can quote one line. The
 ablation (rew-pe-sac-normalized) gets ReW-PE-SAC's rows wherever it has a run.
 """
+import itertools
 import json
 import pathlib
 import statistics
@@ -98,7 +99,7 @@ for task in TASKS:
                   last_5000)
 
     print(f"\n## {task}: ReW-PE-SAC's weights (per seed; steps binned by 2.5k)")
-    for algo, seed in ((algo, seed) for algo in REWEIGHTED for seed in SEEDS):
+    for algo, seed in itertools.product(REWEIGHTED, SEEDS):
         w = rows(run(algo, task, seed), "weights")
         if not w:
             continue
@@ -149,7 +150,7 @@ for task in TASKS:
     # The critics' overestimation: the training log's q_mean against the evaluations' return to go.
     print(f"\n## {task}: the critics' largest q_mean (training log, every 1000 env steps) and the "
           "evaluations' discounted return to go")
-    for algo, seed in ((algo, seed) for algo in ALGOS for seed in SEEDS):
+    for algo, seed in itertools.product(ALGOS, SEEDS):
         q = [(r["q_mean"], r["env_step"]) for r in rows(run(algo, task, seed), "train")
              if r.get("q_mean") is not None]
         go = [e["return_to_go_mean"] for e in rows(run(algo, task, seed), "eval")
@@ -160,7 +161,7 @@ for task in TASKS:
                   f"return to go {min(go):.3g} to {max(go):.3g}")
 
     print(f"\n## {task}: the paper's findings, per seed")
-    for algo, seed in ((algo, seed) for algo in REWEIGHTED for seed in SEEDS):
+    for algo, seed in itertools.product(REWEIGHTED, SEEDS):
         w = [r for r in rows(run(algo, task, seed), "weights")
              if None not in r["median_weight_by_depth"]]
         if w:
