@@ -1,8 +1,9 @@
 """Issue 6's acceptance tables from experiment directories: quick.toml's Hopper and Swimmer
 rows and the one ablation of normalize-weights.toml.
 
-usage: python3 deploy/acceptance/issue6-table.py [DIR...]
-       (default deploy/results/quick deploy/results/normalize-weights)
+usage: python3 deploy/acceptance/issue6-table.py [--tasks TASK,...] [DIR...]
+       (default --tasks Hopper,Swimmer, issue 6's; DIRs deploy/results/quick
+       deploy/results/normalize-weights)
 
 Prints, per task: each algorithm's evaluation return at 20k env steps per seed (a run not yet
 finished: its last evaluation, marked) with mean ± std over finished seeds, and the same
@@ -13,19 +14,23 @@ largest q_mean against the discounted return to go (overestimation); and a summa
 finding per seed (how often it holds), so that the closing note can quote one line. The
 ablation (rew-pe-sac-normalized) gets ReW-PE-SAC's rows wherever it has a run.
 """
+import argparse
 import itertools
 import json
 import pathlib
 import statistics
-import sys
 
-dirs = [pathlib.Path(d) for d in sys.argv[1:]] or [
-    pathlib.Path("deploy/results/quick"), pathlib.Path("deploy/results/normalize-weights")]
+parser = argparse.ArgumentParser(description="Issue 6's acceptance tables.")
+parser.add_argument("--tasks", default="Hopper,Swimmer", help="comma-separated task names")
+parser.add_argument("dirs", nargs="*", type=pathlib.Path, default=[
+    pathlib.Path("deploy/results/quick"), pathlib.Path("deploy/results/normalize-weights")])
+args = parser.parse_args()
+dirs = args.dirs
 # rew-pe-sac-normalized: the ablation (Hopper, seed 1; README, ReW-PE-SAC).
 ALGOS = ["rew-pe-sac", "pe-sac", "sac", "rew-pe-sac-normalized"]
 # The runs that learn weights; the ablation's rows appear where it has a run (Hopper, seed 1).
 REWEIGHTED = ["rew-pe-sac", "rew-pe-sac-normalized"]
-TASKS = ["Hopper", "Swimmer"]
+TASKS = args.tasks.split(",")
 SEEDS = [1, 2, 3]
 
 
