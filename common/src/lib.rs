@@ -10,6 +10,7 @@
 //! - [`process`]: what the pipeline process binaries share.
 //! - [`replay`]: the ring buffer of real transitions, with minibatch and subsequence sampling.
 //! - [`rng`]: seeded random streams per role.
+//! - [`stats`]: quantiles of metric rows.
 //! - [`train`]: the roles of Algorithm 1 and the single-process trainer behind `rewsac train`.
 
 #![warn(missing_docs)]
@@ -24,4 +25,5 @@ pub mod pipeline;
 pub mod process;
 pub mod replay;
 pub mod rng;
+pub mod stats;
 pub mod train;

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use rewsac_common::config::{
     Algo, CheckpointConfig, Config, ConfigError, EvalConfig, ImagineConfig, LogConfig, ModelConfig,
     Overrides, PipelineConfig, PipelineMode, Preset, ReplayConfig, ReweightConfig, RunConfig,
-    SacConfig, load_resolved, resolve,
+    SacConfig, WeightOptimizer, load_resolved, resolve,
 };
 
 fn with_sets(sets: &[&str]) -> Overrides {
@@ -173,6 +173,7 @@ fn smoke_preset_values_are_what_the_file_says() {
             learn: true,
             gru_hidden: 16,
             last_bias: 3.0,
+            optimizer: WeightOptimizer::Adam,
             lr: 1e-3,
             inner_lr: 1e-3,
             meta_rollouts: 4,

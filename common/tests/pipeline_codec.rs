@@ -100,6 +100,12 @@ fn snapshots_replace_exactly_what_their_consumer_needs() {
         grad_norm: 1e-3,
         critic_step_rms: 2e-4,
         actor_step_rms: 3e-4,
+        meta_weight_q25: 0.5,
+        meta_weight_q50: 0.625,
+        meta_weight_q75: 0.75,
+        feature_scale: 1.25,
+        feature_spread: 0.375,
+        feature_spread_ratio: 0.3,
     };
     encode_weights(&master.state, &stats, &mut payload);
     assert_eq!(decode_weights(&payload, &mut copy.state).unwrap(), stats);

@@ -157,7 +157,9 @@ fn check_value(
 /// reproduces what those runs did before the key existed. A resolved config lacking one of
 /// these was written by an older rewsac; it resumes with this value. Any other missing key is
 /// still an error: only a key listed here has a value that is known to be the old behaviour.
-const ADDED_KEYS: &[(&str, &str, bool)] = &[("reweight", "normalize_weights", false)];
+/// The value is TOML text.
+const ADDED_KEYS: &[(&str, &str, &str)] =
+    &[("reweight", "normalize_weights", "false"), ("reweight", "optimizer", "\"adam\"")];
 
 /// The `[pipeline]` section of a run written before it existed: one actor of one env step an
 /// iteration, which is exactly how those runs stepped (and every preset's value).
@@ -183,7 +185,7 @@ fn fill_added_keys(table: &mut Table, origin: &str) {
                 "{origin} predates `{section}.{key}`; resuming with `{key} = {old_behaviour}`, \
                  the behaviour it was written with"
             );
-            section_table.insert(key.to_string(), Value::Boolean(old_behaviour));
+            section_table.insert(key.to_string(), parse_set_value(old_behaviour));
         }
     }
 }

@@ -163,7 +163,10 @@ pub struct ReweightConfig {
     pub gru_hidden: usize,
     /// Initial bias of the last layer: every weight starts near `σ(last_bias)`.
     pub last_bias: f64,
-    /// `μ_w`: Adam learning rate of `θ_w`.
+    /// How `θ_w` is stepped along `∇J_meta`: `sgd` is Algorithm 1's `θ_w ← θ_w − μ_w ∇J_meta`,
+    /// `adam` rescales each coordinate by its running gradient moments.
+    pub optimizer: WeightOptimizer,
+    /// `μ_w`: the learning rate of `θ_w` (Adam's or SGD's).
     pub lr: f64,
     /// `μ`: the inner step `θ' = θ − μ ∇…` of Eq. 3 (the paper's SAC learning rate).
     pub inner_lr: f64,
@@ -185,6 +188,28 @@ pub struct ReweightConfig {
     pub probe_rollouts: usize,
     /// Env steps between probes.
     pub probe_every: u64,
+}
+
+/// The optimiser of the weight network's parameters `θ_w` (`reweight.optimizer`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeightOptimizer {
+    /// Adam with learning rate `μ_w`: every coordinate moves by about `μ_w` a step, however
+    /// small its gradient.
+    Adam,
+    /// Plain gradient descent, Algorithm 1's `θ_w ← θ_w − μ_w ∇_{θ_w} J_meta`: the step
+    /// shrinks with the meta-gradient.
+    Sgd,
+}
+
+impl WeightOptimizer {
+    /// The name used in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            WeightOptimizer::Adam => "adam",
+            WeightOptimizer::Sgd => "sgd",
+        }
+    }
 }
 
 /// `[replay]`.

@@ -156,9 +156,7 @@ pub fn encode_weights(state: &ReweightState, meta: &MetaStats, out: &mut Vec<f32
     state.features.write_words(&mut w);
     w.u64(state.meta_steps);
     w.u64(state.version);
-    w.f64s(&[meta.objective, meta.critic, meta.actor]);
-    w.u64(meta.sets as u64);
-    w.f64s(&[meta.grad_norm, meta.critic_step_rms, meta.actor_step_rms]);
+    w.f64s(&meta.to_array());
 }
 
 /// Replaces `state`'s `θ_w`, statistics, meta steps and version with the payload's and
@@ -172,8 +170,8 @@ pub fn decode_weights(
 ) -> Result<MetaStats, DecodeError> {
     let mut r = WordReader::new(payload, "weights snapshot");
     // θ_w, the count, three f64 columns of the feature width, meta steps and version, then
-    // six f64 statistics and a count.
-    let expected = state.theta_w.len() + 2 + 6 * state.features.dim() + 4 + 14;
+    // the meta step's statistics.
+    let expected = state.theta_w.len() + 2 + 6 * state.features.dim() + 4 + 2 * MetaStats::LEN;
     if payload.len() != expected {
         let reason =
             format!("{} words, this weight network's snapshot has {expected}", payload.len());
@@ -184,12 +182,10 @@ pub fn decode_weights(
     state.features.read_words(&mut r)?;
     state.meta_steps = r.u64()?;
     state.version = r.u64()?;
-    let mut f = Vec::with_capacity(3);
-    r.f64s_into(3, &mut f)?;
-    let (objective, critic, actor) = (f[0], f[1], f[2]);
-    let sets = r.u64()? as usize;
-    r.f64s_into(3, &mut f)?;
+    let mut stats = [0.0; MetaStats::LEN];
+    for value in &mut stats {
+        *value = f64::from_bits(r.u64()?);
+    }
     r.finish()?;
-    let (grad_norm, critic_step_rms, actor_step_rms) = (f[0], f[1], f[2]);
-    Ok(MetaStats { objective, critic, actor, sets, grad_norm, critic_step_rms, actor_step_rms })
+    Ok(MetaStats::from_array(&stats))
 }

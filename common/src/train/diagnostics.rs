@@ -6,6 +6,7 @@ use serde::Serialize;
 
 use crate::algo::imagine::TransitionSets;
 use crate::algo::reweight::MetaStats;
+use crate::stats::{median, quartiles};
 
 /// One row of `metrics/weights.jsonl`: an iteration of ReW-PE-SAC.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -40,25 +41,6 @@ pub struct ProbeRow {
     pub sets: Vec<usize>,
 }
 
-/// The `q` point (0 ≤ q ≤ 1) of sorted values, interpolating linearly between neighbours
-/// (NumPy's default); NaN for no values.
-pub fn quantile(sorted: &[f64], q: f64) -> f64 {
-    match sorted.len() {
-        0 => f64::NAN,
-        n => {
-            let at = q * (n - 1) as f64;
-            let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
-            sorted[lo] + (sorted[hi] - sorted[lo]) * (at - lo as f64)
-        }
-    }
-}
-
-/// Sorts `values` (ascending; weights are never NaN) and gives its median.
-pub fn median(values: &mut [f64]) -> f64 {
-    values.sort_by(f64::total_cmp);
-    quantile(values, 0.5)
-}
-
 /// The spread of one iteration's weights; `scratch` is reused.
 pub fn weights_row(
     env_step: u64,
@@ -67,10 +49,8 @@ pub fn weights_row(
     weights: &[f32],
     scratch: &mut Vec<f64>,
 ) -> WeightsRow {
-    scratch.clear();
-    scratch.extend(weights.iter().map(|&w| f64::from(w)));
-    scratch.sort_by(f64::total_cmp);
-    let [weight_q25, weight_q50, weight_q75] = [0.25, 0.5, 0.75].map(|q| quantile(scratch, q));
+    let [weight_q25, weight_q50, weight_q75] =
+        quartiles(weights.iter().map(|&w| f64::from(w)), scratch);
     let depths = sets.depth.iter().map(|&h| h as usize + 1).max().unwrap_or(0);
     let median_weight_by_depth = (0..depths)
         .map(|h| {
@@ -94,16 +74,6 @@ pub fn weights_row(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn quantiles_interpolate_as_numpy() {
-        let v = [1.0, 2.0, 4.0, 8.0];
-        assert_eq!(quantile(&v, 0.0), 1.0);
-        assert_eq!(quantile(&v, 0.5), 3.0);
-        assert_eq!(quantile(&v, 0.25), 1.75);
-        assert_eq!(quantile(&v, 1.0), 8.0);
-        assert!(quantile(&[], 0.5).is_nan());
-    }
 
     #[test]
     fn medians_by_depth_read_only_that_depth() {

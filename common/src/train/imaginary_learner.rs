@@ -4,7 +4,7 @@
 //! (1 for PE-SAC). Also the diagnostics that read the weights: the weights row and the probe
 //! medians.
 
-use super::diagnostics::{ProbeRow, WeightsRow, median, weights_row};
+use super::diagnostics::{ProbeRow, WeightsRow, weights_row};
 use crate::algo::imagine::TransitionSets;
 use crate::algo::pool::{ImaginaryPool, normalize_mean};
 use crate::algo::reweight::{MetaStats, Reweighter};
@@ -12,6 +12,7 @@ use crate::algo::sac::{Sac, SacBatch, SacStats};
 use crate::config::Config;
 use crate::replay::Batch;
 use crate::rng::{Role, stream};
+use crate::stats::median;
 
 /// The imaginary pool and the buffers of the updates on it.
 pub struct ImaginaryLearner {

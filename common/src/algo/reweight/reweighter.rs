@@ -7,11 +7,12 @@ use serde::{Deserialize, Serialize};
 
 use super::features::RunningStandardizer;
 use super::meta::{MetaNoise, MetaObjective, MetaParams, MetaSets, MetaWorkspace, meta_gradient};
+use super::meta_stats::{MetaStats, SpreadScratch, weight_and_feature_spread};
 use super::weight_net::{SetGrid, SetGridError, WeightCache, WeightNet};
 use crate::algo::imagine::TransitionSets;
 use crate::algo::pool::SetScorer;
 use crate::algo::sac::{Sac, SacBatch, SacNets, normal_noise};
-use crate::config::ReweightConfig;
+use crate::config::{ReweightConfig, WeightOptimizer};
 use crate::nn::{Adam, AdamConfig, Real};
 use crate::replay::Batch;
 
@@ -72,7 +73,8 @@ pub fn weight_net_gradient<T: Real>(
 pub struct ReweightState {
     /// `θ_w`.
     pub theta_w: Vec<f32>,
-    /// Adam of `θ_w` (learning rate `μ_w`).
+    /// Adam of `θ_w` (learning rate `μ_w`); its moments stay at zero under
+    /// `reweight.optimizer = "sgd"`.
     pub adam: Adam<f32>,
     /// Running statistics of the features.
     pub features: RunningStandardizer,
@@ -83,25 +85,6 @@ pub struct ReweightState {
     pub version: u64,
 }
 
-/// What one meta step measured.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
-pub struct MetaStats {
-    /// `J_meta` at `θ'(w)`.
-    pub objective: f64,
-    /// Its critic term `J_Q(real; θ_q')`.
-    pub critic: f64,
-    /// Its actor term `J_π(real; θ_π')`.
-    pub actor: f64,
-    /// Imaginary sets weighed.
-    pub sets: usize,
-    /// `‖∂J_meta/∂θ_w‖`.
-    pub grad_norm: f64,
-    /// Root mean square per parameter of the inner step `θ_q' − θ_q`.
-    pub critic_step_rms: f64,
-    /// Root mean square per parameter of the inner step `θ_π' − θ_π`.
-    pub actor_step_rms: f64,
-}
-
 /// The weight network, its state and the meta step's buffers.
 #[derive(Debug, Clone)]
 pub struct Reweighter {
@@ -110,12 +93,16 @@ pub struct Reweighter {
     /// Parameters, optimiser, statistics.
     pub state: ReweightState,
     inner_lr: f32,
+    optimizer: WeightOptimizer,
+    /// `μ_w`.
+    lr: f32,
     grid: SetGrid,
     x: Vec<f32>,
     cache: WeightCache<f32>,
     chain: ChainWorkspace<f32>,
     g: Vec<f32>,
     noise: [Vec<f32>; 4],
+    spread: SpreadScratch,
 }
 
 impl Reweighter {
@@ -167,12 +154,15 @@ impl Reweighter {
             net,
             state,
             inner_lr: config.inner_lr as f32,
+            optimizer: config.optimizer,
+            lr: config.lr as f32,
             grid: SetGrid::default(),
             x: Vec::new(),
             cache: WeightCache::default(),
             chain: ChainWorkspace::default(),
             g: Vec::new(),
             noise: Default::default(),
+            spread: SpreadScratch::default(),
         }
     }
 
@@ -266,10 +256,18 @@ impl Reweighter {
             &mut self.chain,
             &mut self.g,
         );
-        self.state.adam.step(&mut self.state.theta_w, &self.g);
+        // Algorithm 1: θ_w ← θ_w − μ_w ∇_{θ_w} J_meta (or Adam's rescaled step).
+        match self.optimizer {
+            WeightOptimizer::Adam => self.state.adam.step(&mut self.state.theta_w, &self.g),
+            WeightOptimizer::Sgd => {
+                for (theta, &g) in self.state.theta_w.iter_mut().zip(&self.g) {
+                    *theta -= self.lr * g;
+                }
+            }
+        }
         self.state.meta_steps += 1;
         self.state.version += 1;
-        Ok(MetaStats {
+        let mut stats = MetaStats {
             objective: objective.total.f64(),
             critic: objective.critic.f64(),
             actor: objective.actor.f64(),
@@ -277,7 +275,12 @@ impl Reweighter {
             grad_norm: self.g.iter().map(|&g| f64::from(g).powi(2)).sum::<f64>().sqrt(),
             critic_step_rms: objective.critic_step_rms.f64(),
             actor_step_rms: objective.actor_step_rms.f64(),
-        })
+            ..MetaStats::default()
+        };
+        let features = &self.state.features;
+        let weights = &self.chain.weights;
+        weight_and_feature_spread(&mut stats, weights, &sets.features, features, &mut self.spread);
+        Ok(stats)
     }
 }
 
