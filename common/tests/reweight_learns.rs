@@ -2,14 +2,17 @@
 //! imaginary sets of one region of state space carry corrupted rewards, a few hundred meta
 //! steps (alternating with SAC updates on the reweighted sets, as Algorithm 1 does) drive
 //! those sets' weights well below the consistent ones'. Also: the initial weights, their
-//! range, and that a meta step repeats exactly.
+//! range, that a meta step repeats exactly, and how each optimiser steps `θ_w`.
 
 use rand::rngs::StdRng;
 use rand::{Rng, RngExt, SeedableRng};
 use rewsac_common::algo::imagine::TransitionSets;
 use rewsac_common::algo::reweight::Reweighter;
 use rewsac_common::algo::sac::{Sac, SacBatch};
-use rewsac_common::config::{Overrides, Preset, ReweightConfig, SacConfig, resolve};
+use rewsac_common::config::{
+    Overrides, Preset, ReweightConfig, SacConfig, WeightOptimizer, resolve,
+};
+use rewsac_common::nn::Adam;
 use rewsac_common::replay::{Batch, ReplayBuffer, Transition};
 
 const OBS: usize = 2;
@@ -181,6 +184,40 @@ fn a_meta_step_repeats_exactly() {
     assert_eq!(a.0, b.0);
     assert_eq!(a.1, b.1);
     assert!(a.0.grad_norm > 0.0);
+}
+
+/// `reweight.optimizer = "sgd"` steps `θ_w` by Algorithm 1's `θ_w − μ_w ∇J_meta` exactly;
+/// `"adam"` by Adam on the same gradient; both start from the same `θ_w` and draw the same
+/// gradient, and they move it differently.
+#[test]
+fn each_optimizer_steps_along_the_meta_gradient() {
+    let step_with = |optimizer: WeightOptimizer| {
+        let mut rng = StdRng::seed_from_u64(9);
+        let (sac_config, reweight) = configs();
+        let reweight = ReweightConfig { optimizer, lr: 0.5, ..reweight };
+        let sac = Sac::<f32>::new(OBS, ACT, &sac_config, &mut rng);
+        let mut reweighter = Reweighter::new(OBS, ACT, &reweight, &mut rng);
+        let replay = replay(&mut rng);
+        let mut real = Batch::default();
+        replay.sample(64, &mut rng, &mut real).map_err(|e| e.to_string()).unwrap();
+        let meta_sets = sets(16, &mut rng);
+        let before = reweighter.state.clone();
+        let stats = reweighter.meta_step(&sac, &meta_sets, &real, &mut rng);
+        assert!(stats.is_ok_and(|s| s.grad_norm > 0.0));
+        (before, reweighter.gradient().to_vec(), reweighter.state)
+    };
+    let (before, g, sgd) = step_with(WeightOptimizer::Sgd);
+    let expected: Vec<f32> = before.theta_w.iter().zip(&g).map(|(&t, &g)| t - 0.5 * g).collect();
+    assert_eq!(sgd.theta_w, expected, "θ_w ← θ_w − μ_w ∇J_meta");
+    assert_eq!(sgd.adam, before.adam, "SGD leaves Adam's moments alone");
+
+    let (before_adam, g_adam, adam) = step_with(WeightOptimizer::Adam);
+    assert_eq!((&before_adam.theta_w, &g_adam), (&before.theta_w, &g), "the same gradient");
+    let mut reference: Adam<f32> = before.adam.clone();
+    let mut theta = before.theta_w.clone();
+    reference.step(&mut theta, &g);
+    assert_eq!(adam.theta_w, theta, "Adam's step on ∇J_meta");
+    assert_ne!(adam.theta_w, sgd.theta_w);
 }
 
 /// Feature rows that do not fit the sets are an error naming both sizes, not a panic.

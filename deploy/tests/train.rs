@@ -59,6 +59,7 @@ fn a_smoke_run_writes_the_whole_run_directory() {
         "metrics/train.jsonl",
         "metrics/episodes.jsonl",
         "metrics/eval.jsonl",
+        "metrics/resources.jsonl",
         "checkpoints/latest.bin",
         "summary.json",
     ] {
@@ -79,6 +80,15 @@ fn a_smoke_run_writes_the_whole_run_directory() {
         assert!(summary.get(key).is_some(), "summary.json lacks {key}: {summary}");
     }
     assert_eq!(summary["env_steps"], 600);
+    // A resources row per checkpoint (every 200 env steps of the smoke preset), each with the
+    // checkpoint's size on disk and the process's peak memory.
+    let resources = rows(&dir, "resources");
+    let steps: Vec<u64> = resources.iter().filter_map(|r| r["env_step"].as_u64()).collect();
+    assert_eq!(steps, [200, 400, 600], "{resources:?}");
+    for r in &resources {
+        assert!(r["checkpoint_bytes"].as_u64().is_some_and(|b| b > 1000), "{r}");
+        assert!(r["peak_rss_bytes"].as_u64().is_some_and(|b| b > 1 << 20), "{r}");
+    }
     // The binary says what it was built from: the workspace's version and a commit (or that
     // there was no git checkout).
     let build = summary["build"].as_str().unwrap_or_default();

@@ -7,6 +7,7 @@
 //! - [`evaluate()`]: deterministic evaluation episodes.
 //! - [`Trainer`]: Algorithm 1 as one type with public phase functions; [`train`]: its loop.
 //! - [`diagnostics`]: the weights' metrics rows (quantiles, by depth, probes).
+//! - [`resources`]: a run's cost per checkpoint: env steps/s, fit share, memory, checkpoint size.
 //! - [`trace`]: SAC's loop with every draw written down, for lockstep comparisons with a
 //!   reference implementation.
 //! - The roles: [`actor`] (an actor's env steps) and [`real_batch`] (their rows),
@@ -28,6 +29,7 @@ pub mod imagination;
 mod metrics;
 mod model_based;
 pub mod real_batch;
+pub mod resources;
 mod run_dir;
 mod sac_step;
 pub mod schedule;

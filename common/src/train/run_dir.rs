@@ -5,6 +5,10 @@
 //! RUN_DIR/metrics/train.jsonl    losses, α, entropy, speed, every `log.train_every` steps
 //! RUN_DIR/metrics/episodes.jsonl every finished training episode: return, length
 //! RUN_DIR/metrics/eval.jsonl     every evaluation: mean ± std of the deterministic policy
+//! RUN_DIR/metrics/model.jsonl    every ensemble fit (PE-SAC, ReW-PE-SAC)
+//! RUN_DIR/metrics/weights.jsonl  every iteration's weights and meta step (ReW-PE-SAC)
+//! RUN_DIR/metrics/probes.jsonl   the weights of probe sets by λ_e (ReW-PE-SAC)
+//! RUN_DIR/metrics/resources.jsonl every checkpoint: env steps/s, fit share, memory, size
 //! RUN_DIR/checkpoints/latest.bin the newest checkpoint (replaced atomically)
 //! RUN_DIR/checkpoints/policy-<step>.bin  the policy at every checkpoint (nn::snapshot)
 //! RUN_DIR/logs/                  process logs

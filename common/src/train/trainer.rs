@@ -15,6 +15,7 @@ use super::evaluate::{CriticCheck, EvalResult, evaluate};
 use super::metrics::MetricsWriter;
 use super::model_based::ModelBased;
 use super::real_batch::RealBatch;
+use super::resources::ResourceLog;
 use super::run_dir::{ParamChecksums, RunDir, Summary, checksum_hex};
 use super::sac_step::Minibatch;
 use crate::algo::reweight::MetaStats;
@@ -171,6 +172,9 @@ pub struct Trainer {
     model_based: Option<ModelBased>,
     /// One per stream of [`STREAMS`]; `None` for a stream another process writes.
     writers: Vec<Option<MetricsWriter>>,
+    /// `metrics/resources.jsonl` (the single process only: a pipeline's learner neither fits
+    /// nor checkpoints the run).
+    resources: Option<ResourceLog>,
     /// The learner of a pipeline: its inputs come from other processes, it has no actors
     /// and writes no model rows or checkpoints.
     pipeline_learner: bool,
@@ -283,7 +287,9 @@ impl Trainer {
             .collect::<anyhow::Result<Vec<_>>>()?;
         let (sac, replay) = Self::fresh_learner(config, actors[0].spec())?;
         let writers = Self::open_writers(&dir, &[], &STREAMS)?;
-        Self::assemble(config, dir, actors, sac, replay, writers)
+        let mut trainer = Self::assemble(config, dir, actors, sac, replay, writers)?;
+        trainer.resources = Some(ResourceLog::open(&trainer.dir.metrics_path("resources"), 0)?);
+        Ok(trainer)
     }
 
     /// A fresh SAC learner (from the learner's stream) and an empty replay buffer for a task
@@ -398,6 +404,10 @@ impl Trainer {
         }
         run.interval_first_step = ck.env_steps;
         run.interval_first_update = run.sac.state.updates;
+        if !learner {
+            let path = run.dir.metrics_path("resources");
+            run.resources = Some(ResourceLog::open(&path, ck.env_steps)?);
+        }
         Ok(run)
     }
 
@@ -424,6 +434,7 @@ impl Trainer {
             replay,
             model_based,
             writers,
+            resources: None,
             pipeline_learner: false,
             env_steps: 0,
             episodes: 0,
@@ -553,7 +564,14 @@ impl Trainer {
         let ck = self.checkpoint_state()?;
         self.write_policy_snapshot()?;
         if !self.pipeline_learner {
-            return ck.save(&self.dir.latest_checkpoint());
+            let (path, started) = (self.dir.latest_checkpoint(), Instant::now());
+            ck.save(&path)?;
+            let saved = (started.elapsed().as_secs_f64(), std::fs::metadata(&path)?.len());
+            let (step, wall, replay) = (self.env_steps, self.wall_s(), self.replay.len());
+            if let Some(log) = &mut self.resources {
+                log.row(step, wall, replay, saved)?;
+            }
+            return Ok(());
         }
         // A pipeline's learner writes its part of the run's checkpoint, when the other
         // processes write theirs.

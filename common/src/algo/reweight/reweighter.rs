@@ -166,6 +166,11 @@ impl Reweighter {
         }
     }
 
+    /// `∂J_meta/∂θ_w` of the last meta step (empty before the first).
+    pub fn gradient(&self) -> &[f32] {
+        &self.g
+    }
+
     /// Merges the features of `sets` into the running statistics.
     pub fn observe(&mut self, sets: &TransitionSets) {
         self.state.features.update(&sets.features);

@@ -101,6 +101,9 @@ impl Trainer {
             return Ok(None);
         }
         let report = mb.refit(&self.config, &self.replay);
+        if let Some(log) = &mut self.resources {
+            log.add_fit(report.wall_s);
+        }
         if let Some(w) = &mut self.writers[MODEL] {
             w.write(&mb.row(self.env_steps, &report))?;
         }
