@@ -4,10 +4,12 @@
 //! episodes with their return and speed), `rewsac train` (the single-process trainer),
 //! `rewsac launch` (the multi-process pipeline), `rewsac eval` (a run's policy) and
 //! `rewsac experiment` (a grid of runs from an experiment file), `rewsac report` (its table
-//! and figures) and `rewsac bench` (end-to-end throughput).
+//! and figures), `rewsac bench` (end-to-end throughput) and `rewsac cost` (a run's wall time
+//! at the paper's scale, predicted from measured fits and iterations).
 
 mod bench;
 mod config_args;
+mod cost;
 mod eval;
 mod exe;
 mod experiment;
@@ -44,6 +46,8 @@ enum Command {
     Report(report::Args),
     /// End-to-end throughput of each algorithm, in one process and in the pipeline.
     Bench(bench::Args),
+    /// Predict a long run's wall time from fits and iterations timed at growing replay sizes.
+    Cost(cost::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -64,6 +68,7 @@ fn main() -> std::process::ExitCode {
         Command::Experiment(args) => experiment::run(&args),
         Command::Report(args) => report::run(&args).map(|()| std::process::ExitCode::SUCCESS),
         Command::Bench(args) => bench::run(&args),
+        Command::Cost(args) => cost::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -119,6 +119,21 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
         .unwrap();
     assert_eq!(unmarked.status.code(), Some(1));
     assert!(stderr(&unmarked).contains("lacks the marker lines"), "{}", stderr(&unmarked));
+    // The same runs split over two experiment directories give the same table; a run in both
+    // is refused.
+    let parts = [out_dir("smoke-part-a"), out_dir("smoke-part-b")];
+    for (i, run) in runs.iter().enumerate() {
+        let part = &parts[usize::from(run.contains("model-1-layer") || run.starts_with("rew"))];
+        std::fs::create_dir_all(part).unwrap();
+        let copied = Command::new("cp").arg("-r").arg(out.join(run)).arg(part).status().unwrap();
+        assert!(copied.success(), "copy {i}");
+    }
+    let split = Command::new(bin("rewsac")).arg("report").args(&parts).output().unwrap();
+    assert!(split.status.success(), "{}", stderr(&split));
+    assert_eq!(std::fs::read_to_string(parts[0].join("report/table.md")).unwrap(), table);
+    let twice = Command::new(bin("rewsac")).arg("report").args([&out, &parts[1]]).output().unwrap();
+    assert_eq!(twice.status.code(), Some(1));
+    assert!(stderr(&twice).contains("a grid cell counts once"), "{}", stderr(&twice));
     // Learning curves (also by model depth), critic loss and ReW-PE-SAC's weights: whole PNGs,
     // not blank.
     let figures = [

@@ -1,5 +1,6 @@
-//! `rewsac report EXPERIMENT_DIR`: the paper's table and figures from an experiment's run
-//! directories, into `EXPERIMENT_DIR/report/`. The table: per task and algorithm (with its
+//! `rewsac report EXPERIMENT_DIR [MORE_DIRS…]`: the paper's table and figures from the run
+//! directories of one experiment or several (a comparison that spans grids, such as the model
+//! depth's 2-layer runs beside another grid's 4-layer ones), into `EXPERIMENT_DIR/report/`. The table: per task and algorithm (with its
 //! variant), the final performance, the evaluation return averaged over each run's last 5000
 //! env steps (the paper's Table 1), as mean ± std over seeds (`table.md`, `table.csv`, and
 //! printed). The figures, per task: learning curves (`curves-<task>.png`), the real-sample
@@ -26,8 +27,11 @@ pub const FINAL_WINDOW: u64 = 5000;
 /// Arguments of `rewsac report`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// An experiment's directory (`rewsac experiment`'s `--out`).
+    /// An experiment's directory (`rewsac experiment`'s `--out`): the report goes into its
+    /// `report/`.
     dir: PathBuf,
+    /// More experiment directories whose runs join the table and figures.
+    more: Vec<PathBuf>,
     /// Also write the Results section into this Markdown file, between its lines
     /// `<!-- rewsac report: begin -->` and `<!-- rewsac report: end -->`.
     #[arg(long)]
@@ -39,6 +43,8 @@ pub struct Args {
 pub(crate) struct RunResult {
     /// Its directory's name.
     run: String,
+    /// Its directory.
+    dir: PathBuf,
     task: String,
     /// The algorithm's name.
     algo: String,
@@ -77,13 +83,29 @@ pub(crate) struct RunResult {
 /// # Errors
 /// If the directory holds no run with an evaluation, or a run's files cannot be read.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let results = collect(&args.dir)?;
+    let dirs: Vec<&Path> =
+        std::iter::once(&args.dir).chain(&args.more).map(|d| d.as_path()).collect();
+    let mut results = Vec::new();
+    for dir in &dirs {
+        for run in collect(dir)? {
+            if let Some(twin) = results.iter().find(|r: &&RunResult| r.run == run.run) {
+                anyhow::bail!(
+                    "run {} is in both {} and {}: a grid cell counts once; leave one directory out",
+                    run.run,
+                    twin.dir.display(),
+                    dir.display()
+                );
+            }
+            results.push(run);
+        }
+    }
     if results.is_empty() {
         anyhow::bail!(
             "{} holds no run with an evaluation; give the directory of `rewsac experiment --out`",
-            args.dir.display()
+            dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
         );
     }
+    results.sort_by(|a, b| (a.order, &a.label, a.seed).cmp(&(b.order, &b.label, b.seed)));
     let (markdown, csv) = table::tables(&results);
     let out = args.dir.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -91,7 +113,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::write(out.join("table.csv"), &csv)?;
     print!("{markdown}");
     let figures = figures::draw_all(&results, &out)?;
-    let header = results::header(&args.dir, &results);
+    let header = results::header(&dirs, &results);
     let section = results::section(&header, &results, &markdown, &figures, &out);
     std::fs::write(out.join("results.md"), section)?;
     eprintln!(
@@ -141,7 +163,9 @@ fn profile(run: &RunDir, stream: &str, field: &str, from: u64) -> Vec<(u64, f64)
         .collect()
 }
 
-/// Every run directory under `dir` that has evaluations, sorted by name.
+/// Every run directory under `dir` that has evaluations, sorted by name. [`run`] orders the
+/// runs of every directory together: tasks in the paper's order, algorithms as SAC, PE-SAC,
+/// ReW-PE-SAC, variants by name.
 fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
     let task_order: Vec<String> =
         rewsac_common::env::task_infos()?.into_iter().map(|i| i.name.to_string()).collect();
@@ -176,6 +200,7 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
             .unwrap_or("");
         results.push(RunResult {
             run: name.clone(),
+            dir: path.clone(),
             task: config.run.task.clone(),
             algo: algo.to_string(),
             label: format!("{algo}{variant}"),
@@ -203,7 +228,5 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
             ),
         });
     }
-    // Tasks in the paper's order, algorithms as SAC, PE-SAC, ReW-PE-SAC, variants by name.
-    results.sort_by(|a, b| (a.order, &a.label, a.seed).cmp(&(b.order, &b.label, b.seed)));
     Ok(results)
 }

@@ -17,17 +17,18 @@ pub const END: &str = "<!-- rewsac report: end -->";
 
 /// The section's opening: where and when it was made, from which runs, on what machine and
 /// with which versions. Computed once, so every copy of the section says the same.
-pub(crate) fn header(dir: &Path, results: &[RunResult]) -> String {
+pub(crate) fn header(dirs: &[&Path], results: &[RunResult]) -> String {
     let finished = results.iter().filter(|r| r.finished).count();
     let mut md = String::from("## Results\n\n");
+    let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
     let _ = writeln!(
         md,
         "Made by `rewsac report {}` on {} from the {} runs there with an evaluation in their \
          final window ({finished} finished).{}\n",
-        dir.display(),
+        names.join(" "),
         now_utc(),
         results.len(),
-        missing(dir, results)
+        dirs.iter().map(|d| missing(d, results)).collect::<String>()
     );
     let _ = writeln!(md, "- **Machine:** {}.", machine());
     let builds = results.iter().filter_map(|r| r.build.as_ref()).map(|b| format!("rewsac {b}"));

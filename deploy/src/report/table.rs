@@ -77,6 +77,7 @@ mod tests {
     fn result(task: &str, label: &str, seed: u64, final_return: f64) -> RunResult {
         RunResult {
             run: format!("{label}-{task}-seed{seed}"),
+            dir: format!("{label}-{task}-seed{seed}").into(),
             task: task.into(),
             algo: label.into(),
             label: label.into(),
