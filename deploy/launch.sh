@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The main job: the multi-process pipeline (actors, model-trainer, weight-meta, learner over
-# iceoryx2 shared memory) writing a run directory under runs/ (DESIGN.md §7).
+# iceoryx2 shared memory) writing a run directory under runs/ (docs/design.md §7).
 #   deploy/launch.sh [rewsac launch flags]
 # Defaults: --algo rew-pe-sac --task HalfCheetah --preset fast (100 000 env steps), one actor
 # per core, sync mode. Ctrl-C stops every process cleanly.

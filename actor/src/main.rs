@@ -1,6 +1,6 @@
 //! `rewsac-actor`: one actor of a pipeline run. Each iteration it takes
 //! `pipeline.steps_per_actor` env steps of its own task instance with the newest policy
-//! snapshot and publishes them on `real` (DESIGN.md §2, the interact row). Started by
+//! snapshot and publishes them on `real` (docs/design.md §2, the interact row). Started by
 //! `rewsac launch`, not by hand.
 
 use clap::Parser;

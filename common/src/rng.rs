@@ -1,6 +1,6 @@
 //! Seeded random streams, one per role.
 //!
-//! Every random draw in rewsac comes from a stream derived from `(seed, role, id)` (DESIGN.md
+//! Every random draw in rewsac comes from a stream derived from `(seed, role, id)` (docs/design.md
 //! §2): each actor by its id, the model trainer, weight-meta, the learner, evaluation. The same
 //! triple always gives the same stream, in one process or across processes, which is what makes
 //! runs reproducible and a multi-process run comparable with the single-process reference.

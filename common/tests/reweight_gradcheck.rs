@@ -1,4 +1,4 @@
-//! The meta-gradient of DESIGN.md §3 (paper Eq. 3–7) against central finite differences in
+//! The meta-gradient of docs/design.md §3 (paper Eq. 3–7) against central finite differences in
 //! f64: `∂J_meta/∂w_i` by per-set dot products against differences of `J_meta(θ'(w))`, and
 //! `∂J_meta/∂θ_w` through the weight network against differences of the whole chain
 //! (weight network → weights → θ' → J_meta).

@@ -23,7 +23,7 @@ fn sac_updates_allocate_nothing_in_steady_state() {
     let paper = resolve(Preset::Paper, &Overrides::default()).expect("the paper preset resolves");
     assert_eq!(paper.sac.hidden, [256, 256]);
     for threads in [1, 2] {
-        // The paper preset's SAC (DESIGN.md §5) on the trainer's shapes.
+        // The paper preset's SAC (docs/design.md §5) on the trainer's shapes.
         let cfg = SacConfig { batch_size: n, threads, ..paper.sac.clone() };
         let mut sac = Sac::<f32>::new(obs, act, &cfg, &mut StdRng::seed_from_u64(6));
         let mut noise = StdRng::seed_from_u64(7);

@@ -1,7 +1,7 @@
 //! `rewsac-learner`: the learner of a pipeline run. Each iteration it takes the actors' real
 //! rows, the weight network after weight-meta's meta step and the model-trainer's rollouts,
 //! runs the `K` reweighted SAC updates and the real update, publishes the policy and the
-//! critics, and writes the run's metrics (DESIGN.md §2, the last row). Its loop is the
+//! critics, and writes the run's metrics (docs/design.md §2, the last row). Its loop is the
 //! learner's half of [`rewsac_common::train::Trainer`], so a `sync` run is the single-process
 //! run. Started by `rewsac launch`, not by hand.
 

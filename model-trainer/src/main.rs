@@ -1,6 +1,6 @@
 //! `rewsac-model-trainer`: the model-trainer of a pipeline run (PE-SAC, ReW-PE-SAC). Each
 //! iteration it adds the actors' real rows to its replay buffer, refits the ensemble when due,
-//! and imagines the meta step's sets, the training rollouts and the probes (DESIGN.md §2, the
+//! and imagines the meta step's sets, the training rollouts and the probes (docs/design.md §2, the
 //! fit and imagine rows). Started by `rewsac launch`, not by hand.
 
 use clap::Parser;

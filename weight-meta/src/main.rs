@@ -2,7 +2,7 @@
 //! it adds the actors' real rows to its replay buffer, takes the meta step of the weight
 //! network on the model-trainer's meta sets against the learner's newest critics and policy,
 //! publishes the weight network, and merges the features of the training rollouts into its
-//! statistics (DESIGN.md §2, the meta-step row). Started by `rewsac launch`, not by hand.
+//! statistics (docs/design.md §2, the meta-step row). Started by `rewsac launch`, not by hand.
 
 use clap::Parser;
 use rewsac_common::algo::imagine::TransitionSets;

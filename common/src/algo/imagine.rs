@@ -1,4 +1,4 @@
-//! Imaginary transition sets (DESIGN.md §3, the paper's §Dynamics Model): trajectory sampling
+//! Imaginary transition sets (docs/design.md §3, the paper's §Dynamics Model): trajectory sampling
 //! through the ensemble.
 //!
 //! From an imagined state `ŝ_t` and action `a_t`, each of the `B` members gives

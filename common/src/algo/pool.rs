@@ -1,4 +1,4 @@
-//! The imaginary pool (DESIGN.md §3): the transition sets of the last `retain` iterations,
+//! The imaginary pool (docs/design.md §3): the transition sets of the last `retain` iterations,
 //! sampled transition by transition, each carrying the weight of its set.
 //!
 //! With a weight network ([`SetScorer`]), a drawn set's weight is the one the newest `θ_w`

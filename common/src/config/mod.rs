@@ -40,7 +40,7 @@ pub use schema::*;
 /// A named set of defaults: `deploy/configs/<name>.toml`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Preset {
-    /// The paper's settings (DESIGN.md §5).
+    /// The paper's settings (docs/design.md §5).
     Paper,
     /// Sized for a 2-core machine; the default.
     #[default]

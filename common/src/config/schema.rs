@@ -1,5 +1,5 @@
 //! The run configuration: every knob of a run, grouped by the part of the system that reads it.
-//! Defaults are DESIGN.md §5; the presets in `deploy/configs/` override them.
+//! Defaults are docs/design.md §5; the presets in `deploy/configs/` override them.
 
 use serde::{Deserialize, Serialize};
 
@@ -98,7 +98,7 @@ pub struct SacConfig {
     pub threads: usize,
 }
 
-/// `[model]`: the bootstrapped ensemble (DESIGN.md §3, §5).
+/// `[model]`: the bootstrapped ensemble (docs/design.md §3, §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
@@ -132,7 +132,7 @@ pub struct ModelConfig {
     pub threads: usize,
 }
 
-/// `[imagine]`: transition sets, the imaginary pool and the updates on it (DESIGN.md §3, §5).
+/// `[imagine]`: transition sets, the imaginary pool and the updates on it (docs/design.md §3, §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ImagineConfig {
@@ -152,7 +152,7 @@ pub struct ImagineConfig {
     pub real_updates_per_step: usize,
 }
 
-/// `[reweight]`: the weight network and its meta step (ReW-PE-SAC; DESIGN.md §3, §5).
+/// `[reweight]`: the weight network and its meta step (ReW-PE-SAC; docs/design.md §3, §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReweightConfig {
@@ -177,7 +177,7 @@ pub struct ReweightConfig {
     /// Env steps between meta steps.
     pub meta_every: u64,
     /// Divide each imaginary minibatch's weights by their mean before the SAC update (not in
-    /// the meta step). DESIGN.md §3's loss is `(1/n) Σ w J` (`false`); with `true` only the
+    /// the meta step). docs/design.md §3's loss is `(1/n) Σ w J` (`false`); with `true` only the
     /// relative weights act, and the balance of imaginary and real updates in the shared Adam
     /// stays PE-SAC's however low the weights fall.
     pub normalize_weights: bool,

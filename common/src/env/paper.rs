@@ -1,4 +1,4 @@
-//! The paper's six tasks (the model-based RL benchmark of Wang et al. 2019, DESIGN.md §4).
+//! The paper's six tasks (the model-based RL benchmark of Wang et al. 2019, docs/design.md §4).
 //!
 //! Horizon 1000, no early termination, Gymnasium's MJCF files and reset noise. The observation
 //! is `qpos[skip..] ++ qvel`, and the reward is evaluated on the next observation `s'`:

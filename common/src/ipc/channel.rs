@@ -1,4 +1,4 @@
-//! The pipeline's services (DESIGN.md §2, §6) and their settings. Every process opens a
+//! The pipeline's services (docs/design.md §2, §6) and their settings. Every process opens a
 //! service through [`Channel::qos`], so all of them ask iceoryx2 for the same settings: the
 //! first opener's settings are minimums for the others (toolchain.md §2.3, gotcha 3).
 

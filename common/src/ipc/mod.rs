@@ -1,4 +1,4 @@
-//! The pipeline's transport (DESIGN.md §6): iceoryx2 publish–subscribe services named
+//! The pipeline's transport (docs/design.md §6): iceoryx2 publish–subscribe services named
 //! `rewsac/<run-id>/<channel>`, each frame a `[f32]` (or bincode `[u8]`) payload behind a
 //! `#[repr(C)]` [`FrameHeader`], and an event service of the same name that wakes blocked
 //! subscribers.

@@ -3,7 +3,7 @@
 //!
 //! Raw output per sample: `[μ (A), ρ (A)]`; `log σ = clamp(ρ, LOG_STD_MIN, LOG_STD_MAX)`.
 //! With noise `ε ~ N(0, I)` held fixed (the reparameterisation) and temperature factor `λ`
-//! (π_e of DESIGN.md §3 scales the pre-tanh std by `√λ`):
+//! (π_e of docs/design.md §3 scales the pre-tanh std by `√λ`):
 //! `u = μ + √λ σ ε`, `a = tanh u`,
 //! `log π(a|s) = Σᵢ [−½εᵢ² − log(√λ σᵢ) − ½ log 2π − log(1 − tanh² uᵢ)]`,
 //! with `log(1 − tanh² u) = 2(log 2 − u − softplus(−2u))` (stable for large |u|) — or, with a

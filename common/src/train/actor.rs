@@ -1,6 +1,6 @@
 //! One actor of Algorithm 1's interact phase: its own task instance, stepped with the newest
 //! policy. The single-process trainer runs `pipeline.actors` of them in id order; the
-//! pipeline runs each in its own process. Both draw from the same streams (DESIGN.md §2):
+//! pipeline runs each in its own process. Both draw from the same streams (docs/design.md §2):
 //!
 //! - an iteration's transitions are numbered actor by actor, `steps_per_actor` each, and the
 //!   action of transition `i` comes from the actor stream `i`;

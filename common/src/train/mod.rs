@@ -1,5 +1,5 @@
 //! The single-process trainer, the reference loop of every algorithm, writing the run
-//! directory of DESIGN.md §7; and the role functions of Algorithm 1 that it and the
+//! directory of docs/design.md §7; and the role functions of Algorithm 1 that it and the
 //! pipeline's processes both run.
 //!
 //! - [`RunDir`]: the directory layout, `config.toml`, metrics streams, `summary.json`.

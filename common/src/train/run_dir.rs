@@ -1,4 +1,4 @@
-//! The run directory of DESIGN.md §7:
+//! The run directory of docs/design.md §7:
 //!
 //! ```text
 //! RUN_DIR/config.toml            the fully resolved config

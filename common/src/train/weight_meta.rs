@@ -1,4 +1,4 @@
-//! Weight-meta's phase of Algorithm 1: the meta step of the weight network (DESIGN.md §3,
+//! Weight-meta's phase of Algorithm 1: the meta step of the weight network (docs/design.md §3,
 //! paper Eq. 3–7) on the iteration's meta sets and `N_v` real transitions.
 
 use crate::algo::imagine::TransitionSets;

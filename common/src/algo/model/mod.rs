@@ -1,4 +1,4 @@
-//! The dynamics model of PE-SAC and ReW-PE-SAC (DESIGN.md §3, §5): a bootstrapped ensemble of
+//! The dynamics model of PE-SAC and ReW-PE-SAC (docs/design.md §3, §5): a bootstrapped ensemble of
 //! `B` Gaussian MLPs on standardised `[s, a]` predicting `Δs = s' − s`.
 //!
 //! [`DynamicsModel::fit`] refits on all real data: a shuffled holdout split (a fraction, at

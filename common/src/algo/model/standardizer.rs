@@ -1,4 +1,4 @@
-//! Per-dimension standardisation of the model's inputs `[s, a]` (DESIGN.md §3): fitted on the
+//! Per-dimension standardisation of the model's inputs `[s, a]` (docs/design.md §3): fitted on the
 //! training data at every refit, applied before every forward pass.
 
 use serde::{Deserialize, Serialize};

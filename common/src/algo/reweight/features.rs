@@ -1,4 +1,4 @@
-//! The weight network's input standardisation (DESIGN.md §3: features "standardised per
+//! The weight network's input standardisation (docs/design.md §3: features "standardised per
 //! dimension (running statistics)"): per-dimension mean and variance over every feature row
 //! seen so far, merged batch by batch.
 

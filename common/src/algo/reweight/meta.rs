@@ -1,4 +1,4 @@
-//! The meta-gradient of the set weights (DESIGN.md §3, the paper's Eq. 3–7), as a function of
+//! The meta-gradient of the set weights (docs/design.md §3, the paper's Eq. 3–7), as a function of
 //! explicit parameters so that finite differences can check it in f64.
 //!
 //! With `N` imaginary sets of `S = M·B` transitions each and weights `w_i`:

@@ -1,4 +1,4 @@
-//! The weight network `w(x_tr; θ_w) ∈ (0, 1)` (DESIGN.md §3, the paper's §Weight Prediction
+//! The weight network `w(x_tr; θ_w) ∈ (0, 1)` (docs/design.md §3, the paper's §Weight Prediction
 //! Network): a GRU over the depths `h = 0..H−1` of each rollout's standardised feature rows,
 //! then linear → sigmoid at every depth, so the weight of `tr_h` reads the features of
 //! `tr_0 … tr_h` (model errors accumulate along a rollout).
@@ -171,7 +171,7 @@ impl WeightNet {
     }
 
     /// PyTorch's initialisation of the GRU and the head, then the head's bias set to
-    /// `last_bias` (3.0: every weight starts near σ(3) ≈ 0.95, DESIGN.md §3).
+    /// `last_bias` (3.0: every weight starts near σ(3) ≈ 0.95, docs/design.md §3).
     pub fn init<T: Real>(&self, p: &mut [T], last_bias: f64, rng: &mut dyn Rng) {
         self.gru.init(p, rng);
         let h = &self.head;

@@ -1,4 +1,4 @@
-//! SAC's networks and losses (DESIGN.md §3), each a function of explicit parameter slices so
+//! SAC's networks and losses (docs/design.md §3), each a function of explicit parameter slices so
 //! that gradients can be checked against finite differences and reused by the meta step.
 //!
 //! With per-sample weights `w` (all ones for plain SAC) and batch size `n`:
@@ -220,7 +220,7 @@ impl SacNets {
         self.head.sample(raw, eps, n, T::one(), &mut ws.actions, &mut ws.log_prob);
     }
 
-    /// Critic targets `y` (`n`) of DESIGN.md §3, with `a' = tanh(μ(s') + σ(s') ε')`.
+    /// Critic targets `y` (`n`) of docs/design.md §3, with `a' = tanh(μ(s') + σ(s') ε')`.
     #[allow(clippy::too_many_arguments)]
     pub fn critic_targets<T: Real>(
         &self,

@@ -235,7 +235,7 @@ impl<T: Real> Sac<T> {
         );
         s.adam_policy.step(&mut s.policy, &self.grad_policy);
 
-        // α is trained on every sample without weights (DESIGN.md §3).
+        // α is trained on every sample without weights (docs/design.md §3).
         let g_alpha = SacNets::temperature_gradient(&self.ws.log_prob, self.target_entropy);
         let mut log_alpha = [s.log_alpha];
         s.adam_alpha.step(&mut log_alpha, &[g_alpha]);
