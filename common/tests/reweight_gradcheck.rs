@@ -1,4 +1,4 @@
-//! The meta-gradient of docs/design.md §3 (paper Eq. 3–7) against central finite differences in
+//! The meta-gradient of docs/design.md §3 (paper Eq. 1–5) against central finite differences in
 //! f64: `∂J_meta/∂w_i` by per-set dot products against differences of `J_meta(θ'(w))`, and
 //! `∂J_meta/∂θ_w` through the weight network against differences of the whole chain
 //! (weight network → weights → θ' → J_meta).
@@ -226,7 +226,7 @@ fn weight_network_chain_matches_finite_differences() {
     println!("chain relative error {err:.2e}");
 }
 
-/// `J_meta` is Eq. 3–5 as written: θ' from the weighted losses of all `N·S` transitions (each
+/// `J_meta` is Eq. 1–4 as written: θ' from the weighted losses of all `N·S` transitions (each
 /// transition its own row, `J(tr_i)` a sum over the set), then SAC's losses on the real batch
 /// at θ'. The meta step's set-level shortcut (`∇J_Q(tr_i) = S (Q − ȳ_i) ∇Q`) must agree.
 #[test]
@@ -313,6 +313,6 @@ fn the_objective_is_eq_3_to_5_computed_transition_by_transition() {
     let direct = jq.loss + jpi.loss;
     assert!(
         (from_meta - direct).abs() <= 1e-12 * direct.abs(),
-        "meta step {from_meta}, Eq. 3–5 directly {direct}"
+        "meta step {from_meta}, Eq. 1–4 directly {direct}"
     );
 }

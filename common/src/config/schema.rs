@@ -168,7 +168,7 @@ pub struct ReweightConfig {
     pub optimizer: WeightOptimizer,
     /// `μ_w`: the learning rate of `θ_w` (Adam's or SGD's).
     pub lr: f64,
-    /// `μ`: the inner step `θ' = θ − μ ∇…` of Eq. 3 (the paper's SAC learning rate).
+    /// `μ`: the inner step `θ' = θ − μ ∇…` of Eq. 1 (the paper's SAC learning rate).
     pub inner_lr: f64,
     /// `N_e`: rollouts along real action sequences per meta step.
     pub meta_rollouts: usize,

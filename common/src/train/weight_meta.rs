@@ -1,5 +1,5 @@
 //! Weight-meta's phase of Algorithm 1: the meta step of the weight network (docs/design.md §3,
-//! paper Eq. 3–7) on the iteration's meta sets and `N_v` real transitions.
+//! paper Eq. 1–5) on the iteration's meta sets and `N_v` real transitions.
 
 use crate::algo::imagine::TransitionSets;
 use crate::algo::reweight::{MetaStats, Reweighter};

@@ -1,12 +1,12 @@
-//! The meta-gradient of the set weights (docs/design.md §3, the paper's Eq. 3–7), as a function of
+//! The meta-gradient of the set weights (docs/design.md §3, the paper's Eq. 1–5), as a function of
 //! explicit parameters so that finite differences can check it in f64.
 //!
 //! With `N` imaginary sets of `S = M·B` transitions each and weights `w_i`:
-//! - Eq. 3: `θ_q' = θ_q − μ ∇ (1/N) Σ_i w_i J_Q(tr_i; θ_q)` and
+//! - Eq. 1: `θ_q' = θ_q − μ ∇ (1/N) Σ_i w_i J_Q(tr_i; θ_q)` and
 //!   `θ_π' = θ_π − μ ∇ (1/N) Σ_i w_i J_π(tr_i; θ_π)`, where `J(tr_i)` sums over the set's `S`
-//!   transitions (Eq. 4);
-//! - Eq. 5: `J_meta = J_Q(real; θ_q') + J_π(real; θ_π')` over `N_v` real transitions (means);
-//! - Eq. 6: `θ'` is linear in `w`, so
+//!   transitions (Eq. 2–3);
+//! - Eq. 4: `J_meta = J_Q(real; θ_q') + J_π(real; θ_π')` over `N_v` real transitions (means);
+//! - Eq. 5: `θ'` is linear in `w`, so
 //!   `∂J_meta/∂w_i = −(μ/N) [∇J_Q(tr_i; θ_q)·∇J_Q(real; θ_q') + ∇J_π(tr_i; θ_π)·∇J_π(real; θ_π')]`.
 //!
 //! A set's `S` transitions share `(ŝ, a)`, so `∇J_Q(tr_i) = Σ_k (Q(ŝ, a) − y_k) ∇Q(ŝ, a) =
@@ -22,7 +22,7 @@
 //!
 //! Fixed within one meta step, so that `J_meta(w)` is a deterministic function: the critic
 //! targets (computed at `θ` with the given noise), the reparameterisation noise of every
-//! action, `α`, and the critics inside both actor losses (`θ_q`, not `θ_q'`: Eq. 6 pairs
+//! action, `α`, and the critics inside both actor losses (`θ_q`, not `θ_q'`: Eq. 5 pairs
 //! `J_π` with `θ_π` alone).
 
 use crate::algo::sac::{SacBatch, SacNets, SacWorkspace};
@@ -41,7 +41,7 @@ pub struct MetaParams<'a, T> {
     pub alpha: T,
     /// Discount `γ`.
     pub gamma: T,
-    /// Inner learning rate `μ` of Eq. 3.
+    /// Inner learning rate `μ` of Eq. 1.
     pub inner_lr: T,
 }
 
@@ -127,8 +127,8 @@ fn inner_step<T: Real>(theta: &[T], g: &[T], mu: T, out: &mut Vec<T>) {
     out.extend(theta.iter().zip(g).map(|(&t, &g)| t - mu * g));
 }
 
-/// `J_meta(θ'(w))` of Eq. 5 for the set weights `w` (`N`), and
-/// `log_weight_grad[i] = w_i ∂J_meta/∂w_i` by Eq. 6 (see the [module docs](self)).
+/// `J_meta(θ'(w))` of Eq. 4 for the set weights `w` (`N`), and
+/// `log_weight_grad[i] = w_i ∂J_meta/∂w_i` by Eq. 5 (see the [module docs](self)).
 ///
 /// # Panics
 /// If the slices do not have the lengths the docs of their fields give.
@@ -182,7 +182,7 @@ pub fn meta_gradient<T: Real>(
         ws.y_imagined.chunks_exact(s).map(|y| y.iter().fold(T::zero(), |a, &b| a + b) / scale),
     );
 
-    // Eq. 3 for θ_q: critic_loss's (1/N) Σ_i c_i ½ (Q_i − ȳ_i)² with c_i = S·w_i has the
+    // Eq. 1 for θ_q: critic_loss's (1/N) Σ_i c_i ½ (Q_i − ȳ_i)² with c_i = S·w_i has the
     // gradient of (1/N) Σ_i w_i J_Q(tr_i).
     let set_batch = SacBatch {
         n: n_sets,
@@ -205,7 +205,7 @@ pub fn meta_gradient<T: Real>(
     );
     inner_step(p.q, &ws.grad_q, mu, &mut ws.q_inner);
 
-    // Eq. 3 for θ_π, with the same c_i.
+    // Eq. 1 for θ_π, with the same c_i.
     ws.grad_policy.resize(p.policy.len(), T::zero());
     nets.actor_loss(
         p.policy,
@@ -220,7 +220,7 @@ pub fn meta_gradient<T: Real>(
     );
     inner_step(p.policy, &ws.grad_policy, mu, &mut ws.policy_inner);
 
-    // Eq. 5 at θ', and its gradients v = ∇J(real; θ').
+    // Eq. 4 at θ', and its gradients v = ∇J(real; θ').
     ws.v_q.resize(p.q.len(), T::zero());
     let critic = nets.critic_loss(&ws.q_inner, real, &ws.y_real, None, &mut ws.real, &mut ws.v_q);
     ws.v_policy.resize(p.policy.len(), T::zero());
@@ -236,7 +236,7 @@ pub fn meta_gradient<T: Real>(
         &mut ws.v_policy,
     );
 
-    // Eq. 6: both imaginary passes' deltas are (S·w_i/N)·(the set's delta), so the dots they
+    // Eq. 5: both imaginary passes' deltas are (S·w_i/N)·(the set's delta), so the dots they
     // give, times −μ, are w_i ∂J_meta/∂w_i.
     ws.critic_dots.clear();
     ws.critic_dots.resize(n_sets, T::zero());

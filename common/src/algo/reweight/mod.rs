@@ -1,4 +1,4 @@
-//! ReW-PE-SAC's contribution (docs/design.md §3, the paper's Eq. 3–7): a weight network that scores
+//! ReW-PE-SAC's contribution (docs/design.md §3, the paper's Eq. 1–6): a weight network that scores
 //! every imaginary transition set, trained by a meta-gradient so that training on the
 //! reweighted imaginary sets lowers SAC's losses on real data.
 //!

@@ -30,7 +30,7 @@ pub struct ChainWorkspace<T> {
 
 /// One meta step's whole chain (docs/design.md §3): the weights `w = σ(net(x; θ_w))` of the sets
 /// on `grid` from their standardised features `x`, `J_meta(θ'(w))`, and `∂J_meta/∂θ_w` into
-/// `g` by Eq. 6 and backpropagation through the weight network. The weights and
+/// `g` by Eq. 5 and backpropagation through the weight network. The weights and
 /// `w_i ∂J_meta/∂w_i` stay in `ws`.
 #[allow(clippy::too_many_arguments)]
 pub fn weight_net_gradient<T: Real>(
