@@ -1,7 +1,7 @@
 """rewsac SAC against Stable-Baselines3 SAC: the record of every learning run, and its statistics.
 
 Every run of either implementation goes into one CSV (deploy/results/sac-vs-sb3.csv), one row per
-evaluation, so that the README's learning tables can be recomputed and extended by anyone:
+evaluation, so that the learning tables of docs/experiments.md can be recomputed and extended by anyone:
 
     python3 deploy/peers/sac_vs_sb3.py add runs/sac-Hopper-v5-seed3 /tmp/sb3-s3.jsonl
     python3 deploy/peers/sac_vs_sb3.py report --task Hopper-v5 --at 100000

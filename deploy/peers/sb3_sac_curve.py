@@ -8,7 +8,7 @@ out, as rewsac does). Hyper-parameters are SB3's defaults except --learning-star
 
 usage: $HOME/.cache/rewsac-peers/bin/python deploy/peers/sb3_sac_curve.py \
            --env InvertedPendulum-v5 --steps 15000 --seed 1 --learning-starts 5000
-(the venv comes from ../shared/tools/peers/setup.sh)
+(the venv comes from deploy/peers/setup_peers.sh)
 """
 import argparse
 import json

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds a Python venv with mbrl-lib 0.2.0 (Facebook Research's MBPO/PETS library), for
 # deploy/peers/bench_mbrl_mbpo.py: the reference MBPO speed that rewsac's is compared against.
-# Separate from ../shared/tools/peers/setup.sh's venv because mbrl 0.2.0 needs Gymnasium 0.26.3
+# Separate from deploy/peers/setup_peers.sh's venv because mbrl 0.2.0 needs Gymnasium 0.26.3
 # and NumPy < 2. Same torch as there (2.15.0, CPU use; the PyPI wheel brings ~4 GB of CUDA
 # libraries).
 # Why these pins (every one is ==):

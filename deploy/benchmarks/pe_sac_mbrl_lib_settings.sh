@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# Issue 7's end-to-end benchmark with mbrl-lib's default MBPO HalfCheetah settings
+# The end-to-end benchmark with mbrl-lib's default MBPO HalfCheetah settings
 # (deploy/configs/mbrl-lib-halfcheetah.toml): PE-SAC on HalfCheetah-v5, 5000 random steps,
 # then 1000 learning steps, as `rewsac train` (2 actors' worth of env steps an iteration) and
 # as `rewsac launch --mode async --max-staleness 2` with 2 actors, alternating for ROUNDS
 # rounds. Env steps/s are the learner's 250-step windows of train.jsonl after the random
 # steps (each holds one refit); the table gives min and median, and CPU use per process of
 # the pipeline runs (metrics/pipeline.jsonl, mean over the learning part).
-#   deploy/acceptance/issue7-pe-sac.sh [ROUNDS] [--set KEY=VALUE...]  (stop other work first)
+#   deploy/benchmarks/pe_sac_mbrl_lib_settings.sh [ROUNDS] [--set KEY=VALUE...]  (stop other work first)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 rounds=${1:-1}

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Issue 7's actor benchmark: env steps/s of actor collection alone (SAC with every step random,
+# The actor benchmark: env steps/s of actor collection alone (SAC with every step random,
 # so the learner only fills its replay buffer) with 1 and 2 actors, for frames of 1 and 10 env
 # steps (`pipeline.steps_per_actor`), in alternating rounds. Rates are the learner's 10 000-step
 # windows of train.jsonl after the first; the table gives min and median over all rounds.
-#   deploy/acceptance/issue7-actors.sh [ROUNDS]      (stop other work on the machine first)
+#   deploy/benchmarks/actor_collection.sh [ROUNDS]      (stop other work on the machine first)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 rounds=${1:-3}

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# The README's pipeline speed table and the transport's share of wall time: ReW-PE-SAC, `fast`
+# The pipeline speed table of docs/pipeline.md and the transport's share of wall time: ReW-PE-SAC, `fast`
 # preset, the paper's HalfCheetah, 2 actors, one thread a process, 1600 env steps (1000
 # random, then a refit every 250), as `rewsac train`, `rewsac launch` (`sync`) and `rewsac
 # launch --mode async --max-staleness 2`. Prints each run's wall time and env steps/s while
 # learning, and per pipeline process its time in `send` and receiving (the transport's cost),
 # blocked in `send` on a full buffer and waiting for a frame (stalls), as % of wall time.
-#   deploy/acceptance/issue7-ipc-share.sh [--set KEY=VALUE...]  (stop other work first)
+#   deploy/benchmarks/ipc_share.sh [--set KEY=VALUE...]  (stop other work first)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 bin=${BIN:-target/release/rewsac}

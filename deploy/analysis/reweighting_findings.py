@@ -1,8 +1,8 @@
-"""Issue 6's acceptance tables from experiment directories: quick.toml's Hopper and Swimmer
-rows and the one ablation of normalize-weights.toml.
+"""The paper's reweighting findings from experiment directories, per seed: quick.toml's rows
+and the one ablation of normalize-weights.toml.
 
-usage: python3 deploy/acceptance/issue6-table.py [--tasks TASK,...] [DIR...]
-       (default --tasks Hopper,Swimmer, issue 6's; DIRs deploy/results/quick
+usage: python3 deploy/analysis/reweighting_findings.py [--tasks TASK,...] [DIR...]
+       (default --tasks Hopper,Swimmer; DIRs deploy/results/quick
        deploy/results/normalize-weights)
 
 Prints, per task: each algorithm's evaluation return at 20k env steps per seed (a run not yet
@@ -20,13 +20,13 @@ import json
 import pathlib
 import statistics
 
-parser = argparse.ArgumentParser(description="Issue 6's acceptance tables.")
+parser = argparse.ArgumentParser(description="The reweighting findings per seed.")
 parser.add_argument("--tasks", default="Hopper,Swimmer", help="comma-separated task names")
 parser.add_argument("dirs", nargs="*", type=pathlib.Path, default=[
     pathlib.Path("deploy/results/quick"), pathlib.Path("deploy/results/normalize-weights")])
 args = parser.parse_args()
 dirs = args.dirs
-# rew-pe-sac-normalized: the ablation (Hopper, seed 1; README, ReW-PE-SAC).
+# rew-pe-sac-normalized: the ablation (Hopper, seed 1; docs/experiments.md).
 ALGOS = ["rew-pe-sac", "pe-sac", "sac", "rew-pe-sac-normalized"]
 # The runs that learn weights; the ablation's rows appear where it has a run (Hopper, seed 1).
 REWEIGHTED = ["rew-pe-sac", "rew-pe-sac-normalized"]
