@@ -5,7 +5,9 @@
 #   .deps/mujoco/include/                                        MuJoCo headers from the same wheel
 #   .deps/mujoco/assets/*.xml                                    Gymnasium 1.4.0's MJCF assets
 #   .deps/venv/                                                  Python venv: gymnasium[mujoco]==1.4.0, mujoco==3.17.0
-#                                                                (the reference for the parity tests)
+#                                                                (the reference for the parity tests),
+#                                                                tensorboard==2.22.0 with protobuf==7.37.1
+#                                                                (the reader of deploy/tests/tensorboard.rs)
 #   .deps/fonts/DejaVuSans.ttf                                   the font of `rewsac report`'s figures
 #                                                                (Debian's fonts-dejavu-core)
 # Idempotent: prints nothing and exits 0 when everything is already in place.
@@ -14,12 +16,16 @@ set -euo pipefail
 
 MUJOCO_VERSION=3.17.0
 GYMNASIUM_VERSION=1.4.0
+# TensorBoard's reader for the event-file test, and protobuf pinned beside it: tensorboard
+# bounds protobuf only from below.
+TENSORBOARD_VERSION=2.22.0
+PROTOBUF_VERSION=7.37.1
 root=$(cd "$(dirname "$0")/.." && pwd)
 deps="$root/.deps"
 mj="$deps/mujoco"
 venv="$deps/venv"
 stamp_mj="$mj/.installed-$MUJOCO_VERSION-gym-$GYMNASIUM_VERSION"
-stamp_venv="$venv/.installed-$MUJOCO_VERSION-gym-$GYMNASIUM_VERSION"
+stamp_venv="$venv/.installed-$MUJOCO_VERSION-gym-$GYMNASIUM_VERSION-tb-$TENSORBOARD_VERSION-pb-$PROTOBUF_VERSION"
 font="$deps/fonts/DejaVuSans.ttf"
 
 say() { echo "setup: $*" >&2; }
@@ -72,12 +78,14 @@ fi
 ln -sfn mujoco/lib "$deps/run-deploy-setup.sh"
 
 if [ ! -f "$stamp_venv" ]; then
-  say "creating the parity-reference venv in $venv (gymnasium[mujoco]==$GYMNASIUM_VERSION, mujoco==$MUJOCO_VERSION)"
+  say "creating the venv in $venv (gymnasium[mujoco]==$GYMNASIUM_VERSION, mujoco==$MUJOCO_VERSION, tensorboard==$TENSORBOARD_VERSION)"
   rm -rf "$venv"
   python3 -m venv "$venv"
   "$venv/bin/pip" install -q --disable-pip-version-check --find-links "$wheels" \
-    "gymnasium[mujoco]==$GYMNASIUM_VERSION" "mujoco==$MUJOCO_VERSION"
+    "gymnasium[mujoco]==$GYMNASIUM_VERSION" "mujoco==$MUJOCO_VERSION" \
+    "tensorboard==$TENSORBOARD_VERSION" "protobuf==$PROTOBUF_VERSION"
   "$venv/bin/python" -c "import gymnasium, mujoco; assert mujoco.__version__ == '$MUJOCO_VERSION', mujoco.__version__"
+  "$venv/bin/python" -c "import tensorboard; from tensorboard.backend.event_processing import event_accumulator, event_file_loader; assert tensorboard.__version__ == '$TENSORBOARD_VERSION', tensorboard.__version__"
   touch "$stamp_venv"
   say "venv ready"
 fi

@@ -5,7 +5,8 @@
 //! `rewsac launch` (the multi-process pipeline), `rewsac eval` (a run's policy) and
 //! `rewsac experiment` (a grid of runs from an experiment file), `rewsac report` (its table
 //! and figures), `rewsac bench` (end-to-end throughput) and `rewsac cost` (a run's wall time
-//! at the paper's scale, predicted from measured fits and iterations).
+//! at the paper's scale, predicted from measured fits and iterations), `rewsac tensorboard`
+//! (runs' TensorBoard event files, rewritten from their metrics).
 
 mod bench;
 mod config_args;
@@ -17,6 +18,7 @@ mod launch;
 mod report;
 mod rollout;
 mod tail;
+mod tensorboard;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -48,6 +50,8 @@ enum Command {
     Bench(bench::Args),
     /// Predict a long run's wall time from fits and iterations timed at growing replay sizes.
     Cost(cost::Args),
+    /// (Re)write the TensorBoard event files of runs from their metrics streams.
+    Tensorboard(tensorboard::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -69,6 +73,9 @@ fn main() -> std::process::ExitCode {
         Command::Report(args) => report::run(&args).map(|()| std::process::ExitCode::SUCCESS),
         Command::Bench(args) => bench::run(&args),
         Command::Cost(args) => cost::run(&args),
+        Command::Tensorboard(args) => {
+            tensorboard::run(&args).map(|()| std::process::ExitCode::SUCCESS)
+        }
     };
     match result {
         Ok(code) => code,

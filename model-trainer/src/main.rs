@@ -19,6 +19,7 @@ use rewsac_common::rng::{Role, stream};
 use rewsac_common::train::imagination::Imagination;
 use rewsac_common::train::load_framed;
 use rewsac_common::train::schedule::{fit_due, iterations, learning, meta_due};
+use rewsac_common::train::tensorboard::{EventFile, PIPELINE_PROCESSES};
 use rewsac_common::train::{MetricsWriter, checksum_hex};
 
 /// The model-trainer of a pipeline run (started by `rewsac launch`).
@@ -59,6 +60,9 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         (first, model_bytes) = (t + 1, part.model_rows);
     }
     let mut model_rows = MetricsWriter::open(&ctx.dir.metrics_path("model"), model_bytes)?;
+    // Its event file: the rows kept above, then every new one.
+    let (process, streams) = PIPELINE_PROCESSES[1];
+    model_rows.mirror_to(EventFile::shared_for_process(&ctx.dir, process, streams)?, "model");
     let width = sets_width(obs, act, set_samples(&config));
     let e = &ctx.endpoint;
     let mut real = RealIntake::new(e, config.pipeline.actors, obs, act)?;

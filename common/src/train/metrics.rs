@@ -6,7 +6,10 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-/// One `metrics/<stream>.jsonl` file: a JSON object per line.
+use super::tensorboard::{SharedEventFile, write_shared};
+
+/// One `metrics/<stream>.jsonl` file: a JSON object per line, each also written to the
+/// process's TensorBoard event file once [`MetricsWriter::mirror_to`] names one.
 ///
 /// The byte length at a checkpoint is stored in the checkpoint; resuming truncates the file to
 /// it, so rows written after the checkpoint by a run that then died are not duplicated.
@@ -15,6 +18,10 @@ pub struct MetricsWriter {
     path: PathBuf,
     out: BufWriter<File>,
     bytes: u64,
+    /// The row being written (reused).
+    line: Vec<u8>,
+    /// The event file that gets every row too, and the stream's name there.
+    events: Option<(SharedEventFile, String)>,
 }
 
 impl MetricsWriter {
@@ -32,17 +39,40 @@ impl MetricsWriter {
             ));
         }
         file.set_len(keep_bytes)?;
-        Ok(Self { path: path.to_path_buf(), out: BufWriter::new(file), bytes: keep_bytes })
+        Ok(Self {
+            path: path.to_path_buf(),
+            out: BufWriter::new(file),
+            bytes: keep_bytes,
+            line: Vec::new(),
+            events: None,
+        })
+    }
+
+    /// Writes every row from now on to `events` too, as stream `stream` (the rows already in
+    /// the file are the caller's to replay: [`super::tensorboard::EventFile::for_process`]).
+    pub fn mirror_to(&mut self, events: SharedEventFile, stream: &str) {
+        self.events = Some((events, stream.to_string()));
     }
 
     /// Appends one row and flushes it, so `tail -f` shows a running job's rows as they come
-    /// (rows are rare: one per episode, evaluation or log interval).
+    /// (rows are rare: one per episode, evaluation, log interval or iteration); then writes
+    /// the same JSON line to the event file, if there is one.
+    ///
+    /// # Errors
+    /// If either file cannot be written (the error names it).
     pub fn write<R: Serialize>(&mut self, row: &R) -> std::io::Result<()> {
-        let mut line = serde_json::to_vec(row).map_err(std::io::Error::other)?;
-        line.push(b'\n');
-        self.out.write_all(&line)?;
-        self.out.flush()?;
-        self.bytes += line.len() as u64;
+        self.line.clear();
+        serde_json::to_writer(&mut self.line, row).map_err(std::io::Error::other)?;
+        self.line.push(b'\n');
+        let path = &self.path;
+        let named =
+            |e: std::io::Error| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+        self.out.write_all(&self.line).map_err(named)?;
+        self.out.flush().map_err(named)?;
+        self.bytes += self.line.len() as u64;
+        if let Some((events, stream)) = &self.events {
+            write_shared(events, stream, &self.line[..self.line.len() - 1])?;
+        }
         Ok(())
     }
 

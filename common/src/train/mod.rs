@@ -8,6 +8,7 @@
 //! - [`Trainer`]: Algorithm 1 as one type with public phase functions; [`train`]: its loop.
 //! - [`diagnostics`]: the weights' metrics rows (quantiles, by depth, probes).
 //! - [`resources`]: a run's cost per checkpoint: env steps/s, fit share, memory, checkpoint size.
+//! - [`tensorboard`]: every metrics stream as TensorBoard scalars, in `RUN_DIR/tensorboard/`.
 //! - [`trace`]: SAC's loop with every draw written down, for lockstep comparisons with a
 //!   reference implementation.
 //! - The roles: [`actor`] (an actor's env steps) and [`real_batch`] (their rows),
@@ -33,6 +34,7 @@ pub mod resources;
 mod run_dir;
 mod sac_step;
 pub mod schedule;
+pub mod tensorboard;
 pub mod trace;
 mod trainer;
 pub mod weight_meta;

@@ -11,6 +11,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::tensorboard::{SharedEventFile, write_shared};
+
 /// One row of `metrics/resources.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ResourceRow {
@@ -40,9 +42,12 @@ pub struct ResourceRow {
 #[derive(Debug)]
 pub struct ResourceLog {
     file: File,
+    path: std::path::PathBuf,
     since: Instant,
     since_step: u64,
     fit_s: f64,
+    /// The event file that gets every row too.
+    events: Option<SharedEventFile>,
 }
 
 impl ResourceLog {
@@ -56,7 +61,19 @@ impl ResourceLog {
             .append(true)
             .open(path)
             .map_err(|e| anyhow::anyhow!("cannot open {}: {e}", path.display()))?;
-        Ok(Self { file, since: Instant::now(), since_step: env_step, fit_s: 0.0 })
+        Ok(Self {
+            file,
+            path: path.to_path_buf(),
+            since: Instant::now(),
+            since_step: env_step,
+            fit_s: 0.0,
+            events: None,
+        })
+    }
+
+    /// Writes every row from now on to `events` too, as stream `resources`.
+    pub fn mirror_to(&mut self, events: SharedEventFile) {
+        self.events = Some(events);
     }
 
     /// Counts `seconds` of an ensemble fit.
@@ -92,7 +109,11 @@ impl ResourceLog {
         };
         let mut line = serde_json::to_vec(&row)?;
         line.push(b'\n');
-        self.file.write_all(&line)?;
+        (self.file.write_all(&line))
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", self.path.display()))?;
+        if let Some(events) = &self.events {
+            write_shared(events, "resources", &line[..line.len() - 1])?;
+        }
         (self.since, self.since_step, self.fit_s) = (Instant::now(), env_step, 0.0);
         Ok(())
     }

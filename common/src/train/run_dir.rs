@@ -9,6 +9,7 @@
 //! RUN_DIR/metrics/weights.jsonl  every iteration's weights and meta step (ReW-PE-SAC)
 //! RUN_DIR/metrics/probes.jsonl   the weights of probe sets by λ_e (ReW-PE-SAC)
 //! RUN_DIR/metrics/resources.jsonl every checkpoint: env steps/s, fit share, memory, size
+//! RUN_DIR/tensorboard/events.out.tfevents.*  every stream's numbers, per process (tensorboard.rs)
 //! RUN_DIR/checkpoints/latest.bin the newest checkpoint (replaced atomically)
 //! RUN_DIR/checkpoints/policy-<step>.bin  the policy at every checkpoint (nn::snapshot)
 //! RUN_DIR/logs/                  process logs
@@ -198,6 +199,11 @@ impl RunDir {
     /// `metrics/<stream>.jsonl`.
     pub fn metrics_path(&self, stream: &str) -> PathBuf {
         self.metrics_dir().join(format!("{stream}.jsonl"))
+    }
+
+    /// `tensorboard/`: the event files of [`super::tensorboard`].
+    pub fn tensorboard_dir(&self) -> PathBuf {
+        self.root.join("tensorboard")
     }
 
     /// `checkpoints/`.

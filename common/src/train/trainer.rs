@@ -18,6 +18,7 @@ use super::real_batch::RealBatch;
 use super::resources::ResourceLog;
 use super::run_dir::{ParamChecksums, RunDir, Summary, checksum_hex};
 use super::sac_step::Minibatch;
+use super::tensorboard;
 use crate::algo::reweight::MetaStats;
 use crate::algo::sac::{Sac, SacStats};
 use crate::config::{Algo, Config};
@@ -289,6 +290,7 @@ impl Trainer {
         let writers = Self::open_writers(&dir, &[], &STREAMS)?;
         let mut trainer = Self::assemble(config, dir, actors, sac, replay, writers)?;
         trainer.resources = Some(ResourceLog::open(&trainer.dir.metrics_path("resources"), 0)?);
+        trainer.open_tensorboard()?;
         Ok(trainer)
     }
 
@@ -314,6 +316,7 @@ impl Trainer {
         let writers = Self::open_writers(&dir, &[], &streams)?;
         let mut trainer = Self::assemble(config, dir, Vec::new(), sac, replay, writers)?;
         trainer.pipeline_learner = true;
+        trainer.open_tensorboard()?;
         Ok(trainer)
     }
 
@@ -408,6 +411,7 @@ impl Trainer {
             let path = run.dir.metrics_path("resources");
             run.resources = Some(ResourceLog::open(&path, ck.env_steps)?);
         }
+        run.open_tensorboard()?;
         Ok(run)
     }
 
@@ -469,6 +473,34 @@ impl Trainer {
                 Ok(Some(MetricsWriter::open(&dir.metrics_path(name), bytes)?))
             })
             .collect()
+    }
+
+    /// Opens this process's TensorBoard event file — replaying the streams it writes, as
+    /// they stand after [`Trainer::open_writers`] cut them back, into a new file in place of
+    /// its old ones — and has every stream write its rows to it too.
+    fn open_tensorboard(&mut self) -> anyhow::Result<()> {
+        let (process, expected) = if self.pipeline_learner {
+            tensorboard::PIPELINE_PROCESSES[0]
+        } else {
+            tensorboard::TRAIN_PROCESS
+        };
+        let mut streams: Vec<&str> = (STREAMS.iter().zip(&self.writers))
+            .filter_map(|(name, w)| w.as_ref().map(|_| *name))
+            .collect();
+        if self.resources.is_some() {
+            streams.push("resources");
+        }
+        debug_assert_eq!(streams, expected, "the streams of {process}");
+        let events = tensorboard::EventFile::shared_for_process(&self.dir, process, &streams)?;
+        for (name, w) in STREAMS.iter().zip(&mut self.writers) {
+            if let Some(w) = w {
+                w.mirror_to(events.clone(), name);
+            }
+        }
+        if let Some(log) = &mut self.resources {
+            log.mirror_to(events);
+        }
+        Ok(())
     }
 
     /// Writes `row` to stream `stream` (if this process writes it).

@@ -2,11 +2,13 @@
 //! every 10 s otherwise) and a row of `metrics/pipeline.jsonl` every 5 s with every process's
 //! state, progress, staleness and CPU use.
 
+use std::collections::VecDeque;
 use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 
 use rewsac_common::config::Config;
 use rewsac_common::pipeline::control::{Heartbeat, ProcessState};
+use rewsac_common::train::tensorboard::{EventFile, PIPELINE_PROCESSES};
 use rewsac_common::train::{MetricsWriter, RunDir};
 use serde::Serialize;
 
@@ -53,7 +55,13 @@ pub struct Status {
     /// CPU seconds of each process at the last row.
     last_cpu: Vec<(u32, f64)>,
     rates: (f64, f64),
+    /// The learner's env steps at each of the last [`ETA_WINDOW`] rows, for the ETA.
+    recent: VecDeque<(u64, Instant)>,
 }
+
+/// Rows (one every 5 s) over which the ETA's rate is measured: ten minutes, which spans
+/// several of a model-based run's refits, so the estimate does not jump with each one.
+const ETA_WINDOW: usize = 120;
 
 impl Status {
     /// For `config`'s run in `run_dir`.
@@ -63,16 +71,22 @@ impl Status {
     pub fn new(config: &Config, run_dir: &RunDir) -> anyhow::Result<Self> {
         let now = Instant::now();
         let path = run_dir.metrics_path("pipeline");
+        // A resumed run goes on writing after the rows it has.
+        let mut writer =
+            MetricsWriter::open(&path, std::fs::metadata(&path).map_or(0, |m| m.len()))?;
+        // Its event file: the rows kept, then every new one.
+        let (process, streams) = PIPELINE_PROCESSES[2];
+        writer.mirror_to(EventFile::shared_for_process(run_dir, process, streams)?, "pipeline");
         Ok(Self {
             total_steps: config.run.steps,
             terminal: std::io::stderr().is_terminal(),
-            // A resumed run goes on writing after the rows it has.
-            writer: MetricsWriter::open(&path, std::fs::metadata(&path).map_or(0, |m| m.len()))?,
+            writer,
             last_line: now,
             last_row: now,
             last_progress: (0, 0, now),
             last_cpu: Vec::new(),
             rates: (0.0, 0.0),
+            recent: VecDeque::with_capacity(ETA_WINDOW + 1),
         })
     }
 
@@ -91,6 +105,10 @@ impl Status {
                 (updates - updates0.min(updates)) as f64 / secs,
             );
             self.last_progress = (env_steps, updates, Instant::now());
+            self.recent.push_back((env_steps, Instant::now()));
+            if self.recent.len() > ETA_WINDOW {
+                self.recent.pop_front();
+            }
             let processes = rows.iter().map(|&(name, pid, beat, alive)| {
                 let cpu = cpu_seconds(pid);
                 let before = self.last_cpu.iter().find(|(p, _)| *p == pid).map(|&(_, c)| c);
@@ -138,14 +156,28 @@ impl Status {
         let alive: Vec<String> =
             rows.iter().map(|r| format!("{}{}", r.0, if r.3 { "" } else { " (exited)" })).collect();
         let line = format!(
-            "step {env_steps}/{}  return {ret}  {:.1} env steps/s  {:.0} updates/s  staleness {staleness}  alive: {}",
+            "step {env_steps}/{}  return {ret}  {:.1} env steps/s  {:.0} updates/s  ETA {}  staleness {staleness}  alive: {}",
             self.total_steps,
             self.rates.0,
             self.rates.1,
+            self.eta(env_steps),
             alive.join(" ")
         );
         let mut err = std::io::stderr();
         let _ =
             if self.terminal { write!(err, "\r\x1b[2K{line}") } else { writeln!(err, "{line}") };
+    }
+
+    /// Seconds left at the rate of the last [`ETA_WINDOW`] rows, or `-` before two rows.
+    fn eta(&self, env_steps: u64) -> String {
+        let (Some(&(first, then)), Some(&(last, now))) = (self.recent.front(), self.recent.back())
+        else {
+            return "-".into();
+        };
+        let rate = last.saturating_sub(first) as f64 / now.duration_since(then).as_secs_f64();
+        if !rate.is_finite() || rate <= 0.0 {
+            return "-".into();
+        }
+        format!("{:.0} s", self.total_steps.saturating_sub(env_steps) as f64 / rate)
     }
 }
