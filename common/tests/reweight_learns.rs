@@ -7,7 +7,7 @@
 use rand::rngs::StdRng;
 use rand::{Rng, RngExt, SeedableRng};
 use rewsac_common::algo::imagine::TransitionSets;
-use rewsac_common::algo::reweight::Reweighter;
+use rewsac_common::algo::reweight::{MetaStats, ReweightState, Reweighter};
 use rewsac_common::algo::sac::{Sac, SacBatch};
 use rewsac_common::config::{
     Overrides, Preset, ReweightConfig, SacConfig, WeightOptimizer, resolve,
@@ -164,21 +164,28 @@ fn meta_steps_drive_corrupted_sets_below_consistent_ones() {
     assert!(bad < good - 0.3, "corrupted sets {bad:.3}, consistent {good:.3}");
 }
 
+/// One meta step of a fresh SAC learner and weight network drawn from `seed` with `reweight`:
+/// the weight learner's state before it, what it measured, and the learner after it.
+fn one_meta_step(seed: u64, reweight: &ReweightConfig) -> (ReweightState, MetaStats, Reweighter) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let (sac_config, _) = configs();
+    let sac = Sac::<f32>::new(OBS, ACT, &sac_config, &mut rng);
+    let mut reweighter = Reweighter::new(OBS, ACT, reweight, &mut rng);
+    let replay = replay(&mut rng);
+    let mut real = Batch::default();
+    replay.sample(64, &mut rng, &mut real).map_err(|e| e.to_string()).unwrap();
+    let meta_sets = sets(16, &mut rng);
+    let before = reweighter.state.clone();
+    let stats = reweighter.meta_step(&sac, &meta_sets, &real, &mut rng).map_err(|e| e.to_string());
+    (before, stats.unwrap(), reweighter)
+}
+
 /// The same seed gives the same meta step, bit for bit.
 #[test]
 fn a_meta_step_repeats_exactly() {
     let run = || {
-        let mut rng = StdRng::seed_from_u64(5);
-        let (sac_config, reweight) = configs();
-        let sac = Sac::<f32>::new(OBS, ACT, &sac_config, &mut rng);
-        let mut reweighter = Reweighter::new(OBS, ACT, &reweight, &mut rng);
-        let replay = replay(&mut rng);
-        let mut real = Batch::default();
-        replay.sample(64, &mut rng, &mut real).map_err(|e| e.to_string()).unwrap();
-        let meta_sets = sets(16, &mut rng);
-        let stats =
-            reweighter.meta_step(&sac, &meta_sets, &real, &mut rng).map_err(|e| e.to_string());
-        (stats.unwrap(), reweighter.state)
+        let (_, stats, reweighter) = one_meta_step(5, &configs().1);
+        (stats, reweighter.state)
     };
     let (a, b) = (run(), run());
     assert_eq!(a.0, b.0);
@@ -192,18 +199,9 @@ fn a_meta_step_repeats_exactly() {
 #[test]
 fn each_optimizer_steps_along_the_meta_gradient() {
     let step_with = |optimizer: WeightOptimizer| {
-        let mut rng = StdRng::seed_from_u64(9);
-        let (sac_config, reweight) = configs();
-        let reweight = ReweightConfig { optimizer, lr: 0.5, ..reweight };
-        let sac = Sac::<f32>::new(OBS, ACT, &sac_config, &mut rng);
-        let mut reweighter = Reweighter::new(OBS, ACT, &reweight, &mut rng);
-        let replay = replay(&mut rng);
-        let mut real = Batch::default();
-        replay.sample(64, &mut rng, &mut real).map_err(|e| e.to_string()).unwrap();
-        let meta_sets = sets(16, &mut rng);
-        let before = reweighter.state.clone();
-        let stats = reweighter.meta_step(&sac, &meta_sets, &real, &mut rng);
-        assert!(stats.is_ok_and(|s| s.grad_norm > 0.0));
+        let reweight = ReweightConfig { optimizer, lr: 0.5, ..configs().1 };
+        let (before, stats, reweighter) = one_meta_step(9, &reweight);
+        assert!(stats.grad_norm > 0.0);
         (before, reweighter.gradient().to_vec(), reweighter.state)
     };
     let (before, g, sgd) = step_with(WeightOptimizer::Sgd);
