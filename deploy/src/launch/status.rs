@@ -168,16 +168,41 @@ impl Status {
             if self.terminal { write!(err, "\r\x1b[2K{line}") } else { writeln!(err, "{line}") };
     }
 
-    /// Seconds left at the rate of the last [`ETA_WINDOW`] rows, or `-` before two rows.
+    /// Seconds left at the rate of the last [`ETA_WINDOW`] rows.
     fn eta(&self, env_steps: u64) -> String {
-        let (Some(&(first, then)), Some(&(last, now))) = (self.recent.front(), self.recent.back())
-        else {
-            return "-".into();
-        };
-        let rate = last.saturating_sub(first) as f64 / now.duration_since(then).as_secs_f64();
-        if !rate.is_finite() || rate <= 0.0 {
-            return "-".into();
+        eta(&self.recent, self.total_steps.saturating_sub(env_steps))
+    }
+}
+
+/// Seconds `left` env steps take at the rate between the first and last of `recent` samples
+/// (env steps, when), or `-` while there is no progress to measure.
+fn eta(recent: &VecDeque<(u64, Instant)>, left: u64) -> String {
+    let (Some(&(first, then)), Some(&(last, now))) = (recent.front(), recent.back()) else {
+        return "-".into();
+    };
+    let rate = last.saturating_sub(first) as f64 / now.duration_since(then).as_secs_f64();
+    if !rate.is_finite() || rate <= 0.0 {
+        return "-".into();
+    }
+    format!("{:.0} s", left as f64 / rate)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_eta_is_the_steps_left_at_the_windows_rate() {
+        let now = Instant::now();
+        let then = now.checked_sub(Duration::from_secs(100)).unwrap_or(now);
+        let mut recent = VecDeque::from([(1000, then)]);
+        assert_eq!(eta(&recent, 500), "-", "one sample has no rate");
+        recent.push_back((1500, now));
+        if now > then {
+            assert_eq!(eta(&recent, 2000), "400 s", "5 env steps/s, 2000 left");
         }
-        format!("{:.0} s", self.total_steps.saturating_sub(env_steps) as f64 / rate)
+        recent.push_back((1500, now));
+        recent.pop_front();
+        assert_eq!(eta(&recent, 2000), "-", "no progress over the window");
     }
 }
