@@ -1,6 +1,7 @@
 //! The pipeline's services (docs/design.md §2, §6) and their settings. Every process opens a
 //! service through [`Channel::qos`], so all of them ask iceoryx2 for the same settings: the
-//! first opener's settings are minimums for the others (toolchain.md §2.3, gotcha 3).
+//! iceoryx2 0.10 fixes a service's settings when it is first created, and a later opener that
+//! asks for more (a deeper buffer, more subscribers) is refused.
 
 use super::frame::Kind;
 
