@@ -14,6 +14,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use rewsac_common::config::Algo;
+use rewsac_common::stats;
 use rewsac_common::train::Trainer;
 use rewsac_common::train::resources::memory;
 
@@ -303,10 +304,9 @@ fn epochs(args: &Args, task: &str) -> Epochs {
     }
 }
 
+/// The median of `values` (a sorted copy; [`stats::median`]).
 fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    stats::median(&mut values.to_vec())
 }
 
 /// Seconds as `min / median` milliseconds.

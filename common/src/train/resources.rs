@@ -4,14 +4,13 @@
 //! not rewound on `--resume` like the others: rows of a segment that died after its last
 //! checkpoint stay, and a resumed segment's rows follow them.
 
-use std::fs::{File, OpenOptions};
-use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
 use serde::Serialize;
 
-use super::tensorboard::{SharedEventFile, write_shared};
+use super::metrics::MetricsWriter;
+use super::tensorboard::SharedEventFile;
 
 /// One row of `metrics/resources.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -41,13 +40,11 @@ pub struct ResourceRow {
 /// The writer of `metrics/resources.jsonl` and what it measures between rows.
 #[derive(Debug)]
 pub struct ResourceLog {
-    file: File,
-    path: std::path::PathBuf,
+    /// Opened at the file's end: the rows of earlier segments stay.
+    writer: MetricsWriter,
     since: Instant,
     since_step: u64,
     fit_s: f64,
-    /// The event file that gets every row too.
-    events: Option<SharedEventFile>,
 }
 
 impl ResourceLog {
@@ -56,24 +53,15 @@ impl ResourceLog {
     /// # Errors
     /// If the file cannot be opened.
     pub fn open(path: &Path, env_step: u64) -> anyhow::Result<Self> {
-        let file = OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(path)
+        let kept = std::fs::metadata(path).map_or(0, |m| m.len());
+        let writer = MetricsWriter::open(path, kept)
             .map_err(|e| anyhow::anyhow!("cannot open {}: {e}", path.display()))?;
-        Ok(Self {
-            file,
-            path: path.to_path_buf(),
-            since: Instant::now(),
-            since_step: env_step,
-            fit_s: 0.0,
-            events: None,
-        })
+        Ok(Self { writer, since: Instant::now(), since_step: env_step, fit_s: 0.0 })
     }
 
     /// Writes every row from now on to `events` too, as stream `resources`.
     pub fn mirror_to(&mut self, events: SharedEventFile) {
-        self.events = Some(events);
+        self.writer.mirror_to(events, "resources");
     }
 
     /// Counts `seconds` of an ensemble fit.
@@ -107,13 +95,7 @@ impl ResourceLog {
             peak_rss_bytes,
             replay_size,
         };
-        let mut line = serde_json::to_vec(&row)?;
-        line.push(b'\n');
-        (self.file.write_all(&line))
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", self.path.display()))?;
-        if let Some(events) = &self.events {
-            write_shared(events, "resources", &line[..line.len() - 1])?;
-        }
+        self.writer.write(&row)?;
         (self.since, self.since_step, self.fit_s) = (Instant::now(), env_step, 0.0);
         Ok(())
     }

@@ -54,9 +54,7 @@ impl RunningStandardizer {
         let (na, nb) = (self.count as f64, n as f64);
         let total = na + nb;
         for j in 0..dim {
-            let column = x.chunks_exact(dim).map(|row| f64::from(row[j]));
-            let mean_b = column.clone().sum::<f64>() / nb;
-            let m2_b = column.map(|v| (v - mean_b).powi(2)).sum::<f64>();
+            let (mean_b, m2_b) = column_moments(x, dim, j);
             let delta = mean_b - self.mean[j];
             self.mean[j] += delta * nb / total;
             self.m2[j] += m2_b + delta * delta * na * nb / total;
@@ -108,6 +106,15 @@ impl RunningStandardizer {
             }
         }
     }
+}
+
+/// The mean of column `j` of the rows `x` (`dim` wide) and the sum of its squared deviations
+/// from that mean, in f64 (both 0 for no rows).
+pub fn column_moments(x: &[f32], dim: usize, j: usize) -> (f64, f64) {
+    let n = (x.len() / dim.max(1)).max(1) as f64;
+    let column = x.chunks_exact(dim).map(|row| f64::from(row[j]));
+    let mean = column.clone().sum::<f64>() / n;
+    (mean, column.map(|v| (v - mean).powi(2)).sum::<f64>())
 }
 
 #[cfg(test)]

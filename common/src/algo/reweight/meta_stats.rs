@@ -7,7 +7,7 @@
 
 use serde::Serialize;
 
-use super::features::RunningStandardizer;
+use super::features::{RunningStandardizer, column_moments};
 use crate::stats::{median, quartiles};
 
 /// What one meta step measured (the `meta` object of a `metrics/weights.jsonl` row).
@@ -106,15 +106,13 @@ pub fn weight_and_feature_spread(
     let [q25, q50, q75] = quartiles(weights.iter().map(|&w| f64::from(w)), &mut scratch.sorted);
     (stats.meta_weight_q25, stats.meta_weight_q50, stats.meta_weight_q75) = (q25, q50, q75);
     let dim = standardizer.dim();
-    let rows = features.len() / dim.max(1);
+    let rows = (features.len() / dim.max(1)).max(1) as f64;
     scratch.spread.clear();
     scratch.ratio.clear();
     for j in 0..dim {
-        let column = features.chunks_exact(dim).map(|row| f64::from(row[j]));
-        let mean = column.clone().sum::<f64>() / rows.max(1) as f64;
-        let var = column.map(|v| (v - mean).powi(2)).sum::<f64>() / rows.max(1) as f64;
-        scratch.spread.push(var.sqrt());
-        scratch.ratio.push(var.sqrt() / standardizer.scale(j));
+        let std = (column_moments(features, dim, j).1 / rows).sqrt();
+        scratch.spread.push(std);
+        scratch.ratio.push(std / standardizer.scale(j));
     }
     scratch.sorted.clear();
     scratch.sorted.extend((0..dim).map(|j| standardizer.scale(j)));
