@@ -4,9 +4,9 @@
 use std::path::PathBuf;
 
 use rewsac_common::config::{
-    Algo, CheckpointConfig, Config, ConfigError, EvalConfig, ImagineConfig, LogConfig, ModelConfig,
-    Overrides, PipelineConfig, PipelineMode, Preset, ReplayConfig, ReweightConfig, RunConfig,
-    SacConfig, WeightOptimizer, load_resolved, resolve,
+    Algo, CheckpointConfig, Config, ConfigError, EvalConfig, ImagineConfig, LogConfig, MODEL_BASED,
+    ModelConfig, Overrides, PipelineConfig, PipelineMode, Preset, ReplayConfig, ReweightConfig,
+    RunConfig, SacConfig, WeightOptimizer, load_resolved, resolve,
 };
 
 fn with_sets(sets: &[&str]) -> Overrides {
@@ -70,8 +70,11 @@ fn every_preset_resolves_validates_and_parses_by_name() {
         let config = resolve(preset, &Overrides::default()).unwrap();
         config.validate().unwrap();
         assert_eq!(preset.name().parse::<Preset>().unwrap(), preset);
-        // The embedded text is the file in deploy/configs, and it is a full config.
-        assert_eq!(load_resolved(&preset_path(preset)).unwrap(), config, "{preset}");
+        // The embedded text is the file in deploy/configs, and it resolves to a full config.
+        let text = std::fs::read_to_string(preset_path(preset)).unwrap();
+        assert_eq!(text, preset.toml(), "{preset}");
+        let written = temp_file(&format!("preset-{preset}"), &config.to_toml().unwrap());
+        assert_eq!(load_resolved(&written).unwrap(), config, "{preset}");
     }
     assert_eq!(Preset::default(), Preset::Fast);
 }
@@ -112,9 +115,52 @@ fn every_other_config_file_applies_over_every_preset() {
 }
 
 #[test]
+fn model_based_algorithms_take_the_fast_presets_model_based_defaults() {
+    let fast = |algo: Option<Algo>, sets: &[&str]| {
+        let overrides = Overrides { algo, ..with_sets(sets) };
+        resolve(Preset::Fast, &overrides).unwrap_or_else(|e| panic!("{algo:?} {sets:?}: {e}"))
+    };
+    let entropy_and_random_steps = |c: &Config| (c.sac.target_entropy_scale, c.sac.random_steps);
+    assert_eq!(entropy_and_random_steps(&fast(Some(Algo::Sac), &[])), (1.0, 1000));
+    for algo in [Algo::PeSac, Algo::RewPeSac] {
+        assert_eq!(entropy_and_random_steps(&fast(Some(algo), &[])), (0.5, 5000), "{algo:?}");
+    }
+    // The algorithm may come from any layer, the last one that names it deciding.
+    assert_eq!(fast(None, &[]).run.algo, Algo::RewPeSac);
+    assert_eq!(entropy_and_random_steps(&fast(None, &[])), (0.5, 5000));
+    assert_eq!(entropy_and_random_steps(&fast(None, &["run.algo=sac"])), (1.0, 1000));
+    let sac_then_pe = fast(None, &["run.algo=sac", "run.algo=pe-sac"]);
+    assert_eq!(entropy_and_random_steps(&sac_then_pe), (0.5, 5000));
+    assert_eq!(entropy_and_random_steps(&fast(Some(Algo::Sac), &["run.algo=pe-sac"])), (1.0, 1000));
+    // A user's value wins over the model-based default.
+    let own = fast(Some(Algo::PeSac), &["sac.random_steps=2000"]);
+    assert_eq!(entropy_and_random_steps(&own), (0.5, 2000));
+    // The grids' `--config deploy/configs/model-based.toml` over `fast` changes nothing for the
+    // model-based algorithms, so their runs resolve as they did before the preset took it in,
+    // and gives SAC the same start steps and target entropy.
+    let model_based =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/configs/model-based.toml");
+    for algo in Algo::ALL {
+        let with_file =
+            Overrides { algo: Some(algo), file: Some(model_based.clone()), ..Overrides::default() };
+        let with_file = resolve(Preset::Fast, &with_file).unwrap();
+        assert_eq!(entropy_and_random_steps(&with_file), (0.5, 5000), "{algo:?}");
+        if algo.is_model_based() {
+            assert_eq!(with_file, fast(Some(algo), &[]), "{algo:?}");
+        }
+    }
+    // The overlay is no section of a run's config.
+    assert!(!fast(None, &[]).to_toml().unwrap().contains(MODEL_BASED));
+}
+
+#[test]
 fn presets_share_one_shape_so_any_of_them_is_the_schema() {
-    let shapes: Vec<String> =
-        Preset::ALL.iter().map(|p| shape(&toml::Value::Table(p.toml().parse().unwrap()))).collect();
+    let without_overlay = |p: &Preset| {
+        let mut table: toml::Table = p.toml().parse().unwrap();
+        table.remove(MODEL_BASED);
+        toml::Value::Table(table)
+    };
+    let shapes: Vec<String> = Preset::ALL.iter().map(|p| shape(&without_overlay(p))).collect();
     assert_eq!(shapes[0], shapes[1]);
     assert_eq!(shapes[0], shapes[2]);
     // Floats written as floats: `lr = 1` in a preset would make `--set sac.lr=0.5` a type error.

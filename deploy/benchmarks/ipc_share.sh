@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The pipeline speed table of docs/pipeline.md and the transport's share of wall time: ReW-PE-SAC, `fast`
-# preset, the paper's HalfCheetah, 2 actors, one thread a process, 1600 env steps (1000
+# preset with the paper's ratios (deploy/configs/paper-ratios.toml), the paper's HalfCheetah, 2 actors, one thread a process, 1600 env steps (1000
 # random, then a refit every 250), as `rewsac train`, `rewsac launch` (`sync`) and `rewsac
 # launch --mode async --max-staleness 2`. Prints each run's wall time and env steps/s while
 # learning, and per pipeline process its time in `send` and receiving (the transport's cost),
@@ -13,6 +13,7 @@ if [ -z "${BIN:-}" ]; then deploy/setup.sh && cargo build --release --quiet -p r
 out=$(mktemp -d /tmp/rewsac-ipc-share.XXXXXX)
 trap 'rm -rf "$out"' EXIT
 common=(--algo rew-pe-sac --task HalfCheetah --preset fast --steps 1600 --seed 1
+  --config deploy/configs/paper-ratios.toml
   --set sac.threads=1 --set model.threads=1 --set log.train_every=200
   --set eval.every=100000 --set checkpoint.every=100000 "$@")
 run() {

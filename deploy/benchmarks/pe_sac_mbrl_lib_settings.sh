@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The end-to-end benchmark with mbrl-lib's default MBPO HalfCheetah settings
-# (deploy/configs/mbrl-lib-halfcheetah.toml): PE-SAC on HalfCheetah-v5, 5000 random steps,
+# (deploy/configs/mbrl-lib-halfcheetah.toml, with M = 2 and target entropy −|A| as docs/pipeline.md's
+# table was measured): PE-SAC on HalfCheetah-v5, 5000 random steps,
 # then 1000 learning steps, as `rewsac train` (2 actors' worth of env steps an iteration) and
 # as `rewsac launch --mode async --max-staleness 2` with 2 actors, alternating for ROUNDS
 # rounds. Env steps/s are the learner's 250-step windows of train.jsonl after the random
@@ -16,7 +17,8 @@ if [ -z "${BIN:-}" ]; then deploy/setup.sh && cargo build --release --quiet -p r
 out=$(mktemp -d /tmp/rewsac-pe-sac.XXXXXX)
 trap 'rm -rf "$out"' EXIT
 common=(--algo pe-sac --task HalfCheetah-v5 --steps 6000 --config deploy/configs/mbrl-lib-halfcheetah.toml
-  --set sac.random_steps=5000 --set log.train_every=250 --set eval.every=100000
+  --set sac.random_steps=5000 --set sac.target_entropy_scale=1.0 --set imagine.samples_per_member=2
+  --set log.train_every=250 --set eval.every=100000
   --set checkpoint.every=100000 "$@")
 for round in $(seq "$rounds"); do
   "$bin" train "${common[@]}" --set pipeline.actors=2 --run-dir "$out/train-$round" \

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use toml::{Table, Value};
 
-use super::{Algo, Config, ConfigError, Overrides, Preset};
+use super::{Algo, Config, ConfigError, MODEL_BASED, Overrides, Preset};
 
 /// Resolves `preset` with `overrides` (see the [module docs](super)) and validates the result.
 ///
@@ -15,14 +15,29 @@ use super::{Algo, Config, ConfigError, Overrides, Preset};
 /// [`ConfigError`] naming the key, the layer and the fix: an unreadable or invalid file, a
 /// malformed `--set`, an unknown key, a wrong type, or a value [`Config::validate`] rejects.
 pub fn resolve(preset: Preset, overrides: &Overrides) -> Result<Config, ConfigError> {
-    let schema = preset.table()?;
-    let mut table = schema.clone();
+    let (schema, model_based) = preset.tables()?;
+    check_table(&schema, &model_based, "", &format!("{} [{MODEL_BASED}]", preset.origin()))?;
+    let mut layers = Vec::new();
     if let Some(path) = &overrides.file {
         let (partial, origin) = read_file(path)?;
-        layer(&schema, &mut table, partial, &origin)?;
+        check_table(&schema, &partial, "", &origin)?;
+        layers.push(partial);
     }
     for arg in &overrides.sets {
-        layer(&schema, &mut table, parse_set(arg)?, &format!("--set `{arg}`"))?;
+        let partial = parse_set(arg)?;
+        check_table(&schema, &partial, "", &format!("--set `{arg}`"))?;
+        layers.push(partial);
+    }
+    // The algorithm picks the defaults, so it is read from every layer before any is merged.
+    let algo = overrides
+        .algo
+        .or_else(|| std::iter::once(&schema).chain(&layers).filter_map(run_algo).next_back());
+    let mut table = schema;
+    if algo.is_some_and(Algo::is_model_based) {
+        merge(&mut table, model_based);
+    }
+    for partial in layers {
+        merge(&mut table, partial);
     }
     let mut config = to_config(table, &format!("{} with overrides", preset.origin()))?;
     overrides.apply_explicit(&mut config.run);
@@ -30,16 +45,9 @@ pub fn resolve(preset: Preset, overrides: &Overrides) -> Result<Config, ConfigEr
     Ok(config)
 }
 
-/// Checks `partial` against `schema` and writes it over `table`.
-fn layer(
-    schema: &Table,
-    table: &mut Table,
-    partial: Table,
-    origin: &str,
-) -> Result<(), ConfigError> {
-    check_table(schema, &partial, "", origin)?;
-    merge(table, partial);
-    Ok(())
+/// A layer's `run.algo`, when it sets a valid one (an invalid one is [`check_table`]'s error).
+fn run_algo(layer: &Table) -> Option<Algo> {
+    layer.get("run")?.get("algo")?.as_str()?.parse().ok()
 }
 
 /// Reads a full config, as [`Config::to_toml`] writes it to `RUN_DIR/config.toml`.

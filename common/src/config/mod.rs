@@ -37,6 +37,11 @@ pub use error::ConfigError;
 pub use load::{load_resolved, resolve};
 pub use schema::*;
 
+/// The preset table whose sections PE-SAC and ReW-PE-SAC get over the preset's own values
+/// (`[model-based.sac]` in `fast.toml`): the model-based algorithms' defaults where they differ
+/// from SAC's. A `--config` file and `--set` still override them.
+pub const MODEL_BASED: &str = "model-based";
+
 /// A named set of defaults: `deploy/configs/<name>.toml`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Preset {
@@ -76,10 +81,26 @@ impl Preset {
         }
     }
 
-    /// The preset as a table. It has every key, so it is also the schema the layers above it
-    /// are checked against.
+    /// The preset as a table, without its [`MODEL_BASED`] overlay. It has every key, so it is
+    /// also the schema the layers above it are checked against.
     fn table(self) -> Result<toml::Table, ConfigError> {
-        load::parse_text(self.toml(), &self.origin())
+        Ok(self.tables()?.0)
+    }
+
+    /// The preset's table and its [`MODEL_BASED`] overlay (empty when it has none).
+    fn tables(self) -> Result<(toml::Table, toml::Table), ConfigError> {
+        let mut table = load::parse_text(self.toml(), &self.origin())?;
+        let overlay = match table.remove(MODEL_BASED) {
+            Some(toml::Value::Table(overlay)) => overlay,
+            Some(_) => {
+                return Err(ConfigError::Schema {
+                    origin: self.origin(),
+                    message: format!("`{MODEL_BASED}` must be a table of sections"),
+                });
+            }
+            None => toml::Table::new(),
+        };
+        Ok((table, overlay))
     }
 
     fn origin(self) -> String {

@@ -50,6 +50,12 @@ impl Algo {
             Algo::RewPeSac => "rew-pe-sac",
         }
     }
+
+    /// Whether it learns a model (PE-SAC, ReW-PE-SAC), and so takes a preset's
+    /// [`MODEL_BASED`](super::MODEL_BASED) defaults.
+    pub fn is_model_based(self) -> bool {
+        self != Algo::Sac
+    }
 }
 
 /// `[run]`.

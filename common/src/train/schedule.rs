@@ -23,14 +23,16 @@ fn since_random(config: &Config, env_steps: u64, period: u64) -> bool {
 
 /// Whether the ensemble is refitted in that iteration (PE-SAC, ReW-PE-SAC).
 pub fn fit_due(config: &Config, env_steps: u64) -> bool {
-    config.run.algo != Algo::Sac && since_random(config, env_steps, config.model.train_every)
+    config.run.algo.is_model_based() && since_random(config, env_steps, config.model.train_every)
 }
 
 /// Refits of the ensemble in the iterations up to `env_steps` (PE-SAC, ReW-PE-SAC): every
 /// multiple of `model.train_every` after the random steps, zero included, falls in one.
 pub fn fits_by(config: &Config, env_steps: u64) -> u64 {
     match env_steps.checked_sub(config.sac.random_steps) {
-        Some(since) if config.run.algo != Algo::Sac => since / config.model.train_every.max(1) + 1,
+        Some(since) if config.run.algo.is_model_based() => {
+            since / config.model.train_every.max(1) + 1
+        }
         _ => 0,
     }
 }

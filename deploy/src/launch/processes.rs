@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Stdio;
 
 use anyhow::Context;
-use rewsac_common::config::{Algo, Config};
+use rewsac_common::config::Config;
 
 /// One process of the run.
 #[derive(Debug, Clone)]
@@ -40,7 +40,7 @@ pub fn plan(config: &Config, cores: usize) -> Vec<Spec> {
         .collect();
     let role =
         |name: &str, binary| Spec { name: name.into(), binary, extra: Vec::new(), core: None };
-    if config.run.algo != Algo::Sac {
+    if config.run.algo.is_model_based() {
         specs.push(role("model-trainer", "rewsac-model-trainer"));
     }
     if rewsac_common::train::schedule::learns_weights(config) {
