@@ -46,6 +46,13 @@ def rows(d, stream):
     return [json.loads(l) for l in path.read_text().splitlines()] if path.exists() else []
 
 
+def sampled(d, stream):
+    """How a stream was thinned by `rewsac compact` ("" if it is whole)."""
+    path = d / "metrics" / "compacted.json"
+    record = json.loads(path.read_text()).get(stream) if path.exists() else None
+    return f" (one every {record['every']} env steps)" if record else ""
+
+
 def spearman(xs, ys):
     """Rank correlation (no ties expected in λ_e; tied weights get their first rank)."""
     def ranks(v):
@@ -103,7 +110,8 @@ for task in TASKS:
     returns_table(task, "evaluation return averaged over the last 5000 env steps (evaluations ≥ 15k)",
                   last_5000)
 
-    print(f"\n## {task}: ReW-PE-SAC's weights (per seed; steps binned by 2.5k)")
+    print(f"\n## {task}: ReW-PE-SAC's weights (per seed; steps binned by 2.5k; medians of the "
+          "rows kept, every row or one every N env steps after `rewsac compact`)")
     for algo, seed in itertools.product(REWEIGHTED, SEEDS):
         w = rows(run(algo, task, seed), "weights")
         if not w:
@@ -173,7 +181,8 @@ for task in TASKS:
             # Compared, not differenced, as the weights span decades: deepest against shallowest.
             lower = sum(r["median_weight_by_depth"][-1] < r["median_weight_by_depth"][0] for r in w)
             findings.append((0, seed, f"{algo}: median weight at depth H−1 below depth 0 in "
-                                      f"{lower} of {len(w)} iterations"))
+                                      f"{lower} of {len(w)} iterations"
+                                      + sampled(run(algo, task, seed), "weights")))
         probes = rows(run(algo, task, seed), "probes")[1:]  # the first is at init
         if probes:
             rhos = [spearman(p["temperatures"], p["median_weight"]) for p in probes]

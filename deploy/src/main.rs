@@ -6,9 +6,11 @@
 //! `rewsac experiment` (a grid of runs from an experiment file), `rewsac report` (its table
 //! and figures), `rewsac bench` (end-to-end throughput) and `rewsac cost` (a run's wall time
 //! at the paper's scale, predicted from measured fits and iterations), `rewsac tensorboard`
-//! (runs' TensorBoard event files, rewritten from their metrics).
+//! (runs' TensorBoard event files, rewritten from their metrics) and `rewsac compact` (finished
+//! runs' per-env-step streams thinned for keeping in git).
 
 mod bench;
+mod compact;
 mod config_args;
 mod cost;
 mod eval;
@@ -17,6 +19,7 @@ mod experiment;
 mod launch;
 mod report;
 mod rollout;
+mod run_dirs;
 mod tail;
 mod tensorboard;
 mod train;
@@ -52,6 +55,8 @@ enum Command {
     Cost(cost::Args),
     /// (Re)write the TensorBoard event files of runs from their metrics streams.
     Tensorboard(tensorboard::Args),
+    /// Thin finished runs' per-env-step weight streams to every N-th step, for keeping in git.
+    Compact(compact::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -73,6 +78,7 @@ fn main() -> std::process::ExitCode {
         Command::Report(args) => report::run(&args).map(|()| std::process::ExitCode::SUCCESS),
         Command::Bench(args) => bench::run(&args),
         Command::Cost(args) => cost::run(&args),
+        Command::Compact(args) => compact::run(&args).map(|()| std::process::ExitCode::SUCCESS),
         Command::Tensorboard(args) => {
             tensorboard::run(&args).map(|()| std::process::ExitCode::SUCCESS)
         }

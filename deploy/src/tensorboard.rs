@@ -4,10 +4,12 @@
 //! `tensorboard --logdir DIR`. A run being trained is left alone: its processes write its
 //! event files themselves.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use rewsac_common::train::RunDir;
 use rewsac_common::train::tensorboard::rewrite_run;
+
+use crate::run_dirs::{self, Held};
 
 /// Arguments of `rewsac tensorboard`.
 #[derive(clap::Args)]
@@ -22,35 +24,17 @@ pub struct Args {
 /// # Errors
 /// If a directory holds no run, cannot be read, or a run's files cannot be read or written.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let mut runs = Vec::new();
-    for dir in &args.dirs {
-        let before = runs.len();
-        find_runs(dir, &mut runs)?;
-        if runs.len() == before {
-            anyhow::bail!(
-                "{} holds no run directory (a directory with config.toml and metrics/)",
-                dir.display()
-            );
-        }
-    }
-    runs.sort();
-    runs.dedup();
+    let runs = run_dirs::find_all(&args.dirs)?;
     let mut busy = 0;
     for root in &runs {
         let run = RunDir::at(root);
-        // A run that was never run here has no lock file: make none in it.
-        let _lock = if run.lock_path().exists() {
-            match run.lock() {
-                Ok(lock) => Some(lock),
-                Err(e) if run.is_locked() => {
-                    eprintln!("rewsac tensorboard: skipping {}: {e:#}", root.display());
-                    busy += 1;
-                    continue;
-                }
-                Err(e) => return Err(e),
+        let _lock = match run_dirs::hold(&run)? {
+            Held::Free(lock) => lock,
+            Held::Busy(e) => {
+                eprintln!("rewsac tensorboard: skipping {}: {e:#}", root.display());
+                busy += 1;
+                continue;
             }
-        } else {
-            None
         };
         let written = rewrite_run(&run)?;
         let streams: Vec<String> = (written.files.iter())
@@ -73,23 +57,5 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         if busy > 0 { format!(", {busy} in use skipped") } else { String::new() },
         args.dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(",")
     );
-    Ok(())
-}
-
-/// Appends `dir` if it is a run directory, else every run directory below it.
-fn find_runs(dir: &Path, runs: &mut Vec<PathBuf>) -> anyhow::Result<()> {
-    let run = RunDir::at(dir);
-    if run.config_path().is_file() && run.metrics_dir().is_dir() {
-        runs.push(dir.to_path_buf());
-        return Ok(());
-    }
-    let entries = std::fs::read_dir(dir)
-        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", dir.display()))?;
-    for entry in entries {
-        let entry = entry.map_err(|e| anyhow::anyhow!("cannot read {}: {e}", dir.display()))?;
-        if entry.file_type().is_ok_and(|t| t.is_dir()) {
-            find_runs(&entry.path(), runs)?;
-        }
-    }
     Ok(())
 }

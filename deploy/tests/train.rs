@@ -266,6 +266,65 @@ fn interrupted_and_killed_runs_resume_bit_exactly() {
     }
 }
 
+/// SIGKILL at 50 instants while a run writes a checkpoint every few env steps: every resume
+/// finds an intact checkpoint (the previous or the new one, never a torn one) and goes on.
+#[test]
+fn a_kill_at_any_instant_leaves_an_intact_checkpoint() {
+    let dir = run_path("kill-loop");
+    let args = |resume: bool| -> Vec<String> {
+        let mut a: Vec<String> = ["train", "--preset", "smoke", "--set", "checkpoint.every=10"]
+            .iter()
+            .chain(&["--set", "eval.every=100000", "--steps", "1000000"])
+            .map(|s| s.to_string())
+            .collect();
+        if resume {
+            a = vec!["train".into(), "--resume".into()];
+        } else {
+            a.push("--run-dir".into());
+        }
+        a.push(dir.display().to_string());
+        a
+    };
+    let spawn = |resume: bool| {
+        Command::new(env!("CARGO_BIN_EXE_rewsac"))
+            .args(args(resume))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let first = spawn(false);
+    let start = Instant::now();
+    while !dir.join("checkpoints/latest.bin").exists() {
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut child = first;
+    // A fixed sequence of instants (an LCG), so a failure can be repeated.
+    let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+    for kill in 0..50 {
+        state =
+            state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        std::thread::sleep(Duration::from_millis(100 + (state >> 33) % 400));
+        let pid = child.id().to_string();
+        assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(
+            out.status.code(),
+            None,
+            "kill {kill}: the run ended by itself: {}",
+            stderr(&out)
+        );
+        child = spawn(true);
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(
+        Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success()
+    );
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "the last resume ran: {}", stderr(&out));
+}
+
 #[test]
 fn bad_configs_fail_before_training_and_name_the_key() {
     let cases: [(&[&str], &[&str]); 7] = [

@@ -1,6 +1,6 @@
 //! The user's documents hold together: every relative link and every repository path named in
 //! README.md, docs/ and deploy/results/README.md exists, and nothing points outside the
-//! repository.
+//! repository; the results kept in git stay small.
 
 use std::path::{Path, PathBuf};
 
@@ -94,4 +94,36 @@ fn the_checks_see_links_and_paths() {
                 `rewsac train --run-dir runs/x`, [web](https://example.org)";
     assert_eq!(links(text), ["docs/design.md"]);
     assert_eq!(named_paths(text), ["deploy/nowhere.sh"]);
+}
+
+/// What `deploy/results/` may hold in git: its configs, summaries, metrics (the per-env-step
+/// weight streams thinned by `rewsac compact`), logs and report.
+const RESULTS_LIMIT_BYTES: u64 = 10_000_000;
+
+#[test]
+fn the_kept_results_stay_under_ten_megabytes() {
+    let listed = std::process::Command::new("git")
+        .args(["ls-files", "-z", "deploy/results"])
+        .current_dir(root())
+        .output()
+        .expect("git runs");
+    assert!(listed.status.success(), "git ls-files: {}", String::from_utf8_lossy(&listed.stderr));
+    let files: Vec<String> = String::from_utf8_lossy(&listed.stdout)
+        .split('\0')
+        .filter(|f| !f.is_empty())
+        .map(str::to_string)
+        .collect();
+    assert!(files.iter().any(|f| f.ends_with("summary.json")), "no kept run is tracked: {files:?}");
+    let mut sizes: Vec<(u64, &String)> = files
+        .iter()
+        .map(|f| (std::fs::metadata(root().join(f)).map_or(0, |m| m.len()), f))
+        .collect();
+    let total: u64 = sizes.iter().map(|s| s.0).sum();
+    sizes.sort_unstable_by(|a, b| b.cmp(a));
+    assert!(
+        total < RESULTS_LIMIT_BYTES,
+        "deploy/results holds {total} bytes in git; thin finished runs with \
+         `rewsac compact deploy/results`; the largest: {:?}",
+        &sizes[..sizes.len().min(5)]
+    );
 }

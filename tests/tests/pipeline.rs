@@ -372,3 +372,60 @@ fn an_interrupted_async_run_resumes_to_its_end() {
     }
     assert_eq!(summary(&dir)["env_steps"], 1200);
 }
+
+/// The main job's script as a newcomer runs it: `--help` lists the flags, and a smoke-budget
+/// launch through it takes its defaults, prints status lines with an ETA in seconds when its
+/// output is not a terminal, and stops every process cleanly on Ctrl-C.
+#[test]
+fn the_main_job_script_launches_with_its_defaults_and_an_eta() {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/launch.sh");
+    bin("rewsac"); // the debug build the script runs with REWSAC_PROFILE=dev
+    let help = Command::new(&script).arg("--help").env("REWSAC_PROFILE", "dev").output().unwrap();
+    assert!(help.status.success(), "{}", stderr(&help));
+    let text = String::from_utf8_lossy(&help.stdout);
+    assert!(text.contains("--resume") && text.contains("--actors"), "{text}");
+
+    let dir = run_path("main-job");
+    let log = dir.with_extension("log");
+    let child = Command::new(&script)
+        .env("REWSAC_PROFILE", "dev")
+        .args(["--preset", "smoke", "--steps", "1000000", "--run-dir"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let with_eta = |text: &str| {
+        text.lines()
+            .find(|l| {
+                l.starts_with("step ")
+                    && l.split("ETA ")
+                        .nth(1)
+                        .and_then(|r| r.split(' ').next())
+                        .is_some_and(|n| n.parse::<u64>().is_ok())
+            })
+            .map(str::to_string)
+    };
+    let start = Instant::now();
+    let line = loop {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        if let Some(line) = with_eta(&text) {
+            break line;
+        }
+        assert!(start.elapsed() < Duration::from_secs(300), "no status line with an ETA:\n{text}");
+        std::thread::sleep(Duration::from_millis(250));
+    };
+    assert!(line.contains("/1000000") && line.contains(" s  staleness"), "{line}");
+    // deploy/launch.sh execs rewsac launch, so the script's process is the supervisor.
+    assert!(
+        Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success()
+    );
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", std::fs::read_to_string(&log).unwrap());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        text.contains("rewsac launch: rew-pe-sac on HalfCheetah, seed 1"),
+        "the defaults: {text}"
+    );
+    assert!(processes_of(&dir).is_empty(), "processes left behind: {:?}", processes_of(&dir));
+}

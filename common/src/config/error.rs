@@ -22,12 +22,13 @@ pub enum ConfigError {
         name: String,
     },
     /// A config file that cannot be read.
-    #[error("cannot read config file `{}`: {source}", path.display())]
+    #[error("cannot read config file `{}`: {error}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
         /// Why.
-        source: std::io::Error,
+        // Not `source`: the message says it, and a chain printer would say it twice.
+        error: std::io::Error,
     },
     /// Text that is not valid TOML.
     #[error("invalid TOML in {origin}: {message}")]

@@ -76,7 +76,7 @@ pub(super) fn parse_text(text: &str, origin: &str) -> Result<Table, ConfigError>
 /// Reads and parses a TOML file; returns the table and the origin string naming the file.
 fn read_file(path: &Path) -> Result<(Table, String), ConfigError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        .map_err(|error| ConfigError::Read { path: path.to_path_buf(), error })?;
     let origin = format!("file {}", path.display());
     Ok((parse_text(&text, &origin)?, origin))
 }

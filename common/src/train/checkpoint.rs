@@ -65,12 +65,13 @@ pub struct Checkpoint {
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// The file could not be read.
-    #[error("cannot read checkpoint {}: {source}", path.display())]
+    #[error("cannot read checkpoint {}: {error}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        // Not `source`: the message says it, and a chain printer would say it twice.
+        error: std::io::Error,
     },
     /// Not a rewsac checkpoint, or cut short.
     #[error("{} is not a complete rewsac checkpoint ({reason})", path.display())]
@@ -140,7 +141,7 @@ pub fn save_framed<T: Serialize>(value: &T, path: &Path) -> anyhow::Result<()> {
 /// or does not decode as a `T`.
 pub fn load_framed<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, CheckpointError> {
     let bytes = std::fs::read(path)
-        .map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
+        .map_err(|error| CheckpointError::Read { path: path.to_path_buf(), error })?;
     let not = |reason: String| CheckpointError::NotACheckpoint { path: path.to_path_buf(), reason };
     if bytes.len() < HEADER || &bytes[..8] != MAGIC {
         return Err(not(format!("{} bytes, no RWSCKPT header", bytes.len())));

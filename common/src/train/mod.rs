@@ -34,6 +34,7 @@ pub mod resources;
 mod run_dir;
 mod sac_step;
 pub mod schedule;
+pub mod segments;
 pub mod tensorboard;
 pub mod trace;
 mod trainer;
@@ -43,5 +44,5 @@ pub use checkpoint::{CHECKPOINT_VERSION, Checkpoint, CheckpointError, load_frame
 pub use evaluate::{CriticCheck, EvalResult, evaluate};
 pub use metrics::MetricsWriter;
 pub use model_based::ModelBasedState;
-pub use run_dir::{ParamChecksums, RunDir, RunLock, Summary, checksum_hex};
+pub use run_dir::{ParamChecksums, RunDir, RunLock, Summary, checksum_hex, write_atomically};
 pub use trainer::{Outcome, Progress, TrainOptions, Trainer, train};

@@ -14,6 +14,7 @@
 //! RUN_DIR/checkpoints/policy-<step>.bin  the policy at every checkpoint (nn::snapshot)
 //! RUN_DIR/logs/                  process logs
 //! RUN_DIR/summary.json           written when the run completes
+//! RUN_DIR/segments.jsonl         every start and resume: machine, CPU, GEMM kernel, build
 //! RUN_DIR/run.lock               held by the process running it (see [`RunLock`])
 //! ```
 
@@ -54,6 +55,11 @@ pub struct Summary {
     /// bit reproducible on machines with the same kernel (SAC also across `avx512` and `avx2`).
     #[serde(default)]
     pub gemm_kernel: String,
+    /// Every GEMM kernel the run's segments computed with, in order ([`super::segments`]):
+    /// more than one means it was resumed on another kind of CPU, and its bits are not those
+    /// of an uninterrupted run on either (empty in summaries written before they existed).
+    #[serde(default)]
+    pub gemm_kernels: Vec<String>,
     /// Checksums of the final parameters (see [`ParamChecksums`]); empty in summaries
     /// written before they existed.
     #[serde(default)]
@@ -239,12 +245,25 @@ impl RunDir {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename, so a crash leaves either the
-/// old file or the new one, never half of one.
-pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+/// Writes `bytes` to `path` through a temporary file that is synced to disk and renamed over
+/// it, and then syncs the directory, so that a crash or a SIGKILL at any instant leaves either
+/// the old file or the new one, whole, never half of one.
+///
+/// # Errors
+/// If the temporary file cannot be written or synced, or not renamed.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write as _;
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)
-        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", tmp.display()))?;
+    let written = std::fs::File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    written.map_err(|e| anyhow::anyhow!("cannot write {}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path)
-        .map_err(|e| anyhow::anyhow!("cannot move {} to {}: {e}", tmp.display(), path.display()))
+        .map_err(|e| anyhow::anyhow!("cannot move {} to {}: {e}", tmp.display(), path.display()))?;
+    // The rename itself is durable once the directory is.
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(|e| anyhow::anyhow!("cannot sync {}: {e}", dir.display()))
 }

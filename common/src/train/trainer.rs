@@ -18,6 +18,7 @@ use super::real_batch::RealBatch;
 use super::resources::ResourceLog;
 use super::run_dir::{ParamChecksums, RunDir, Summary, checksum_hex};
 use super::sac_step::Minibatch;
+use super::segments::{self, Segment};
 use super::tensorboard;
 use crate::algo::reweight::MetaStats;
 use crate::algo::sac::{Sac, SacStats};
@@ -218,6 +219,7 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
     } else {
         Trainer::new(config, options.run_dir)?
     };
+    segments::append(&trainer.dir, &Segment::here(trainer.env_steps, options.build))?;
     while trainer.env_steps < total {
         if options.stop.load(Ordering::Relaxed) {
             trainer.checkpoint()?;
@@ -231,7 +233,8 @@ pub fn train(config: &Config, options: TrainOptions<'_>) -> anyhow::Result<Outco
             last_eval: trainer.last_eval.as_ref().map(|e| e.return_mean),
         });
     }
-    let summary = trainer.summary(options.build);
+    let mut summary = trainer.summary(options.build);
+    summary.gemm_kernels = segments::kernels(&segments::read(&trainer.dir)?);
     trainer.dir.write_summary(&summary)?;
     Ok(Outcome::Completed(Box::new(summary)))
 }
@@ -676,6 +679,7 @@ impl Trainer {
             wall_s: self.wall_s(),
             build: build.to_string(),
             gemm_kernel: crate::nn::gemm_kernel().to_string(),
+            gemm_kernels: Vec::new(),
             checksums: self.checksums(),
         }
     }

@@ -4,8 +4,14 @@
 //! are skipped and interrupted ones resumed, so the command can be run again after any stop; a
 //! kept run whose config the file no longer gives is refused, not reused. One progress bar
 //! covers the grid's env steps.
+//!
+//! On a cluster, `--slurm` submits the grid as one Slurm job array ([`slurm`]) whose tasks each
+//! run `--run I` ([`single`]); `--status` says where every run stands ([`status`]).
 
 mod plan;
+mod single;
+mod slurm;
+mod status;
 
 use std::collections::VecDeque;
 use std::io::Write;
@@ -36,6 +42,21 @@ pub struct Args {
     /// results do not depend on them, so a grid can take both cores for its last run.
     #[arg(long)]
     threads: Option<usize>,
+    /// Submit the grid's unfinished runs to Slurm as one job array (see the file's [slurm]).
+    #[arg(long, conflicts_with_all = ["run", "status"])]
+    slurm: bool,
+    /// With --slurm: print the job-array script instead of submitting it.
+    #[arg(long, requires = "slurm")]
+    dry_run: bool,
+    /// Run only the grid's run of this index (0-based, in the file's order), in the
+    /// foreground: what each Slurm array task executes.
+    #[arg(long, value_name = "I", conflicts_with = "status")]
+    run: Option<usize>,
+    /// One line per run: pending, queued, running, requeued, finished or failed.
+    #[arg(long)]
+    status: bool,
+    #[command(flatten)]
+    slurm_flags: slurm::SlurmFlags,
 }
 
 impl Args {
@@ -69,6 +90,17 @@ const EX_TEMPFAIL: u8 = 75;
 /// progress end first), 75 when the runs left are held by another process.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let plan = Plan::load(&args.file, args.out.as_deref(), args.threads)?;
+    if args.status {
+        status::print(&plan)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(index) = args.run {
+        return single::run(&plan, &args.file, index);
+    }
+    if args.slurm {
+        slurm::submit(&plan, &args.file, &args.slurm_flags, args.dry_run)?;
+        return Ok(ExitCode::SUCCESS);
+    }
     let jobs = args.jobs.unwrap_or(plan.jobs);
     if jobs == 0 {
         anyhow::bail!("--jobs 0: give at least 1");
@@ -145,7 +177,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             }
             let resume = state == State::Interrupted;
             let threads = if resume { args.threads } else { None };
-            let child = start(spec, plan.runner, resume, threads, &logs)?;
+            let child = start(spec, plan.runner, resume, threads, &logs, "")?;
             say(&bar, format!("{} {}", if resume { "resumed" } else { "started" }, spec.name));
             running.push(Running { run: i, child });
         }
@@ -222,14 +254,16 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
 }
 
 /// Starts `spec` (resumed from its checkpoint, on `threads` if given, or afresh in an empty
-/// directory) with its output in `logs/<name>.log`. The child has its own process group, so a
-/// Ctrl-C reaches it once, through this process, and it is sent SIGINT if this process dies.
+/// directory) with its output in `logs/<name>.log`, whose start line ends with `note`. The
+/// child has its own process group, so a Ctrl-C reaches it once, through this process, and it
+/// is sent SIGINT if this process dies.
 fn start(
     spec: &RunSpec,
     runner: Runner,
     resume: bool,
     threads: Option<usize>,
     logs: &Path,
+    note: &str,
 ) -> anyhow::Result<Child> {
     let exe = crate::exe::this_executable()?;
     let command_name = match runner {
@@ -262,7 +296,7 @@ fn start(
         (true, None) => "--resume".to_string(),
         (true, Some(n)) => format!("--resume --threads {n}"),
     };
-    writeln!(log, "== rewsac {command_name} {how}")?;
+    writeln!(log, "== rewsac {command_name} {how}{note}")?;
     command.stdin(Stdio::null()).stdout(log.try_clone()?).stderr(log).process_group(0);
     // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
     unsafe {

@@ -59,6 +59,31 @@ struct File {
     grid: Grid,
     #[serde(default)]
     variants: Vec<Variant>,
+    #[serde(default)]
+    slurm: SlurmTable,
+}
+
+/// The file's `[slurm]` table: how `rewsac experiment --slurm` submits the grid. Each key is
+/// also a flag, which wins over the file.
+#[derive(Debug, Default, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlurmTable {
+    /// `--partition` (default: the cluster's default partition).
+    pub partition: Option<String>,
+    /// `--time`, the time limit of each run's job, e.g. `"04:00:00"` (default: the partition's).
+    pub time: Option<String>,
+    /// Array tasks at a time: the array's `%N` (default: no limit).
+    pub concurrency: Option<usize>,
+    /// `--cpus-per-task` (default: a `train` run's threads; a `launch` run's processes).
+    pub cpus_per_run: Option<usize>,
+    /// `--mem` of each run, e.g. `"4G"` (default: the partition's).
+    pub mem: Option<String>,
+    /// Seconds before the time limit at which a run is sent SIGTERM, checkpoints and requeues
+    /// itself (default 120; Slurm may send it up to a minute earlier).
+    pub grace_s: Option<u64>,
+    /// More `#SBATCH` lines, each given as its option, e.g. `"--account=rl"`.
+    #[serde(default)]
+    pub extra: Vec<String>,
 }
 
 /// How a run is trained.
@@ -109,6 +134,8 @@ pub struct Plan {
     pub runner: Runner,
     /// Every run, in the file's order: tasks, then algorithms, variants, seeds.
     pub runs: Vec<RunSpec>,
+    /// The file's `[slurm]` table.
+    pub slurm: SlurmTable,
 }
 
 impl Plan {
@@ -133,7 +160,8 @@ impl Plan {
         let runs = expand(&parsed, base, &out)
             .with_context(|| format!("in the experiment file {}", file.display()))?;
         let jobs = parsed.experiment.jobs.max(1);
-        Ok(Self { out, jobs, runner: parsed.experiment.runner, runs })
+        let slurm = parsed.slurm.clone();
+        Ok(Self { out, jobs, runner: parsed.experiment.runner, runs, slurm })
     }
 }
 

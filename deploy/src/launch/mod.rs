@@ -18,6 +18,7 @@ use anyhow::Context;
 use rewsac_common::config::{Config, PipelineMode, load_resolved};
 use rewsac_common::pipeline::context::topology;
 use rewsac_common::pipeline::control::{Command, Heartbeat, ProcessState};
+use rewsac_common::train::segments::{self, Segment};
 use rewsac_common::train::{RunDir, Summary};
 
 use crate::config_args::ConfigArgs;
@@ -72,7 +73,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let mut specs = processes::plan(&config, cores);
     let bin_dir = processes::binary_dir()?;
     processes::check_binaries(&specs, &bin_dir)?;
-    let run_dir = match &args.resume {
+    let (run_dir, from_step) = match &args.resume {
         Some(_) => {
             let run_dir = RunDir::at(&dir);
             let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
@@ -85,10 +86,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             };
             eprintln!("rewsac launch: resuming {} after iteration {at}", dir.display());
             specs.iter_mut().for_each(|s| s.resume_at(at));
-            run_dir
+            (run_dir, at * config.pipeline.steps_per_iteration())
         }
-        None => RunDir::create(&dir, &config)?,
+        None => (RunDir::create(&dir, &config)?, 0),
     };
+    segments::append(&run_dir, &Segment::here(from_step, env!("REWSAC_BUILD")))?;
     std::fs::create_dir_all(run_dir.logs_dir())?;
     let run_id = run_id(&dir);
     eprintln!(
@@ -352,6 +354,7 @@ fn merge_summary(config: &Config, run_dir: &RunDir, started: Instant) -> anyhow:
     let mut summary: Summary = serde_json::from_value(read("learner")?)?;
     summary.build = env!("REWSAC_BUILD").to_string();
     summary.wall_s = started.elapsed().as_secs_f64();
+    summary.gemm_kernels = segments::kernels(&segments::read(run_dir)?);
     let field = |v: &serde_json::Value, key: &str| v[key].as_str().map(str::to_string);
     if let Ok(model) = read("model-trainer") {
         summary.checksums.ensemble = field(&model, "ensemble");

@@ -105,6 +105,11 @@ impl Status {
                 (updates - updates0.min(updates)) as f64 / secs,
             );
             self.last_progress = (env_steps, updates, Instant::now());
+            if updates0 == 0 && updates > 0 {
+                // The random start steps run far faster than learning: the ETA's rate starts
+                // again with the first update.
+                self.recent.clear();
+            }
             self.recent.push_back((env_steps, Instant::now()));
             if self.recent.len() > ETA_WINDOW {
                 self.recent.pop_front();

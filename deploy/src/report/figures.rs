@@ -290,6 +290,13 @@ fn profile<'a>(
 }
 
 fn draw(figure: &Figure, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    let mut pixels = vec![0u8; SIZE.0 as usize * SIZE.1 as usize * 3];
+    render(figure, &mut pixels)?;
+    write_png(&pixels, path)
+}
+
+/// Draws `figure` into RGB `pixels` of [`SIZE`].
+fn render(figure: &Figure, pixels: &mut [u8]) -> Result<(), Box<dyn std::error::Error>> {
     let curves = &figure.curves;
     let all = curves.iter().flat_map(|c| c.points.iter());
     let x_max = all.clone().map(|p| p.0).fold(1.0, f64::max);
@@ -299,7 +306,7 @@ fn draw(figure: &Figure, path: &Path) -> Result<(), Box<dyn std::error::Error>> 
         Some(_) => all.clone().map(|p| p.0).fold(f64::MAX, f64::min) - 0.3..x_max + 0.3,
     };
     let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(l, h), p| (l.min(p.2), h.max(p.3)));
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let root = BitMapBackend::with_buffer(pixels, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
     let mut builder = ChartBuilder::on(&root);
     builder
@@ -325,6 +332,19 @@ fn draw(figure: &Figure, path: &Path) -> Result<(), Box<dyn std::error::Error>> 
         lines(&mut chart, curves, figure.legend.clone())?;
     }
     root.present()?;
+    Ok(())
+}
+
+/// Writes RGB `pixels` of [`SIZE`] as a PNG at the encoder's strongest lossless compression
+/// (plotters saves with the encoder's defaults, which leaves the figures kept in git larger).
+fn write_png(pixels: &[u8], path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut encoder = png::Encoder::new(file, SIZE.0, SIZE.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Best);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    encoder.write_header()?.write_image_data(pixels)?;
     Ok(())
 }
 
