@@ -161,7 +161,7 @@ fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
     let out = out_dir("interrupted");
     std::fs::create_dir_all(&out).unwrap();
     let file = out.join("two-seeds.toml");
-    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 3000\njobs = 1\n\
+    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 30000\njobs = 1\n\
                 sets = [\"checkpoint.every=100\", \"log.train_every=100\"]\n\
                 [grid]\nalgos = [\"sac\"]\ntasks = [\"InvertedPendulum-v5\"]\nseeds = [1, 2]\n";
     std::fs::write(&file, grid).unwrap();
@@ -206,7 +206,7 @@ fn an_interrupted_experiment_resumes_its_run_and_keeps_its_finished_ones() {
     assert_eq!(starts(&runs, done).len(), 1, "the finished run was started again");
     let second: Vec<String> = starts(&runs, interrupted);
     assert_eq!(second, ["== rewsac train (new)", "== rewsac train --resume --threads 2"]);
-    assert_eq!(summary(&runs.join(interrupted))["env_steps"], 3000);
+    assert_eq!(summary(&runs.join(interrupted))["env_steps"], 30000);
 }
 
 #[test]
@@ -287,7 +287,7 @@ fn a_grid_outlives_a_rebuild_of_its_executable() {
     let out = out_dir("rebuilt");
     std::fs::create_dir_all(&out).unwrap();
     let file = out.join("two-seeds.toml");
-    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 3000\njobs = 1\n\
+    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 30000\njobs = 1\n\
                 [grid]\nalgos = [\"sac\"]\ntasks = [\"InvertedPendulum-v5\"]\nseeds = [1, 2]\n";
     std::fs::write(&file, grid).unwrap();
     let exe = out.join("rewsac");
@@ -312,7 +312,7 @@ fn a_grid_outlives_a_rebuild_of_its_executable() {
     assert!(!first.join("summary.json").exists(), "removed too late to test");
     let done = child.wait_with_output().unwrap();
     assert!(done.status.success(), "{}", stderr(&done));
-    assert_eq!(summary(&runs.join("sac-InvertedPendulum-v5-seed2"))["env_steps"], 3000);
+    assert_eq!(summary(&runs.join("sac-InvertedPendulum-v5-seed2"))["env_steps"], 30000);
 }
 
 /// A run stopped by a signal sent to it, not to the experiment, is named as such, and the
@@ -322,7 +322,7 @@ fn a_run_stopped_from_outside_is_named_and_resumed_next_time() {
     let out = out_dir("signalled");
     std::fs::create_dir_all(&out).unwrap();
     let file = out.join("one-run.toml");
-    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 3000\n\
+    let grid = "[experiment]\npreset = \"smoke\"\nsteps = 30000\n\
                 [grid]\nalgos = [\"sac\"]\ntasks = [\"InvertedPendulum-v5\"]\nseeds = [1]\n";
     std::fs::write(&file, grid).unwrap();
     let runs = out.join("runs");
@@ -347,5 +347,5 @@ fn a_run_stopped_from_outside_is_named_and_resumed_next_time() {
     let again = experiment(&file, &runs).output().unwrap();
     assert!(again.status.success(), "{}", stderr(&again));
     assert!(stderr(&again).contains("0 finished, 1 to resume"), "{}", stderr(&again));
-    assert_eq!(summary(&run)["env_steps"], 3000);
+    assert_eq!(summary(&run)["env_steps"], 30000);
 }
