@@ -17,6 +17,7 @@ mod eval;
 mod exe;
 mod experiment;
 mod launch;
+mod preflight;
 mod report;
 mod rollout;
 mod run_dirs;

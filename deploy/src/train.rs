@@ -52,6 +52,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         config.model.threads = n;
         config.validate().context("--threads")?;
     }
+    let what = format!("rewsac train {}", run_dir.display());
+    crate::preflight::check_runs(&what, &[crate::preflight::footprints(&config, false)?])?;
     let stop = Arc::new(AtomicBool::new(false));
     let handler_flag = stop.clone();
     ctrlc::set_handler(move || handler_flag.store(true, Ordering::Relaxed))

@@ -327,7 +327,7 @@ fn a_kill_at_any_instant_leaves_an_intact_checkpoint() {
 
 #[test]
 fn bad_configs_fail_before_training_and_name_the_key() {
-    let cases: [(&[&str], &[&str]); 7] = [
+    let cases: [(&[&str], &[&str]); 10] = [
         (&["--set", "sac.lrr=1e-3"], &["sac.lrr", "keys of [sac]"]),
         (&["--set", "sac.batch_size=abc"], &["sac.batch_size", "integer"]),
         (&["--set", "sac.batch_size=-5"], &["sac.batch_size"]),
@@ -335,6 +335,16 @@ fn bad_configs_fail_before_training_and_name_the_key() {
         (&["--task", "Nope"], &["Nope", "Hopper-v5"]),
         (&["--set", "nonsense"], &["key=value"]),
         (&["--threads", "3"], &["--threads", "sac.threads", "1 or 2"]),
+        // Sizes the machine cannot hold: refused before anything is allocated.
+        (
+            &["--set", "replay.capacity=1000000000000"],
+            &["needs about", "TiB", "lower `replay.capacity`"],
+        ),
+        (&["--set", "sac.hidden=[100000000, 100000000]"], &["needs about", "lower `sac.hidden`"]),
+        (
+            &["--set", "sac.batch_size=1000000000", "--set", "replay.capacity=1000000000"],
+            &["lower `"],
+        ),
     ];
     for (i, (extra, needles)) in cases.iter().enumerate() {
         let dir = run_path(&format!("bad{i}"));
@@ -345,6 +355,7 @@ fn bad_configs_fail_before_training_and_name_the_key() {
             assert!(err.contains(needle), "{extra:?}: message lacks {needle:?}: {err}");
         }
         assert!(!dir.exists(), "{extra:?}: nothing is written before the config is valid");
+        assert!(!err.contains("memory allocation of"), "{extra:?}: an allocator abort: {err}");
     }
     let preset = rewsac(&["train", "--preset", "quick"]);
     assert!(!preset.status.success() && stderr(&preset).contains("smoke"), "{}", stderr(&preset));

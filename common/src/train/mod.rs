@@ -25,6 +25,7 @@ mod checkpoint;
 pub mod diagnostics;
 pub mod episodes;
 mod evaluate;
+pub mod footprint;
 pub mod imaginary_learner;
 pub mod imagination;
 mod metrics;

@@ -106,6 +106,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         anyhow::bail!("--jobs 0: give at least 1");
     }
     let states: Vec<State> = plan.runs.iter().map(RunSpec::state).collect::<Result<_, _>>()?;
+    check_memory(&plan, jobs)?;
     if args.threads.is_some()
         && plan.runner == Runner::Launch
         && states.contains(&State::Interrupted)
@@ -306,6 +307,22 @@ fn start(
         });
     }
     command.spawn().with_context(|| format!("cannot start run {}", spec.name))
+}
+
+/// Checks that the `jobs` largest runs of the grid fit in this machine's memory side by side.
+fn check_memory(plan: &Plan, jobs: usize) -> anyhow::Result<()> {
+    let pipeline = plan.runner == Runner::Launch;
+    let mut runs = Vec::new();
+    for spec in &plan.runs {
+        let footprints = crate::preflight::footprints(&spec.config, pipeline)?;
+        let touched: u128 = footprints.iter().map(|(_, f)| f.touched()).sum();
+        runs.push((touched, spec.name.as_str(), footprints));
+    }
+    runs.sort_by_key(|r| std::cmp::Reverse(r.0));
+    let largest: Vec<_> = runs.iter().take(jobs).map(|r| r.2.clone()).collect();
+    let names: Vec<&str> = runs.iter().take(jobs).map(|r| r.1).collect();
+    let what = format!("rewsac experiment, {} at a time ({})", jobs, names.join(", "));
+    crate::preflight::check_runs(&what, &largest)
 }
 
 /// A line above the bar, or on stderr when there is no bar (not a terminal).

@@ -68,6 +68,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         }
         None => args.config.resolve(&extra)?,
     };
+    let what = format!("rewsac launch {}", dir.display());
+    crate::preflight::check_runs(&what, &[crate::preflight::footprints(&config, true)?])?;
     // Held until the supervisor ends: its processes write this run, nobody else.
     let _lock = RunDir::at(&dir).lock()?;
     let mut specs = processes::plan(&config, cores);
@@ -122,13 +124,17 @@ struct Child {
     pid: u32,
     beat: Option<Heartbeat>,
     exited: Option<ExitStatus>,
+    /// When its iteration count last grew (or it started).
+    advanced: Instant,
 }
 
 /// How the supervision ended.
 enum Outcome {
     Finished,
     Interrupted,
-    Died(usize),
+    /// A process exited with an error; with the process it was waiting on, if one was hung
+    /// (its index and what was seen of it then).
+    Died(usize, Option<(usize, String)>),
     Failed(anyhow::Error),
 }
 
@@ -154,7 +160,14 @@ async fn supervise(
                         let _ = tx.send((index, status));
                     }
                 });
-                children.push(Child { spec: spec.clone(), pid, beat: None, exited: None });
+                let advanced = Instant::now();
+                children.push(Child {
+                    spec: spec.clone(),
+                    pid,
+                    beat: None,
+                    exited: None,
+                    advanced,
+                });
             }
             Err(e) => {
                 outcome = Some(Outcome::Failed(e));
@@ -201,6 +214,9 @@ async fn watch(
         tokio::select! {
             Some(beat) = link.heartbeats.recv() => {
                 if let Some(c) = children.iter_mut().find(|c| c.spec.name == beat.process) {
+                    if c.beat.as_ref().is_none_or(|b| beat.iterations > b.iterations || beat.state != b.state) {
+                        c.advanced = Instant::now();
+                    }
                     c.beat = Some(beat);
                 }
                 let all = |s: ProcessState| children.iter().all(|c| c.beat.as_ref().is_some_and(|b| b.state == s));
@@ -217,7 +233,9 @@ async fn watch(
                 // A process exits 0 only after finishing its run (its `Done` heartbeat may
                 // still be on its way).
                 if !code.success() {
-                    return Outcome::Died(index);
+                    let hung = hung_peer(children, index, config.pipeline.deadline_s)
+                        .map(|h| (h, hang_details(&children[h])));
+                    return Outcome::Died(index, hung);
                 }
                 if children.iter().all(|c| c.exited.is_some()) {
                     let rows = status_rows(children);
@@ -264,6 +282,8 @@ async fn stop_all(
     link.send(Command::Stop);
     for c in children.iter().filter(|c| c.exited.is_none()) {
         processes::signal(c.pid, libc::SIGTERM);
+        // A stopped process acts on SIGTERM only once it runs again.
+        processes::signal(c.pid, libc::SIGCONT);
     }
     let until = tokio::time::Instant::now() + GRACE;
     for kill in [false, true] {
@@ -288,6 +308,53 @@ async fn stop_all(
             }
         }
     }
+}
+
+/// The process that `died` was most likely waiting on when it gave up (its index): another one
+/// still alive whose iteration count has not grown for most of `deadline_s`, the longest-stalled
+/// first; a stopped one (SIGSTOP, a debugger) is hung whatever its age.
+fn hung_peer(children: &[Child], died: usize, deadline_s: f64) -> Option<usize> {
+    let stalled = Duration::from_secs_f64(deadline_s * 0.8);
+    let alive: Vec<usize> =
+        (0..children.len()).filter(|&i| i != died && children[i].exited.is_none()).collect();
+    let stopped =
+        |i: &&usize| process_state(children[**i].pid).is_some_and(|s| matches!(s.0, 'T' | 't'));
+    if let Some(&i) = alive.iter().find(stopped) {
+        return Some(i);
+    }
+    (alive.into_iter())
+        .filter(|&i| children[i].advanced.elapsed() >= stalled)
+        .max_by_key(|&i| children[i].advanced.elapsed())
+}
+
+/// A hung process's last iteration, how long since it advanced, and its scheduler state.
+fn hang_details(c: &Child) -> String {
+    let at = c.beat.as_ref().map_or(0, |b| b.iterations);
+    let state = match process_state(c.pid) {
+        Some((code, name)) => format!("{name} ({code})"),
+        None => "gone".to_string(),
+    };
+    format!(
+        "its iteration count has not grown for {:.1} s (last at iteration {at}), and it is {state}",
+        c.advanced.elapsed().as_secs_f64()
+    )
+}
+
+/// The state letter of process `pid` in `/proc/<pid>/stat`, with its meaning.
+fn process_state(pid: u32) -> Option<(char, &'static str)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name is in parentheses and may hold spaces: the state follows the last ')'.
+    let code = stat.rsplit_once(')')?.1.trim_start().chars().next()?;
+    let name = match code {
+        'R' => "running",
+        'S' => "sleeping",
+        'D' => "in uninterruptible I/O",
+        'T' => "stopped by a signal",
+        't' => "stopped by a debugger",
+        'Z' => "a zombie",
+        _ => "in another state",
+    };
+    Some((code, name))
 }
 
 /// How a process ended, in words.
@@ -322,7 +389,22 @@ fn finish(
             );
             Ok(ExitCode::from(130))
         }
-        Outcome::Died(index) => {
+        Outcome::Died(index, Some((hung, details))) => {
+            let (c, h) = (&children[index], &children[hung]);
+            eprintln!(
+                "rewsac launch: {} (pid {}) is hung: {details}; {} gave up waiting for it and \
+                 every process was stopped. Look at {}: its log is {}. {}'s last lines:\n{}",
+                h.spec.name,
+                h.pid,
+                c.spec.name,
+                h.spec.name,
+                run_dir.logs_dir().join(format!("{}.log", h.spec.name)).display(),
+                c.spec.name,
+                processes::last_lines(run_dir.root(), &c.spec.name, 5)
+            );
+            Ok(ExitCode::FAILURE)
+        }
+        Outcome::Died(index, None) => {
             let c = &children[index];
             let at = c.beat.as_ref().map_or(0, |b| b.iterations);
             eprintln!(
