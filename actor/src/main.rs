@@ -31,7 +31,7 @@ struct Cli {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let name = format!("actor-{}", cli.actor_id);
-    exit_code(&name, run(&name, &cli))
+    exit_code(&name, &cli.args.run_id, run(&name, &cli))
 }
 
 fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {

@@ -50,8 +50,14 @@ pub fn stop_on_signals() -> Result<Arc<AtomicBool>, ctrlc::Error> {
 }
 
 /// The exit status of process `name` after `result`, which is also logged: 0 when it
-/// finished, 130 when it was told to stop first, 1 (the error on stderr) when it failed.
-pub fn exit_code(name: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
+/// finished, 130 when it was told to stop first, 1 (the error on stderr) when it failed. When
+/// the supervisor that started it is gone, the shared memory of run `run_id` is removed first.
+pub fn exit_code(name: &str, run_id: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
+    if crate::pipeline::cleanup::supervisor_gone() {
+        // Nobody else will: the last process out leaves no shared memory of the run.
+        let removed = crate::pipeline::cleanup::remove(run_id);
+        tracing::info!("{name}: the supervisor is gone; removed {removed} shared-memory files");
+    }
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e)

@@ -27,7 +27,7 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    exit_code("learner", run(&cli.args))
+    exit_code("learner", &cli.args.run_id, run(&cli.args))
 }
 
 fn run(args: &ProcessArgs) -> anyhow::Result<()> {

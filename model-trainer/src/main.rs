@@ -32,7 +32,7 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    exit_code("model-trainer", run(&cli.args))
+    exit_code("model-trainer", &cli.args.run_id, run(&cli.args))
 }
 
 /// The most sets one frame of each imagination holds: `horizon` per rollout.

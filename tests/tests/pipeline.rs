@@ -250,6 +250,81 @@ fn a_stopped_process_is_named_as_hung() {
     assert_nothing_left(&dir, &run_id);
 }
 
+/// SIGKILL of each kind of process at a few pseudo-random instants: the supervisor names the
+/// process and the signal, stops the others and leaves nothing; SIGKILL of the supervisor
+/// itself takes its processes with it (PR_SET_PDEATHSIG), and they leave no shared memory.
+#[test]
+fn a_sigkill_of_any_process_or_the_supervisor_leaves_nothing() {
+    let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+    for (case, victim) in
+        ["learner", "model-trainer", "weight-meta", "actor-0", "supervisor"].iter().enumerate()
+    {
+        state =
+            state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        let dir = run_path(&format!("sigkill-{case}"));
+        let (launch, run_id) = launch_training(&dir, "rew-pe-sac");
+        std::thread::sleep(Duration::from_millis((state >> 33) % 1500));
+        let pid = match *victim {
+            "supervisor" => launch.id().to_string(),
+            "actor-0" => {
+                processes_of(&dir).into_iter().find(|(_, c)| c.contains("--actor-id 0")).unwrap().0
+            }
+            name => {
+                let binary = format!("rewsac-{name} ");
+                processes_of(&dir).into_iter().find(|(_, c)| c.contains(&binary)).unwrap().0
+            }
+        };
+        assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
+        let out = launch.wait_with_output().unwrap();
+        if *victim == "supervisor" {
+            assert_eq!(out.status.code(), None, "the supervisor was killed");
+            let start = Instant::now();
+            while !processes_of(&dir).is_empty() || !shm_of(&run_id).is_empty() {
+                assert!(
+                    start.elapsed() < Duration::from_secs(30),
+                    "left behind: {:?} {:?}",
+                    processes_of(&dir),
+                    shm_of(&run_id)
+                );
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            continue;
+        }
+        let message = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{victim}: {message}");
+        let named = format!("{victim} (pid {pid}) was killed by signal 9");
+        assert!(message.contains(&named), "{victim}: {message}");
+        assert_nothing_left(&dir, &run_id);
+    }
+}
+
+/// A `/dev/shm` too small for the run's services (a 256 KiB tmpfs in a private mount
+/// namespace, as in a container's default): the process that runs out is named with its
+/// signal, the report says shared memory ran out, how much there is and how to give more.
+#[test]
+fn a_tiny_dev_shm_is_reported_as_such() {
+    let dir = run_path("tiny-shm");
+    let rewsac = bin("rewsac");
+    let script = format!(
+        "mount -t tmpfs -o size=256k tmpfs /dev/shm && exec {} launch --preset smoke --algo rew-pe-sac --steps 2000 --run-dir {}",
+        rewsac.display(),
+        dir.display()
+    );
+    let out = Command::new("unshare").args(["-m", "sh", "-c", &script]).output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{message}");
+    assert!(
+        message.contains("was killed by signal 7") || message.contains("was killed by signal 11"),
+        "{message}"
+    );
+    assert!(
+        message.contains("shared memory behind its services ran out")
+            && message.contains("/dev/shm holds 256.0 KiB"),
+        "{message}"
+    );
+    assert_eq!(processes_of(&dir), Vec::new(), "processes of the run remain");
+}
+
 /// SIGTERM (or Ctrl-C) to the supervisor stops every process and leaves nothing behind.
 #[test]
 fn sigterm_stops_every_process_and_leaves_nothing() {

@@ -31,7 +31,7 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    exit_code("weight-meta", run(&cli.args))
+    exit_code("weight-meta", &cli.args.run_id, run(&cli.args))
 }
 
 fn run(args: &ProcessArgs) -> anyhow::Result<()> {

@@ -3,6 +3,7 @@
 //! process's place in its run ([`context`]), and the `sync` intake of an iteration's frames
 //! ([`intake`]), and a run's checkpoint in parts ([`parts`]).
 
+pub mod cleanup;
 pub mod codec;
 pub mod context;
 pub mod control;

@@ -6,7 +6,6 @@
 
 mod link;
 mod processes;
-mod shm;
 mod status;
 
 use std::os::unix::process::ExitStatusExt;
@@ -16,8 +15,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rewsac_common::config::{Config, PipelineMode, load_resolved};
+use rewsac_common::pipeline::cleanup;
 use rewsac_common::pipeline::context::topology;
 use rewsac_common::pipeline::control::{Command, Heartbeat, ProcessState};
+use rewsac_common::train::footprint::bytes;
 use rewsac_common::train::segments::{self, Segment};
 use rewsac_common::train::{RunDir, Summary};
 
@@ -182,7 +183,7 @@ async fn supervise(
     stop_all(&mut link, &mut exits, &mut children).await;
     let closed = link.close();
     // Whatever happened, no shared memory of the run outlives it.
-    let removed = shm::remove(run_id);
+    let removed = cleanup::remove(run_id);
     tracing::debug!("removed {removed} shared-memory files of run {run_id}");
     closed?;
     finish(outcome, config, run_dir, &children, started)
@@ -357,6 +358,36 @@ fn process_state(pid: u32) -> Option<(char, &'static str)> {
     Some((code, name))
 }
 
+/// Why a process may have died of `status`, where the signal says more than its number: a
+/// SIGBUS or SIGSEGV in this pipeline most often means its shared memory ran out.
+fn signal_hint(status: Option<ExitStatus>) -> Option<String> {
+    let signal = status?.signal()?;
+    let name = match signal {
+        libc::SIGBUS => "SIGBUS",
+        libc::SIGSEGV => "SIGSEGV",
+        _ => return None,
+    };
+    let (_, total) = shm_space()?;
+    Some(format!(
+        "{name} in this pipeline most often means that the shared memory behind its services ran \
+         out: /dev/shm holds {} in all; give it more (docker run --shm-size=1g, or mount -o \
+         remount,size=1G /dev/shm) and resume.\n",
+        bytes(total)
+    ))
+}
+
+/// Free and total bytes of `/dev/shm`.
+fn shm_space() -> Option<(u128, u128)> {
+    let path = std::ffi::CString::new("/dev/shm").ok()?;
+    // SAFETY: statvfs(3) fills the zeroed struct it is given for a valid C string.
+    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(path.as_ptr(), &mut s) } != 0 {
+        return None;
+    }
+    let block = u128::from(s.f_frsize);
+    Some((u128::from(s.f_bavail) * block, u128::from(s.f_blocks) * block))
+}
+
 /// How a process ended, in words.
 fn describe(status: Option<ExitStatus>) -> String {
     match status {
@@ -409,10 +440,11 @@ fn finish(
             let at = c.beat.as_ref().map_or(0, |b| b.iterations);
             eprintln!(
                 "rewsac launch: {} (pid {}) {} after {at} iterations; the other processes were \
-                 stopped. Its last lines:\n{}",
+                 stopped. {}Its last lines:\n{}",
                 c.spec.name,
                 c.pid,
                 describe(c.exited),
+                signal_hint(c.exited).unwrap_or_default(),
                 processes::last_lines(run_dir.root(), &c.spec.name, 10)
             );
             for other in children.iter().filter(|o| o.pid != c.pid) {

@@ -95,19 +95,24 @@ pub fn spawn(
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)
+        .env(rewsac_common::pipeline::cleanup::SUPERVISOR_PID, std::process::id().to_string())
         .kill_on_drop(true);
-    if let Some(core) = spec.core {
-        // SAFETY: between fork and exec only async-signal-safe calls: CPU_SET on a local set
-        // and sched_setaffinity.
-        unsafe {
-            command.pre_exec(move || {
+    let core = spec.core;
+    // SAFETY: between fork and exec only async-signal-safe calls: prctl, CPU_SET on a local
+    // set and sched_setaffinity.
+    unsafe {
+        command.pre_exec(move || {
+            // A supervisor that dies, however it dies (SIGKILL included), takes its processes
+            // with it: each is sent SIGTERM and stops as on the supervisor's own signal.
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            if let Some(core) = core {
                 let mut set: libc::cpu_set_t = std::mem::zeroed();
                 libc::CPU_SET(core, &mut set);
                 // A core that does not exist (fewer than the plan assumed) leaves it unpinned.
                 libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-                Ok(())
-            });
-        }
+            }
+            Ok(())
+        });
     }
     command.spawn().with_context(|| format!("cannot start {}", spec.name))
 }

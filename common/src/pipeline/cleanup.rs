@@ -1,9 +1,23 @@
-//! Removing a run's shared memory once none of its processes is left. Every file of a run
-//! carries its own prefix ([`shm_prefix`]), so nothing of another run is touched.
+//! Removing a run's shared memory once none of its processes is left: by the supervisor at
+//! the run's end, or, when the supervisor died first (SIGKILL), by each process as it leaves.
+//! Every file of a run carries its own prefix ([`shm_prefix`]), so nothing of another run is
+//! touched.
 
 use std::path::Path;
 
-use rewsac_common::pipeline::context::shm_prefix;
+use super::context::shm_prefix;
+
+/// The environment variable through which the supervisor gives its processes its pid.
+pub const SUPERVISOR_PID: &str = "REWSAC_SUPERVISOR_PID";
+
+/// Whether this process was started by a supervisor that is gone (its parent is another
+/// process now); false outside a pipeline.
+pub fn supervisor_gone() -> bool {
+    let Some(pid) = std::env::var(SUPERVISOR_PID).ok().and_then(|p| p.parse::<u32>().ok()) else {
+        return false;
+    };
+    std::os::unix::process::parent_id() != pid
+}
 
 /// Where iceoryx2 keeps its files: shared memory, and its node and service records.
 const ROOTS: [&str; 3] = ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"];
