@@ -9,18 +9,47 @@ use iceoryx2::prelude::*;
 use rewsac_common::ipc::{
     Channel, Endpoint, FrameHeader, IpcError, Stamp, Topology, ipc_times, run_tag,
 };
+use rewsac_common::pipeline::cleanup;
 
-/// A topology of its own for each test: its own shared-memory prefix (fixed, so that the
-/// 16-byte file iceoryx2 keeps per prefix does not pile up) and a run id unique to this
-/// process.
-fn topology(test: &str, run_id: &str, deadline_ms: u64) -> Topology {
-    Topology {
+/// A topology of its own for each test: its own shared-memory prefix and a run id unique to
+/// this process; with the guard that removes the prefix's files when the test ends.
+fn topology(test: &str, run_id: &str, deadline_ms: u64) -> (Topology, Leaves) {
+    let prefix = format!("rwtest_{test}_{}_", std::process::id());
+    let topology = Topology {
         run_id: format!("{run_id}-{}", std::process::id()),
         actors: 2,
         max_staleness: 0,
         deadline: Duration::from_millis(deadline_ms),
-        shm_prefix: Some(format!("rwtest_{test}_")),
+        shm_prefix: Some(prefix.clone()),
+    };
+    (topology, Leaves(prefix))
+}
+
+/// Removes a test's iceoryx2 files (the 16-byte management file iceoryx2 keeps per prefix
+/// outlives every node) when the test ends, however it ends. Declared before the test's
+/// endpoints, so it is dropped after them.
+struct Leaves(String);
+
+impl Drop for Leaves {
+    fn drop(&mut self) {
+        cleanup::remove_prefix(&self.0);
     }
+}
+
+/// The suite's own services leave nothing in /dev/shm or iceoryx2's directories.
+#[test]
+fn a_test_leaves_no_shared_memory() {
+    let prefix = {
+        let (topo, leaves) = topology("leaves", "run-leaves", 300);
+        let node = endpoint("learner", &topo);
+        let publisher = node.publisher::<f32>(Channel::Weights, 4, 0).unwrap();
+        publisher.send(Stamp { version: 1, iteration: 1, rows: 1 }, &[1.0; 4]).unwrap();
+        assert!(!cleanup::files_with_prefix(&leaves.0).is_empty(), "the services made files");
+        drop(publisher);
+        drop(node);
+        leaves.0.clone()
+    };
+    assert_eq!(cleanup::files_with_prefix(&prefix), Vec::<std::path::PathBuf>::new());
 }
 
 fn endpoint(role: &str, topology: &Topology) -> Endpoint {
@@ -29,7 +58,7 @@ fn endpoint(role: &str, topology: &Topology) -> Endpoint {
 
 #[test]
 fn frames_arrive_whole_and_in_order_across_threads() {
-    let topo = topology("order", "run-order", 10_000);
+    let (topo, _leaves) = topology("order", "run-order", 10_000);
     let receiver = endpoint("learner", &topo);
     let sub = receiver.subscriber_of::<f32>(Channel::Real, 1).unwrap();
     let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
@@ -76,7 +105,7 @@ fn frames_arrive_whole_and_in_order_across_threads() {
 
 #[test]
 fn a_wait_ends_at_its_deadline_when_nothing_comes() {
-    let topo = topology("deadline", "run-deadline", 300);
+    let (topo, _leaves) = topology("deadline", "run-deadline", 300);
     let node = endpoint("weight-meta", &topo);
     let sub = node.subscriber::<f32>(Channel::Critic).unwrap();
     let started = Instant::now();
@@ -88,7 +117,7 @@ fn a_wait_ends_at_its_deadline_when_nothing_comes() {
 
 #[test]
 fn a_wait_ends_when_the_process_is_told_to_stop() {
-    let topo = topology("stop", "run-stop", 600_000);
+    let (topo, _leaves) = topology("stop", "run-stop", 600_000);
     let stop = Arc::new(AtomicBool::new(false));
     let node = Endpoint::new("actor", topo, stop.clone()).unwrap();
     let sub = node.subscriber::<f32>(Channel::Policy).unwrap();
@@ -103,7 +132,7 @@ fn a_wait_ends_when_the_process_is_told_to_stop() {
 
 #[test]
 fn runs_with_different_ids_do_not_meet() {
-    let run_a = topology("apart", "run-a", 300);
+    let (run_a, _leaves) = topology("apart", "run-a", 300);
     let run_b = Topology { run_id: format!("{}-b", run_a.run_id), ..run_a.clone() };
     let (node_a, node_b) = (endpoint("learner", &run_a), endpoint("learner", &run_b));
     let sub_a = node_a.subscriber::<f32>(Channel::Weights).unwrap();
@@ -116,7 +145,7 @@ fn runs_with_different_ids_do_not_meet() {
 
 #[test]
 fn bad_payloads_are_refused_before_sending() {
-    let topo = topology("refuse", "run-refuse", 300);
+    let (topo, _leaves) = topology("refuse", "run-refuse", 300);
     let node = endpoint("learner", &topo);
     let publisher = node.publisher::<f32>(Channel::Policy, 4, 0).unwrap();
     let too_long = publisher.send(Stamp::default(), &[0.0; 5]).err().unwrap();
@@ -155,7 +184,7 @@ fn send_raw(topo: &Topology, channel: Channel, header: FrameHeader, payload: &[f
 
 #[test]
 fn corrupted_foreign_and_ragged_frames_are_refused_with_the_reason() {
-    let topo = topology("forged", "run-forged", 300);
+    let (topo, _leaves) = topology("forged", "run-forged", 300);
     let node = endpoint("learner", &topo);
     let sub = node.subscriber::<f32>(Channel::ImaginedTrain).unwrap();
     let payload = [1.0f32, 2.0, 3.0, 4.0];
@@ -184,7 +213,7 @@ fn corrupted_foreign_and_ragged_frames_are_refused_with_the_reason() {
 
 #[test]
 fn a_publisher_does_not_hang_on_a_subscriber_that_stopped_reading() {
-    let topo = topology("stuck", "run-stuck", 300);
+    let (topo, _leaves) = topology("stuck", "run-stuck", 300);
     let node = endpoint("model-trainer", &topo);
     let stuck = node.subscriber::<f32>(Channel::ImaginedTrain).unwrap();
     let publisher = node.publisher::<f32>(Channel::ImaginedTrain, 1, 0).unwrap();

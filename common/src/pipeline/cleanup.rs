@@ -24,12 +24,21 @@ const ROOTS: [&str; 3] = ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/serv
 
 /// The run's files that exist now.
 pub fn leftovers(run_id: &str) -> Vec<std::path::PathBuf> {
-    let prefix = shm_prefix(run_id);
+    files_with_prefix(&shm_prefix(run_id))
+}
+
+/// Removes every file of run `run_id`; returns how many there were.
+pub fn remove(run_id: &str) -> usize {
+    remove_prefix(&shm_prefix(run_id))
+}
+
+/// Every iceoryx2 file whose name starts with `prefix` (a topology's `shm_prefix`).
+pub fn files_with_prefix(prefix: &str) -> Vec<std::path::PathBuf> {
     let mut found = Vec::new();
     for root in ROOTS {
         let Ok(entries) = std::fs::read_dir(root) else { continue };
         for entry in entries.flatten() {
-            if entry.file_name().to_string_lossy().starts_with(&prefix) {
+            if entry.file_name().to_string_lossy().starts_with(prefix) {
                 found.push(entry.path());
             }
         }
@@ -37,9 +46,10 @@ pub fn leftovers(run_id: &str) -> Vec<std::path::PathBuf> {
     found
 }
 
-/// Removes every file of run `run_id`; returns how many there were.
-pub fn remove(run_id: &str) -> usize {
-    let files = leftovers(run_id);
+/// Removes every iceoryx2 file whose name starts with `prefix`; returns how many there were.
+/// Call it only when no process of that prefix is left.
+pub fn remove_prefix(prefix: &str) -> usize {
+    let files = files_with_prefix(prefix);
     for path in &files {
         let removed =
             if path.is_dir() { std::fs::remove_dir_all(path) } else { std::fs::remove_file(path) };
