@@ -325,9 +325,39 @@ fn a_kill_at_any_instant_leaves_an_intact_checkpoint() {
     assert_eq!(out.status.code(), Some(130), "the last resume ran: {}", stderr(&out));
 }
 
+/// A run directory on a full disk (a 1 MiB tmpfs in a private mount namespace): the run stops
+/// with the file it could not write and the reason, leaves no partial temporary file, and
+/// resumes from its last checkpoint once there is room.
+#[test]
+fn a_full_disk_is_a_clear_error_and_the_run_resumes_after_it() {
+    let mount = run_path("full-disk");
+    std::fs::create_dir_all(&mount).unwrap();
+    let exe = env!("CARGO_BIN_EXE_rewsac");
+    let run = mount.join("run");
+    let script = format!(
+        "mount -t tmpfs -o size=1m tmpfs {m} || exit 90; \
+         {exe} train --preset smoke --algo pe-sac --steps 100000 --set checkpoint.every=100 --run-dir {r} 2>&1; \
+         echo \"status $?\"; ls {r}/checkpoints; \
+         mount -o remount,size=64m {m}; {exe} train --resume {r} --steps 5000 2>&1; echo \"status $?\"",
+        m = mount.display(),
+        r = run.display()
+    );
+    let out = Command::new("unshare").args(["-m", "sh", "-c", &script]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.code() != Some(90), "cannot mount a tmpfs here: {text}{}", stderr(&out));
+    let (first, rest) = text.split_once("status ").unwrap_or_else(|| panic!("{text}"));
+    assert!(rest.starts_with('1'), "the full disk ends the run with status 1: {text}");
+    assert!(
+        first.contains("No space left on device") && first.contains(&run.display().to_string()),
+        "{text}"
+    );
+    assert!(!rest.contains(".tmp"), "a partial temporary file is left: {text}");
+    assert!(rest.contains("5000 env steps") && rest.trim_end().ends_with("status 0"), "{text}");
+}
+
 #[test]
 fn bad_configs_fail_before_training_and_name_the_key() {
-    let cases: [(&[&str], &[&str]); 10] = [
+    let cases: [(&[&str], &[&str]); 14] = [
         (&["--set", "sac.lrr=1e-3"], &["sac.lrr", "keys of [sac]"]),
         (&["--set", "sac.batch_size=abc"], &["sac.batch_size", "integer"]),
         (&["--set", "sac.batch_size=-5"], &["sac.batch_size"]),
@@ -345,7 +375,25 @@ fn bad_configs_fail_before_training_and_name_the_key() {
             &["--set", "sac.batch_size=1000000000", "--set", "replay.capacity=1000000000"],
             &["lower `"],
         ),
+        (&["--set", "sac.lr=nan"], &["sac.lr", "finite"]),
+        (&["--set", "replay.capacity=0"], &["replay.capacity"]),
+        (&["--set", "sac.hidden=\"wide\""], &["sac.hidden"]),
+        (&["--config", "/dev/urandom-copy"], &["/dev/urandom-copy"]),
     ];
+    // A config file of random bytes.
+    let garbage: Vec<u8> =
+        (0..4096u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+    std::fs::write("/tmp/rewsac-garbage-config.toml", garbage).unwrap();
+    let cases = cases.map(|(extra, needles)| {
+        if extra == ["--config", "/dev/urandom-copy"] {
+            (
+                &["--config", "/tmp/rewsac-garbage-config.toml"][..],
+                &["rewsac-garbage-config.toml"][..],
+            )
+        } else {
+            (extra, needles)
+        }
+    });
     for (i, (extra, needles)) in cases.iter().enumerate() {
         let dir = run_path(&format!("bad{i}"));
         let out = smoke(&dir, extra);

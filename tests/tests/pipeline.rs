@@ -223,31 +223,38 @@ fn a_killed_actor_stops_the_run_cleanly() {
     assert_nothing_left(&dir, &run_id);
 }
 
-/// A hang, not a death: weight-meta frozen with SIGSTOP. The process that gives up waiting
-/// is not blamed; the report names weight-meta as hung, with its pid, last iteration and
-/// state, and nothing of the run is left.
+/// A hang, not a death: each kind of process frozen with SIGSTOP in turn. The process that
+/// gives up waiting is not blamed; the report names the frozen one as hung, with its pid,
+/// last iteration and state, and nothing of the run is left.
 #[test]
 fn a_stopped_process_is_named_as_hung() {
-    let dir = run_path("hung");
-    let args = ["--algo", "rew-pe-sac", "--task", "Hopper", "--actors", "2", "--steps", "100000"];
-    let mut c = rewsac("launch", &dir, &args);
-    c.args(["--set", "pipeline.deadline_s=5"]);
-    let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), launch.id());
-    wait_for_training(&dir, &mut launch);
-    let meta = processes_of(&dir).into_iter().find(|(_, cmd)| cmd.contains("rewsac-weight-meta"));
-    let (pid, _) = meta.expect("weight-meta is running");
-    assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
-    let out = launch.wait_with_output().unwrap();
-    let message = stderr(&out);
-    assert_eq!(out.status.code(), Some(1), "{message}");
-    let named = format!("weight-meta (pid {pid}) is hung");
-    assert!(message.contains(&named), "{message}");
-    assert!(
-        message.contains("stopped by a signal") && message.contains("last at iteration"),
-        "{message}"
-    );
-    assert_nothing_left(&dir, &run_id);
+    for victim in ["weight-meta", "learner", "model-trainer", "actor-1"] {
+        let dir = run_path(&format!("hung-{victim}"));
+        let args =
+            ["--algo", "rew-pe-sac", "--task", "Hopper", "--actors", "2", "--steps", "100000"];
+        let mut c = rewsac("launch", &dir, &args);
+        c.args(["--set", "pipeline.deadline_s=5"]);
+        let mut launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+        let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), launch.id());
+        wait_for_training(&dir, &mut launch);
+        let needle = match victim {
+            "actor-1" => "--actor-id 1".to_string(),
+            name => format!("rewsac-{name} "),
+        };
+        let found = processes_of(&dir).into_iter().find(|(_, cmd)| cmd.contains(&needle));
+        let (pid, _) = found.unwrap_or_else(|| panic!("{victim} is running"));
+        assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
+        let out = launch.wait_with_output().unwrap();
+        let message = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{victim}: {message}");
+        let named = format!("{victim} (pid {pid}) is hung");
+        assert!(message.contains(&named), "{victim}: {message}");
+        assert!(
+            message.contains("stopped by a signal") && message.contains("last at iteration"),
+            "{message}"
+        );
+        assert_nothing_left(&dir, &run_id);
+    }
 }
 
 /// SIGKILL of each kind of process at a few pseudo-random instants: the supervisor names the

@@ -258,7 +258,13 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         f.write_all(bytes)?;
         f.sync_all()
     });
-    written.map_err(|e| anyhow::anyhow!("cannot write {}: {e}", tmp.display()))?;
+    if let Err(e) = written {
+        // A full disk leaves a partial temporary file: remove it, keep the old file.
+        let _ = std::fs::remove_file(&tmp);
+        let full = e.kind() == std::io::ErrorKind::StorageFull;
+        let hint = if full { "; free space on its disk and resume (--resume)" } else { "" };
+        anyhow::bail!("cannot write {}: {e}{hint}", tmp.display());
+    }
     std::fs::rename(&tmp, path)
         .map_err(|e| anyhow::anyhow!("cannot move {} to {}: {e}", tmp.display(), path.display()))?;
     // The rename itself is durable once the directory is.
