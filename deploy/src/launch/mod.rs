@@ -4,11 +4,11 @@
 //! SIGTERM, and when a process dies (reporting which, how, and its last log lines). No child
 //! and no shared memory of the run outlives it.
 
+mod diagnosis;
 mod link;
 mod processes;
 mod status;
 
-use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use std::process::{ExitCode, ExitStatus};
 use std::time::{Duration, Instant};
@@ -18,11 +18,11 @@ use rewsac_common::config::{Config, PipelineMode, load_resolved};
 use rewsac_common::pipeline::cleanup;
 use rewsac_common::pipeline::context::topology;
 use rewsac_common::pipeline::control::{Command, Heartbeat, ProcessState};
-use rewsac_common::train::footprint::bytes;
 use rewsac_common::train::segments::{self, Segment};
 use rewsac_common::train::{RunDir, Summary};
 
 use crate::config_args::ConfigArgs;
+use diagnosis::{describe, hang_details, hung_peer, signal_hint};
 use link::Link;
 use processes::Spec;
 use status::Status;
@@ -308,95 +308,6 @@ async fn stop_all(
                 processes::signal(c.pid, libc::SIGKILL);
             }
         }
-    }
-}
-
-/// The process that `died` was most likely waiting on when it gave up (its index): another one
-/// still alive whose iteration count has not grown for most of `deadline_s`, the longest-stalled
-/// first; a stopped one (SIGSTOP, a debugger) is hung whatever its age.
-fn hung_peer(children: &[Child], died: usize, deadline_s: f64) -> Option<usize> {
-    let stalled = Duration::from_secs_f64(deadline_s * 0.8);
-    let alive: Vec<usize> =
-        (0..children.len()).filter(|&i| i != died && children[i].exited.is_none()).collect();
-    let stopped =
-        |i: &&usize| process_state(children[**i].pid).is_some_and(|s| matches!(s.0, 'T' | 't'));
-    if let Some(&i) = alive.iter().find(stopped) {
-        return Some(i);
-    }
-    (alive.into_iter())
-        .filter(|&i| children[i].advanced.elapsed() >= stalled)
-        .max_by_key(|&i| children[i].advanced.elapsed())
-}
-
-/// A hung process's last iteration, how long since it advanced, and its scheduler state.
-fn hang_details(c: &Child) -> String {
-    let at = c.beat.as_ref().map_or(0, |b| b.iterations);
-    let state = match process_state(c.pid) {
-        Some((code, name)) => format!("{name} ({code})"),
-        None => "gone".to_string(),
-    };
-    format!(
-        "its iteration count has not grown for {:.1} s (last at iteration {at}), and it is {state}",
-        c.advanced.elapsed().as_secs_f64()
-    )
-}
-
-/// The state letter of process `pid` in `/proc/<pid>/stat`, with its meaning.
-fn process_state(pid: u32) -> Option<(char, &'static str)> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The command name is in parentheses and may hold spaces: the state follows the last ')'.
-    let code = stat.rsplit_once(')')?.1.trim_start().chars().next()?;
-    let name = match code {
-        'R' => "running",
-        'S' => "sleeping",
-        'D' => "in uninterruptible I/O",
-        'T' => "stopped by a signal",
-        't' => "stopped by a debugger",
-        'Z' => "a zombie",
-        _ => "in another state",
-    };
-    Some((code, name))
-}
-
-/// Why a process may have died of `status`, where the signal says more than its number: a
-/// SIGBUS or SIGSEGV in this pipeline most often means its shared memory ran out.
-fn signal_hint(status: Option<ExitStatus>) -> Option<String> {
-    let signal = status?.signal()?;
-    let name = match signal {
-        libc::SIGBUS => "SIGBUS",
-        libc::SIGSEGV => "SIGSEGV",
-        _ => return None,
-    };
-    let (_, total) = shm_space()?;
-    Some(format!(
-        "{name} in this pipeline most often means that the shared memory behind its services ran \
-         out: /dev/shm holds {} in all; give it more (docker run --shm-size=1g, or mount -o \
-         remount,size=1G /dev/shm) and resume.\n",
-        bytes(total)
-    ))
-}
-
-/// Free and total bytes of `/dev/shm`.
-fn shm_space() -> Option<(u128, u128)> {
-    let path = std::ffi::CString::new("/dev/shm").ok()?;
-    // SAFETY: statvfs(3) fills the zeroed struct it is given for a valid C string.
-    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
-    if unsafe { libc::statvfs(path.as_ptr(), &mut s) } != 0 {
-        return None;
-    }
-    let block = u128::from(s.f_frsize);
-    Some((u128::from(s.f_bavail) * block, u128::from(s.f_blocks) * block))
-}
-
-/// How a process ended, in words.
-fn describe(status: Option<ExitStatus>) -> String {
-    match status {
-        Some(s) => match (s.code(), s.signal()) {
-            (Some(code), _) => format!("exited with status {code}"),
-            (None, Some(signal)) => format!("was killed by signal {signal}"),
-            _ => "ended".to_string(),
-        },
-        None => "is still running".to_string(),
     }
 }
 
