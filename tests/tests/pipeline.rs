@@ -332,6 +332,76 @@ fn a_tiny_dev_shm_is_reported_as_such() {
     assert_eq!(processes_of(&dir), Vec::new(), "processes of the run remain");
 }
 
+/// A damaged checkpoint part (truncated after it was written): `--resume` names the file and
+/// what is wrong with it, passes over that iteration and resumes from the one before.
+#[test]
+fn a_damaged_checkpoint_part_is_passed_over_on_resume() {
+    let dir = run_path("damaged-part");
+    let (launch, _) = launch_training(&dir, "rew-pe-sac");
+    let parts = dir.join("checkpoints/parts");
+    let iterations = || -> Vec<u64> {
+        let mut found: Vec<u64> = std::fs::read_dir(&parts)
+            .map(|d| d.flatten().collect::<Vec<_>>())
+            .unwrap_or_default()
+            .iter()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                name.strip_prefix("learner-")?.strip_suffix(".bin")?.parse().ok()
+            })
+            .collect();
+        found.sort_unstable();
+        found
+    };
+    let start = Instant::now();
+    while iterations().len() < 2 {
+        assert!(start.elapsed() < Duration::from_secs(120), "no two checkpoints appeared");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        Command::new("kill").args(["-TERM", &launch.id().to_string()]).status().unwrap().success()
+    );
+    assert_eq!(launch.wait_with_output().unwrap().status.code(), Some(130));
+    let all = iterations();
+    let newest = *all.last().unwrap();
+    let part = parts.join(format!("model-trainer-{newest:09}.bin"));
+    let bytes = std::fs::read(&part).unwrap();
+    std::fs::write(&part, &bytes[..bytes.len() / 2]).unwrap();
+    let mut resumed = Command::new(bin("rewsac"))
+        .args(["launch", "--resume"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), resumed.id());
+    // The supervisor watches (and handles SIGTERM) once it writes its status rows again.
+    let status_rows = || {
+        let text = std::fs::read_to_string(dir.join("metrics/pipeline.jsonl")).unwrap_or_default();
+        text.lines().count()
+    };
+    let before = status_rows();
+    let start = Instant::now();
+    while status_rows() <= before {
+        assert!(resumed.try_wait().unwrap().is_none(), "the resume ended early");
+        assert!(start.elapsed() < Duration::from_secs(60), "the resumed run wrote no status row");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        Command::new("kill").args(["-TERM", &resumed.id().to_string()]).status().unwrap().success()
+    );
+    let out = resumed.wait_with_output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(130), "{message}");
+    let passed = format!("passing over iteration {newest}'s checkpoint: {}", part.display());
+    assert!(
+        message.contains(&passed) && message.contains("not a complete rewsac checkpoint"),
+        "{message}"
+    );
+    let previous = all[all.len() - 2];
+    assert!(message.contains(&format!("after iteration {previous}")), "{message}");
+    assert_nothing_left(&dir, &run_id);
+}
+
 /// SIGTERM (or Ctrl-C) to the supervisor stops every process and leaves nothing behind.
 #[test]
 fn sigterm_stops_every_process_and_leaves_nothing() {

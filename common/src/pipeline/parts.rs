@@ -121,11 +121,34 @@ pub fn save_part<T: Serialize>(
 
 /// The newest iteration of which every one of `processes` has its part.
 pub fn latest_complete(dir: &RunDir, processes: &[&str]) -> Option<u64> {
-    let (first, rest) = processes.split_first()?;
+    complete(dir, processes).last().copied()
+}
+
+/// The iterations of which every one of `processes` has its part, oldest first.
+fn complete(dir: &RunDir, processes: &[&str]) -> Vec<u64> {
+    let Some((first, rest)) = processes.split_first() else { return Vec::new() };
     let mut common = iterations_of(dir, first);
     for p in rest {
         let theirs = iterations_of(dir, p);
         common.retain(|i| theirs.contains(i));
     }
-    common.last().copied()
+    common
+}
+
+/// The newest iteration of which every one of `processes` has an intact part (header, length
+/// and checksum as written), and why each newer complete iteration was passed over: a part
+/// damaged after it was written (a disk error, an edit) costs the iterations since the one
+/// before, not the run.
+pub fn latest_intact(dir: &RunDir, processes: &[&str]) -> (Option<u64>, Vec<(u64, String)>) {
+    let mut passed_over = Vec::new();
+    for &iteration in complete(dir, processes).iter().rev() {
+        let damaged = processes
+            .iter()
+            .find_map(|p| crate::train::read_framed(&part_path(dir, p, iteration)).err());
+        match damaged {
+            None => return (Some(iteration), passed_over),
+            Some(e) => passed_over.push((iteration, e.to_string())),
+        }
+    }
+    (None, passed_over)
 }

@@ -134,12 +134,13 @@ pub fn save_framed<T: Serialize>(value: &T, path: &Path) -> anyhow::Result<()> {
     write_atomically(path, &bytes)
 }
 
-/// Reads and checks a file [`save_framed`] wrote.
+/// Reads a file [`save_framed`] wrote and checks its header, length and checksum; returns
+/// the whole file, whose payload starts after the header.
 ///
 /// # Errors
-/// If it cannot be read, is not in the checkpoint format, is of another version, was altered,
-/// or does not decode as a `T`.
-pub fn load_framed<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, CheckpointError> {
+/// If it cannot be read, is not in the checkpoint format, is of another version or was
+/// altered.
+pub fn read_framed(path: &Path) -> Result<Vec<u8>, CheckpointError> {
     let bytes = std::fs::read(path)
         .map_err(|error| CheckpointError::Read { path: path.to_path_buf(), error })?;
     let not = |reason: String| CheckpointError::NotACheckpoint { path: path.to_path_buf(), reason };
@@ -162,9 +163,19 @@ pub fn load_framed<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Che
     if computed != found {
         return Err(CheckpointError::Checksum { path: path.to_path_buf(), found, computed });
     }
+    Ok(bytes)
+}
+
+/// Reads and checks a file [`save_framed`] wrote ([`read_framed`]) and decodes it.
+///
+/// # Errors
+/// If it cannot be read, is not in the checkpoint format, is of another version, was altered,
+/// or does not decode as a `T`.
+pub fn load_framed<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, CheckpointError> {
+    let bytes = read_framed(path)?;
     let (value, _) =
-        bincode::serde::decode_from_slice(payload, bincode::config::standard()).map_err(|e| {
-            CheckpointError::Decode { path: path.to_path_buf(), message: e.to_string() }
-        })?;
+        bincode::serde::decode_from_slice(&bytes[HEADER..], bincode::config::standard()).map_err(
+            |e| CheckpointError::Decode { path: path.to_path_buf(), message: e.to_string() },
+        )?;
     Ok(value)
 }

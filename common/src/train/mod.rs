@@ -41,7 +41,9 @@ pub mod trace;
 mod trainer;
 pub mod weight_meta;
 
-pub use checkpoint::{CHECKPOINT_VERSION, Checkpoint, CheckpointError, load_framed, save_framed};
+pub use checkpoint::{
+    CHECKPOINT_VERSION, Checkpoint, CheckpointError, load_framed, read_framed, save_framed,
+};
 pub use evaluate::{CriticCheck, EvalResult, evaluate};
 pub use metrics::MetricsWriter;
 pub use model_based::ModelBasedState;

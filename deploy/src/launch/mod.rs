@@ -80,7 +80,18 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         Some(_) => {
             let run_dir = RunDir::at(&dir);
             let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-            let Some(at) = rewsac_common::pipeline::parts::latest_complete(&run_dir, &names) else {
+            let (at, passed_over) = rewsac_common::pipeline::parts::latest_intact(&run_dir, &names);
+            for (iteration, why) in &passed_over {
+                eprintln!("rewsac launch: passing over iteration {iteration}'s checkpoint: {why}");
+            }
+            let Some(at) = at else {
+                if !passed_over.is_empty() {
+                    anyhow::bail!(
+                        "every checkpoint of {} has a damaged part (above): start the run again \
+                         in a new directory",
+                        dir.display()
+                    );
+                }
                 anyhow::bail!(
                     "{} has no iteration of which every process wrote its checkpoint part (they write one every checkpoint.every = {} env steps)",
                     dir.display(),
