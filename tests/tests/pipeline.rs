@@ -302,6 +302,14 @@ fn a_sigkill_of_any_process_or_the_supervisor_leaves_nothing() {
         let named = format!("{victim} (pid {pid}) was killed by signal 9");
         assert!(message.contains(&named), "{victim}: {message}");
         assert_nothing_left(&dir, &run_id);
+        // The checkpoint written before the kill still loads.
+        if dir.join("checkpoints/parts").read_dir().is_ok_and(|mut d| d.next().is_some()) {
+            let resumed = resume_and_stop(&dir);
+            assert!(
+                resumed.contains("resuming") && resumed.contains("after iteration"),
+                "{resumed}"
+            );
+        }
     }
 }
 
@@ -366,32 +374,7 @@ fn a_damaged_checkpoint_part_is_passed_over_on_resume() {
     let part = parts.join(format!("model-trainer-{newest:09}.bin"));
     let bytes = std::fs::read(&part).unwrap();
     std::fs::write(&part, &bytes[..bytes.len() / 2]).unwrap();
-    let mut resumed = Command::new(bin("rewsac"))
-        .args(["launch", "--resume"])
-        .arg(&dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), resumed.id());
-    // The supervisor watches (and handles SIGTERM) once it writes its status rows again.
-    let status_rows = || {
-        let text = std::fs::read_to_string(dir.join("metrics/pipeline.jsonl")).unwrap_or_default();
-        text.lines().count()
-    };
-    let before = status_rows();
-    let start = Instant::now();
-    while status_rows() <= before {
-        assert!(resumed.try_wait().unwrap().is_none(), "the resume ended early");
-        assert!(start.elapsed() < Duration::from_secs(60), "the resumed run wrote no status row");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    assert!(
-        Command::new("kill").args(["-TERM", &resumed.id().to_string()]).status().unwrap().success()
-    );
-    let out = resumed.wait_with_output().unwrap();
-    let message = stderr(&out);
-    assert_eq!(out.status.code(), Some(130), "{message}");
+    let message = resume_and_stop(&dir);
     let passed = format!("passing over iteration {newest}'s checkpoint: {}", part.display());
     assert!(
         message.contains(&passed) && message.contains("not a complete rewsac checkpoint"),
@@ -399,7 +382,39 @@ fn a_damaged_checkpoint_part_is_passed_over_on_resume() {
     );
     let previous = all[all.len() - 2];
     assert!(message.contains(&format!("after iteration {previous}")), "{message}");
-    assert_nothing_left(&dir, &run_id);
+}
+
+/// `rewsac launch --resume dir` until its supervisor writes a status row again (it then
+/// handles SIGTERM), then SIGTERM: it must stop with 130 and leave nothing. Its stderr.
+fn resume_and_stop(dir: &Path) -> String {
+    let mut resumed = Command::new(bin("rewsac"))
+        .args(["launch", "--resume"])
+        .arg(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), resumed.id());
+    let status_rows = || {
+        let text = std::fs::read_to_string(dir.join("metrics/pipeline.jsonl")).unwrap_or_default();
+        text.lines().count()
+    };
+    let before = status_rows();
+    let start = Instant::now();
+    while status_rows() <= before {
+        if resumed.try_wait().unwrap().is_some() {
+            panic!("the resume ended early: {}", stderr(&resumed.wait_with_output().unwrap()));
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "the resumed run wrote no status row");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let pid = resumed.id().to_string();
+    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    let out = resumed.wait_with_output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(130), "{message}");
+    assert_nothing_left(dir, &run_id);
+    message
 }
 
 /// SIGTERM (or Ctrl-C) to the supervisor stops every process and leaves nothing behind.
