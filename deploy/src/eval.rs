@@ -23,7 +23,7 @@ pub struct Args {
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     episodes: u64,
     /// A checkpoint (`checkpoints/latest.bin`) or policy snapshot (`checkpoints/policy-*.bin`);
-    /// default: the latest checkpoint.
+    /// default: the latest checkpoint, or a pipeline run's newest policy snapshot.
     #[arg(long)]
     checkpoint: Option<PathBuf>,
 }
@@ -33,6 +33,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let dir = RunDir::at(&args.run_dir);
     let config = load_resolved(&dir.config_path())
         .with_context(|| format!("{} is not a run directory", args.run_dir.display()))?;
+    let what = format!("rewsac eval {}", args.run_dir.display());
+    crate::preflight::check_runs(&what, &[crate::preflight::evaluation(&config)?])?;
     let mut task = make_task(&config.run.task)?;
     let spec = task.spec().clone();
     let mut sac = Sac::<f32>::new(
@@ -41,7 +43,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         &config.sac,
         &mut stream(config.run.seed, Role::Learner, u64::MAX),
     );
-    let path = args.checkpoint.clone().unwrap_or_else(|| dir.latest_checkpoint());
+    let path = match &args.checkpoint {
+        Some(path) => path.clone(),
+        None => default_checkpoint(&dir)?,
+    };
     let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
     if bytes.starts_with(b"RWSP") {
         sac.state.policy = snapshot::decode(sac.nets.policy.layout(), &bytes)
@@ -69,4 +74,26 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         path.display()
     );
     Ok(())
+}
+
+/// A run's newest policy: `checkpoints/latest.bin` of a `rewsac train` run, else the newest
+/// `checkpoints/policy-<step>.bin` (a `rewsac launch` run keeps its state in parts).
+fn default_checkpoint(dir: &RunDir) -> anyhow::Result<std::path::PathBuf> {
+    let latest = dir.latest_checkpoint();
+    if latest.exists() {
+        return Ok(latest);
+    }
+    let snapshots = std::fs::read_dir(dir.checkpoints_dir())
+        .with_context(|| format!("cannot read {}", dir.checkpoints_dir().display()))?;
+    let newest = snapshots
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("policy-")))
+        .max();
+    newest.ok_or_else(|| {
+        anyhow::anyhow!(
+            "{} holds no checkpoint and no policy snapshot yet: the run wrote none before it stopped",
+            dir.checkpoints_dir().display()
+        )
+    })
 }

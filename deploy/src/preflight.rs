@@ -29,6 +29,16 @@ pub fn footprints(config: &Config, pipeline: bool) -> anyhow::Result<Vec<(String
     Ok(all)
 }
 
+/// The footprint of `rewsac eval` on `config`'s run: SAC's networks.
+///
+/// # Errors
+/// If the task cannot be built.
+pub fn evaluation(config: &Config) -> anyhow::Result<Vec<(String, Footprint)>> {
+    let task = make_task(&config.run.task)?;
+    let (obs, act) = (task.spec().obs_dim, task.spec().act_dim);
+    Ok(vec![("eval".into(), footprint(config, obs, act, Holder::Evaluator))])
+}
+
 /// Checks that `runs` (each a run's processes, all running at once) fit in this machine's
 /// memory; `what` names them in the error.
 ///

@@ -622,4 +622,17 @@ fn the_main_job_script_launches_with_its_defaults_and_an_eta() {
         "the defaults: {text}"
     );
     assert!(processes_of(&dir).is_empty(), "processes left behind: {:?}", processes_of(&dir));
+    // A pipeline run keeps its state in parts; `rewsac eval` takes its newest policy snapshot.
+    let eval = Command::new(bin("rewsac"))
+        .arg("eval")
+        .arg(&dir)
+        .args(["--episodes", "1"])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&eval.stdout).into_owned();
+    assert!(
+        eval.status.success() && said.contains("checkpoints/policy-"),
+        "{said}{}",
+        stderr(&eval)
+    );
 }

@@ -67,6 +67,8 @@ pub enum Holder {
     WeightMeta,
     /// The pipeline's learner: its replay, SAC and the imaginary pool.
     Learner,
+    /// `rewsac eval`: SAC's networks, no replay.
+    Evaluator,
 }
 
 const F32: u128 = 4;
@@ -99,6 +101,13 @@ pub fn footprint(config: &Config, obs_dim: usize, act_dim: usize, holder: Holder
         f.add("policy", "sac.hidden", F32 * policy, F32 * policy);
         return f;
     }
+    // Parameters, gradients and two Adam moments of the policy and both critics, and the two
+    // target critics.
+    let nets = F32 * (4 * policy + 2 * 4 * critic + 2 * critic);
+    if holder == Holder::Evaluator {
+        f.add("SAC networks and Adam state", "sac.hidden", nets, nets);
+        return f;
+    }
     // Each consumer of real transitions keeps its own buffer.
     let row = F32 * (2 * obs + act + 1) + 2;
     let capacity = config.replay.capacity as u128;
@@ -106,9 +115,6 @@ pub fn footprint(config: &Config, obs_dim: usize, act_dim: usize, holder: Holder
     f.add("replay buffer", "replay.capacity", row * filled, row * capacity);
     let sac_holder = matches!(holder, Holder::SingleProcess | Holder::Learner | Holder::WeightMeta);
     if sac_holder {
-        // Parameters, gradients and two Adam moments of the policy and both critics, and the
-        // two target critics.
-        let nets = F32 * (4 * policy + 2 * 4 * critic + 2 * critic);
         f.add("SAC networks and Adam state", "sac.hidden", nets, nets);
         let width: u128 = config.sac.hidden.iter().map(|&h| h as u128).sum::<u128>() + obs + act;
         // Forward and backward activations of the policy and the twin critics (current and
