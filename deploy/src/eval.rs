@@ -83,14 +83,7 @@ fn default_checkpoint(dir: &RunDir) -> anyhow::Result<std::path::PathBuf> {
     if latest.exists() {
         return Ok(latest);
     }
-    let snapshots = std::fs::read_dir(dir.checkpoints_dir())
-        .with_context(|| format!("cannot read {}", dir.checkpoints_dir().display()))?;
-    let newest = snapshots
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("policy-")))
-        .max();
-    newest.ok_or_else(|| {
+    dir.newest_policy_snapshot().ok_or_else(|| {
         anyhow::anyhow!(
             "{} holds no checkpoint and no policy snapshot yet: the run wrote none before it stopped",
             dir.checkpoints_dir().display()

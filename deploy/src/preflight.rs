@@ -16,16 +16,18 @@ pub fn footprints(config: &Config, pipeline: bool) -> anyhow::Result<Vec<(String
     if !pipeline {
         return Ok(vec![("train".into(), footprint(config, obs, act, Holder::SingleProcess))]);
     }
-    let mut all: Vec<(String, Footprint)> = (0..config.pipeline.actors)
-        .map(|i| (format!("actor-{i}"), footprint(config, obs, act, Holder::Actor)))
+    let holder = |name: &str| match name {
+        "model-trainer" => Holder::ModelTrainer,
+        "weight-meta" => Holder::WeightMeta,
+        "learner" => Holder::Learner,
+        _ => Holder::Actor,
+    };
+    let all = (crate::launch::pipeline_processes(config, 1).into_iter())
+        .map(|p| {
+            let f = footprint(config, obs, act, holder(&p.name));
+            (p.name, f)
+        })
         .collect();
-    if config.run.algo.is_model_based() {
-        all.push(("model-trainer".into(), footprint(config, obs, act, Holder::ModelTrainer)));
-    }
-    if rewsac_common::train::schedule::learns_weights(config) {
-        all.push(("weight-meta".into(), footprint(config, obs, act, Holder::WeightMeta)));
-    }
-    all.push(("learner".into(), footprint(config, obs, act, Holder::Learner)));
     Ok(all)
 }
 

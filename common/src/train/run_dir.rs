@@ -227,6 +227,15 @@ impl RunDir {
         self.checkpoints_dir().join(format!("policy-{env_step:09}.bin"))
     }
 
+    /// The newest `checkpoints/policy-<step>.bin` (their zero-padded steps sort as numbers),
+    /// if there is one.
+    pub fn newest_policy_snapshot(&self) -> Option<PathBuf> {
+        let entries = std::fs::read_dir(self.checkpoints_dir()).ok()?;
+        (entries.flatten().map(|e| e.path()))
+            .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("policy-")))
+            .max()
+    }
+
     /// `logs/`.
     pub fn logs_dir(&self) -> PathBuf {
         self.root.join("logs")

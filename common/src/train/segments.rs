@@ -30,19 +30,24 @@ pub struct Segment {
 impl Segment {
     /// The segment this process runs, from `env_step` on.
     pub fn here(env_step: u64, build: &str) -> Self {
-        let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
-        let slurm_job = match (env("SLURM_ARRAY_JOB_ID"), env("SLURM_ARRAY_TASK_ID")) {
-            (Some(job), Some(task)) => Some(format!("{job}_{task}")),
-            _ => env("SLURM_JOB_ID"),
-        };
         Self {
             env_step,
             build: build.to_string(),
             gemm_kernel: crate::nn::gemm_kernel().to_string(),
             cpu: cpu_model(),
             host: hostname(),
-            slurm_job,
+            slurm_job: slurm_job(),
         }
+    }
+}
+
+/// The Slurm job this process runs in, as `scontrol` names it: `<array job>_<task>` for an
+/// array task, else the job id; `None` outside Slurm.
+pub fn slurm_job() -> Option<String> {
+    let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+    match (env("SLURM_ARRAY_JOB_ID"), env("SLURM_ARRAY_TASK_ID")) {
+        (Some(job), Some(task)) => Some(format!("{job}_{task}")),
+        _ => env("SLURM_JOB_ID"),
     }
 }
 

@@ -14,6 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
+use rewsac_common::train::segments;
 
 use super::plan::{Plan, State};
 use super::{EX_TEMPFAIL, slurm, start};
@@ -113,14 +114,10 @@ pub fn run(plan: &Plan, file: &std::path::Path, index: usize) -> anyhow::Result<
     Ok(ExitCode::FAILURE)
 }
 
-/// This process's Slurm job (`<array job>_<task>` for an array task) and its restart count.
+/// This process's Slurm job ([`segments::slurm_job`]) and its restart count.
 fn slurm_job() -> Option<(String, u32)> {
-    let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
-    let id = match (env("SLURM_ARRAY_JOB_ID"), env("SLURM_ARRAY_TASK_ID")) {
-        (Some(job), Some(task)) => format!("{job}_{task}"),
-        _ => env("SLURM_JOB_ID")?,
-    };
-    Some((id, env("SLURM_RESTART_COUNT").and_then(|n| n.parse().ok()).unwrap_or(0)))
+    let restarts = std::env::var("SLURM_RESTART_COUNT").ok().and_then(|n| n.parse().ok());
+    Some((segments::slurm_job()?, restarts.unwrap_or(0)))
 }
 
 /// Asks Slurm to run job `id` again: its time limit or a preemption stopped it. When the

@@ -291,13 +291,7 @@ fn script(plan: &Plan, file: &Path, o: &SlurmTable, todo: &[usize]) -> anyhow::R
 fn cores_of(run: &RunSpec, runner: Runner) -> usize {
     match runner {
         Runner::Train => run.config.sac.threads.max(run.config.model.threads),
-        Runner::Launch => {
-            let c = &run.config;
-            c.pipeline.actors
-                + usize::from(c.run.algo.is_model_based())
-                + usize::from(rewsac_common::train::schedule::learns_weights(c))
-                + 1
-        }
+        Runner::Launch => crate::launch::pipeline_processes(&run.config, 1).len(),
     }
 }
 

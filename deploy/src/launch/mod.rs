@@ -7,6 +7,7 @@
 mod diagnosis;
 mod link;
 mod processes;
+pub use processes::plan as pipeline_processes;
 mod status;
 
 use std::path::Path;
