@@ -6,7 +6,7 @@
 use clap::Parser;
 use rewsac_common::algo::sac::Sac;
 use rewsac_common::ipc::{Channel, Stamp};
-use rewsac_common::pipeline::codec::decode_policy;
+use rewsac_common::pipeline::codec::{decode_policy, max_payload};
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, SnapshotReader};
 use rewsac_common::pipeline::parts::{ActorPart, part_due, part_path, save_part};
@@ -59,8 +59,8 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
     };
     let steps = config.pipeline.steps_per_actor;
     let mut rows = RealBatch::new(obs, act);
-    let real =
-        ctx.endpoint.publisher::<f32>(Channel::Real, steps as usize * rows.width(), id as u32)?;
+    let longest = max_payload(&config, obs, act, Channel::Real);
+    let real = ctx.endpoint.publisher::<f32>(Channel::Real, longest, id as u32)?;
     let sub = ctx.endpoint.subscriber::<f32>(Channel::ActorPolicy)?;
     let mut policy = SnapshotReader::new(sub, Freshness::of(&config, true));
     ctx.start(|| {

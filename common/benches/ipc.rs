@@ -13,17 +13,21 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use rewsac_common::ipc::{Channel, Endpoint, Stamp, Topology};
+use rewsac_common::pipeline::cleanup::RemovedOnDrop;
 
 const SIZES: [(&str, usize); 2] = [("policy 73k", 73_484), ("ensemble 1M", 1 << 20)];
 
-fn topology(name: &str) -> Topology {
-    Topology {
+/// A topology of its own, and the guard that removes its files when the benchmark ends.
+fn topology(name: &str) -> (Topology, RemovedOnDrop) {
+    let prefix = format!("rwbench_{name}_{}_", std::process::id());
+    let topology = Topology {
         run_id: format!("bench-{name}-{}", std::process::id()),
         actors: 1,
         max_staleness: 0,
         deadline: Duration::from_secs(10),
-        shm_prefix: Some(format!("rwbench_{name}_")),
-    }
+        shm_prefix: Some(prefix.clone()),
+    };
+    (topology, RemovedOnDrop(prefix))
 }
 
 fn endpoint(role: &str, topology: &Topology) -> Endpoint {
@@ -34,7 +38,7 @@ fn endpoint(role: &str, topology: &Topology) -> Endpoint {
 fn one_thread(c: &mut Criterion) {
     let mut g = c.benchmark_group("ipc one thread: publish, receive, copy out");
     for (name, len) in SIZES {
-        let topo = topology("one");
+        let (topo, _leaves) = topology("one");
         let node = endpoint("bench", &topo);
         let sub = node.subscriber::<f32>(Channel::Policy).unwrap_or_else(|e| panic!("{e}"));
         let publisher =
@@ -57,7 +61,7 @@ fn one_thread(c: &mut Criterion) {
 fn round_trip(c: &mut Criterion) {
     let mut g = c.benchmark_group("ipc round trip to a second thread");
     for (name, len) in [("ack alone", 1)].into_iter().chain(SIZES) {
-        let topo = topology("rt");
+        let (topo, _leaves) = topology("rt");
         let node = endpoint("bench", &topo);
         let acks = node.subscriber::<f32>(Channel::Critic).unwrap_or_else(|e| panic!("{e}"));
         let publisher =

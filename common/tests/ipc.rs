@@ -9,11 +9,11 @@ use iceoryx2::prelude::*;
 use rewsac_common::ipc::{
     Channel, Endpoint, FrameHeader, IpcError, Stamp, Topology, ipc_times, run_tag,
 };
-use rewsac_common::pipeline::cleanup;
+use rewsac_common::pipeline::cleanup::{self, RemovedOnDrop};
 
 /// A topology of its own for each test: its own shared-memory prefix and a run id unique to
 /// this process; with the guard that removes the prefix's files when the test ends.
-fn topology(test: &str, run_id: &str, deadline_ms: u64) -> (Topology, Leaves) {
+fn topology(test: &str, run_id: &str, deadline_ms: u64) -> (Topology, RemovedOnDrop) {
     let prefix = format!("rwtest_{test}_{}_", std::process::id());
     let topology = Topology {
         run_id: format!("{run_id}-{}", std::process::id()),
@@ -22,18 +22,7 @@ fn topology(test: &str, run_id: &str, deadline_ms: u64) -> (Topology, Leaves) {
         deadline: Duration::from_millis(deadline_ms),
         shm_prefix: Some(prefix.clone()),
     };
-    (topology, Leaves(prefix))
-}
-
-/// Removes a test's iceoryx2 files (the 16-byte management file iceoryx2 keeps per prefix
-/// outlives every node) when the test ends, however it ends. Declared before the test's
-/// endpoints, so it is dropped after them.
-struct Leaves(String);
-
-impl Drop for Leaves {
-    fn drop(&mut self) {
-        cleanup::remove_prefix(&self.0);
-    }
+    (topology, RemovedOnDrop(prefix))
 }
 
 /// The suite's own services leave nothing in /dev/shm or iceoryx2's directories.

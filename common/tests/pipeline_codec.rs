@@ -121,3 +121,31 @@ fn snapshots_replace_exactly_what_their_consumer_needs() {
     assert!(refused.unwrap_err().to_string().contains("snapshot has"));
     assert_eq!(copy.state, before, "a refused snapshot changes nothing");
 }
+
+/// The payload lengths the publishers are made for (and the shared memory is sized by) are
+/// those of the real messages: a snapshot exactly, an iteration's sets at most.
+#[test]
+fn each_channel_is_made_for_its_longest_message() {
+    use rewsac_common::ipc::Channel;
+    let config = config();
+    let (real, sets, learner) = real_and_imagined(&config);
+    let longest = |channel| max_payload(&config, 11, 3, channel);
+    let mut payload = Vec::new();
+    encode_policy(&learner.state, &mut payload);
+    assert_eq!(payload.len(), longest(Channel::Policy));
+    assert_eq!(longest(Channel::ActorPolicy), longest(Channel::Policy));
+    encode_critic(&learner.state, &mut payload);
+    assert_eq!(payload.len(), longest(Channel::Critic));
+    let master = Reweighter::new(11, 3, &config.reweight, &mut stream(1, Role::WeightMeta, 0));
+    encode_weights(&master.state, &MetaStats::default(), &mut payload);
+    assert_eq!(payload.len(), longest(Channel::Weights));
+    let steps = config.pipeline.steps_per_actor as usize;
+    assert_eq!(longest(Channel::Real), steps * real.width(), "one iteration of one actor");
+    // An iteration's rollouts, `horizon` sets each unless a rollout ends early.
+    let rows = encode_sets(&sets, &mut payload);
+    let per_iteration = config.pipeline.steps_per_iteration() as usize;
+    let most = config.imagine.rollouts * per_iteration * config.imagine.horizon;
+    assert!(rows > 0 && rows <= most, "{rows} sets, at most {most}");
+    let width = sets_width(11, 3, set_samples(&config));
+    assert_eq!(longest(Channel::ImaginedTrain), most * width);
+}

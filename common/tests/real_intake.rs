@@ -31,25 +31,17 @@ fn row(actor: u32, t: u64) -> RealBatch {
     rows
 }
 
-/// Removes the test's iceoryx2 files when it ends, however it ends.
-struct Leaves(String);
-
-impl Drop for Leaves {
-    fn drop(&mut self) {
-        rewsac_common::pipeline::cleanup::remove_prefix(&self.0);
-    }
-}
-
 #[test]
 fn a_fast_actor_runs_ahead_by_its_buffer_at_most_and_rows_merge_in_actor_order() {
+    let prefix = format!("rwtest_intake_{}_", std::process::id());
+    let _leaves = rewsac_common::pipeline::cleanup::RemovedOnDrop(prefix.clone());
     let topology = Topology {
         run_id: format!("intake-{}", std::process::id()),
         actors: 2,
         max_staleness: 0,
         deadline: Duration::from_secs(20),
-        shm_prefix: Some(format!("rwtest_intake_{}_", std::process::id())),
+        shm_prefix: Some(prefix),
     };
-    let _leaves = Leaves(format!("rwtest_intake_{}_", std::process::id()));
     let buffer = Channel::Real.qos(topology.actors, topology.max_staleness).buffer as u64;
     let stop = Arc::new(AtomicBool::new(false));
     let consumer = Endpoint::new("learner", topology.clone(), stop.clone()).unwrap();

@@ -1,9 +1,11 @@
 //! The resource preflight of the commands that start runs: the memory a run's processes will
-//! take ([`rewsac_common::train::footprint`]) against what this machine gives, before any of
-//! it is allocated or any process starts.
+//! take ([`rewsac_common::train::footprint`]) against what this machine gives, and a pipeline
+//! run's shared memory ([`rewsac_common::pipeline::shared_memory`]) against `/dev/shm`, before
+//! any of it is allocated or any process starts.
 
 use rewsac_common::config::Config;
 use rewsac_common::env::make_task;
+use rewsac_common::pipeline::shared_memory::{self, SharedMemorySpace};
 use rewsac_common::train::footprint::{Footprint, Holder, MachineMemory, check, footprint};
 
 /// The footprints of `config`'s run: one process for `rewsac train`, or each pipeline process.
@@ -51,4 +53,22 @@ pub fn check_runs(what: &str, runs: &[Vec<(String, Footprint)>]) -> anyhow::Resu
     let all: Vec<(&str, Footprint)> =
         runs.iter().flatten().map(|(name, f)| (name.as_str(), f.clone())).collect();
     check(&all, &machine).map_err(|e| anyhow::anyhow!("{what}: {e}"))
+}
+
+/// Checks that the services of `config`'s pipeline run fit in `/dev/shm`'s free space, and
+/// returns the bytes they take; `what` names the run in the error.
+///
+/// # Errors
+/// If the task cannot be built, or with the shared memory needed and free, the largest
+/// services and their keys.
+pub fn check_shared_memory(what: &str, config: &Config) -> anyhow::Result<u128> {
+    let task = make_task(&config.run.task)?;
+    let (obs, act) = (task.spec().obs_dim, task.spec().act_dim);
+    let plan = crate::launch::pipeline_processes(config, 1);
+    let names: Vec<&str> = plan.iter().map(|p| p.name.as_str()).collect();
+    let services = shared_memory::run_services(config, obs, act, &names);
+    if let Some(space) = SharedMemorySpace::dev_shm() {
+        shared_memory::check(&services, space).map_err(|e| anyhow::anyhow!("{what}: {e}"))?;
+    }
+    Ok(services.iter().map(|s| s.bytes).sum())
 }

@@ -50,10 +50,9 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let mut weights = SnapshotReader::new(weights?, Freshness::of(&config, false));
     let mut payload = Vec::new();
     encode_critic(&trainer.sac().state, &mut payload);
-    let policy_len = trainer.sac().state.policy.len();
-    let policy = e.publisher::<f32>(Channel::Policy, policy_len, 0)?;
-    let actor_policy = e.publisher::<f32>(Channel::ActorPolicy, policy_len, 0)?;
-    let critic = e.publisher::<f32>(Channel::Critic, payload.len(), 0)?;
+    let [policy, actor_policy, critic] = [Channel::Policy, Channel::ActorPolicy, Channel::Critic]
+        .map(|c| e.publisher::<f32>(c, max_payload(&config, obs, act, c), 0));
+    let (policy, actor_policy, critic) = (policy?, actor_policy?, critic?);
     ctx.start(|| {
         real.connect()?;
         [weights.subscriber(), &train, &probe].iter().try_for_each(|s| s.connect())?;

@@ -6,10 +6,9 @@
 use clap::Parser;
 use rewsac_common::algo::imagine::TransitionSets;
 use rewsac_common::algo::sac::Sac;
-use rewsac_common::config::Config;
 use rewsac_common::env::make_task;
-use rewsac_common::ipc::{Channel, FramePublisher, Stamp};
-use rewsac_common::pipeline::codec::{decode_policy, encode_sets, set_samples, sets_width};
+use rewsac_common::ipc::{Channel, FramePublisher, IpcError, Stamp};
+use rewsac_common::pipeline::codec::{decode_policy, encode_sets, max_payload};
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader};
 use rewsac_common::pipeline::parts::{ModelTrainerPart, part_due, part_path, save_part};
@@ -35,13 +34,6 @@ fn main() -> std::process::ExitCode {
     exit_code("model-trainer", &cli.args.run_id, run(&cli.args))
 }
 
-/// The most sets one frame of each imagination holds: `horizon` per rollout.
-fn max_sets(config: &Config) -> [usize; 3] {
-    let (h, r) = (config.imagine.horizon, &config.reweight);
-    let per_iteration = config.pipeline.steps_per_iteration() as usize;
-    [r.meta_rollouts * h, config.imagine.rollouts * per_iteration * h, r.probe_rollouts * h]
-}
-
 fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let mut ctx = ProcessContext::join("model-trainer", args)?;
     let config = ctx.config.clone();
@@ -63,15 +55,14 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     // Its event file: the rows kept above, then every new one.
     let (process, streams) = PIPELINE_PROCESSES[1];
     model_rows.mirror_to(EventFile::shared_for_process(&ctx.dir, process, streams)?, "model");
-    let width = sets_width(obs, act, set_samples(&config));
     let e = &ctx.endpoint;
     let mut real = RealIntake::new(e, config.pipeline.actors, obs, act)?;
     let mut policy =
         SnapshotReader::new(e.subscriber(Channel::Policy)?, Freshness::of(&config, false));
-    let [meta_max, train_max, probe_max] = max_sets(&config).map(|n| n * width);
-    let meta = e.publisher::<f32>(Channel::ImaginedMeta, meta_max, 0)?;
-    let train = e.publisher::<f32>(Channel::ImaginedTrain, train_max, 0)?;
-    let probe = e.publisher::<f32>(Channel::ImaginedProbe, probe_max, 0)?;
+    let [meta, train, probe] =
+        [Channel::ImaginedMeta, Channel::ImaginedTrain, Channel::ImaginedProbe]
+            .map(|c| e.publisher::<f32>(c, max_payload(&config, obs, act, c), 0));
+    let (meta, train, probe) = (meta?, train?, probe?);
     ctx.start(|| {
         real.connect()?;
         policy.subscriber().connect()?;
@@ -99,7 +90,11 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
         }
         if learning(&config, env_steps) {
             if fit_due(&config, env_steps) {
-                let report = imagination.refit(&config, &replay);
+                let Some(report) = imagination.refit_unless_stopped(&config, &replay, &ctx.stop)
+                else {
+                    // Its checkpoint is from before this iteration, which a resume makes anew.
+                    return Err(IpcError::Stopped { service: "a model fit".into() }.into());
+                };
                 model_rows.write(&imagination.row(env_steps, &report))?;
             }
             if meta_due(&config, env_steps) {

@@ -4,6 +4,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+pub mod run;
+
 /// The workspace's debug binary `name`; every binary is built once per test binary (`cargo
 /// test` builds only the binaries of the package under test; the pipeline needs all five).
 ///

@@ -65,7 +65,8 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let mut critic = SnapshotReader::new(critic?, freshness);
     let mut payload = Vec::new();
     encode_weights(&reweighter.state, &Default::default(), &mut payload);
-    let weights = e.publisher::<f32>(Channel::Weights, payload.len(), 0)?;
+    let weights =
+        e.publisher::<f32>(Channel::Weights, max_payload(&config, obs, act, Channel::Weights), 0)?;
     ctx.start(|| {
         real.connect()?;
         [policy.subscriber(), critic.subscriber(), &meta, &train]

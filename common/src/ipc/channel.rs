@@ -108,11 +108,34 @@ impl Channel {
         }
     }
 
+    /// The processes that subscribe to the channel, and one spare for a diagnostic reader:
+    /// each subscriber's buffer is a part of every publisher's segment, so a channel keeps
+    /// room for its own readers only.
+    fn subscribers(self, actors: usize) -> usize {
+        let readers = match self {
+            // The model-trainer, weight-meta and the learner.
+            Channel::Real => 3,
+            // The model-trainer and weight-meta.
+            Channel::Policy => 2,
+            Channel::ActorPolicy => actors,
+            // Weight-meta.
+            Channel::Critic | Channel::ImaginedMeta => 1,
+            // The learner and weight-meta.
+            Channel::ImaginedTrain => 2,
+            // The learner.
+            Channel::ImaginedProbe | Channel::Weights => 1,
+            // The supervisor.
+            Channel::Heartbeat => 1,
+            // Every process.
+            Channel::Control => actors + 3,
+        };
+        readers + 1
+    }
+
     /// The channel's settings in a run with `actors` actors whose consumers may lag
     /// `max_staleness` iterations behind their producers.
     pub fn qos(self, actors: usize, max_staleness: usize) -> Qos {
-        // Every process may subscribe (the supervisor included) and one spare, for a
-        // diagnostic reader; the ports cost a few bytes of shared memory each.
+        // Every process, the supervisor included, and one spare.
         let everyone = actors + 4;
         // A consumer may fall behind its producer: `max_staleness` iterations, and a few more
         // while the learner and the actors run through the random steps without the
@@ -125,7 +148,7 @@ impl Channel {
             buffer: lag,
             overwrite_oldest: false,
             publishers: 1,
-            subscribers: everyone,
+            subscribers: self.subscribers(actors),
         };
         match self {
             Channel::Real | Channel::Policy | Channel::Critic | Channel::Weights => data,

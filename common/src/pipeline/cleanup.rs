@@ -59,3 +59,15 @@ pub fn remove_prefix(prefix: &str) -> usize {
     }
     files.len()
 }
+
+/// Removes the iceoryx2 files of a prefix when dropped, however its owner ends (a test that
+/// panics, a benchmark): iceoryx2 keeps a small management file per prefix that outlives
+/// every node. Made before the endpoints of that prefix, so it is dropped after them.
+#[derive(Debug)]
+pub struct RemovedOnDrop(pub String);
+
+impl Drop for RemovedOnDrop {
+    fn drop(&mut self) {
+        remove_prefix(&self.0);
+    }
+}

@@ -11,10 +11,49 @@
 //! | `weights` | `θ_w`, the feature statistics, meta steps, version |
 
 use crate::algo::imagine::TransitionSets;
-use crate::algo::reweight::{MetaStats, ReweightState};
-use crate::algo::sac::SacState;
+use crate::algo::reweight::{MetaStats, ReweightState, WeightNet};
+use crate::algo::sac::{SacNets, SacState};
 use crate::config::Config;
-use crate::ipc::{DecodeError, Frame, WordReader, WordWriter};
+use crate::ipc::{Channel, DecodeError, Frame, WordReader, WordWriter};
+use crate::pipeline::context::MESSAGE_MAX;
+use crate::train::real_batch::RealBatch;
+
+/// The longest payload `channel` carries in `config`'s run on a task of `obs_dim`-wide states
+/// and `act_dim` actions, in elements (`f32`, or bytes on `heartbeat` and `control`): what its
+/// publishers are made for, and so what its shared memory holds.
+pub fn max_payload(config: &Config, obs_dim: usize, act_dim: usize, channel: Channel) -> usize {
+    let nets = || SacNets::for_config(obs_dim, act_dim, &config.sac);
+    let sets = |count: usize| count * sets_width(obs_dim, act_dim, set_samples(config));
+    let (h, r) = (config.imagine.horizon, &config.reweight);
+    match channel {
+        Channel::Real => {
+            config.pipeline.steps_per_actor as usize * RealBatch::width_of(obs_dim, act_dim)
+        }
+        Channel::Policy | Channel::ActorPolicy => nets().policy.num_params(),
+        // θ_q and θ̄_q, each the twin critics, and log α.
+        Channel::Critic => 2 * nets().twin_len() + 1,
+        // One frame holds one imagination of `horizon` sets a rollout.
+        Channel::ImaginedMeta => sets(r.meta_rollouts * h),
+        Channel::ImaginedTrain => {
+            let per_iteration = config.pipeline.steps_per_iteration() as usize;
+            sets(config.imagine.rollouts * per_iteration * h)
+        }
+        Channel::ImaginedProbe => sets(r.probe_rollouts * h),
+        Channel::Weights => {
+            let dim = TransitionSets::feature_dim(obs_dim, act_dim);
+            let theta_w = WeightNet::new(dim, r.gru_hidden).num_params();
+            weights_len(theta_w, dim)
+        }
+        Channel::Heartbeat | Channel::Control => MESSAGE_MAX,
+    }
+}
+
+/// Words of a weights snapshot of `theta_w` parameters and `dim` features: `θ_w`, the
+/// statistics' count (u64) and three f64 columns, meta steps and version (u64 each), then
+/// the meta step's statistics (f64 each).
+fn weights_len(theta_w: usize, dim: usize) -> usize {
+    theta_w + 2 + 6 * dim + 4 + 2 * MetaStats::LEN
+}
 
 /// `θ_π` into `out` (replacing its contents).
 pub fn encode_policy(sac: &SacState<f32>, out: &mut Vec<f32>) {
@@ -169,9 +208,7 @@ pub fn decode_weights(
     state: &mut ReweightState,
 ) -> Result<MetaStats, DecodeError> {
     let mut r = WordReader::new(payload, "weights snapshot");
-    // θ_w, the count, three f64 columns of the feature width, meta steps and version, then
-    // the meta step's statistics.
-    let expected = state.theta_w.len() + 2 + 6 * state.features.dim() + 4 + 2 * MetaStats::LEN;
+    let expected = weights_len(state.theta_w.len(), state.features.dim());
     if payload.len() != expected {
         let reason =
             format!("{} words, this weight network's snapshot has {expected}", payload.len());

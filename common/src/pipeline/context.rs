@@ -14,8 +14,9 @@ use crate::ipc::{
 use crate::process::{ProcessArgs, init_logging, stop_on_signals};
 use crate::train::RunDir;
 
-/// The longest heartbeat or command, in bytes.
-pub const MESSAGE_MAX: usize = 4096;
+/// The longest heartbeat or command, in bytes: a few times the longest heartbeat (tested),
+/// since every sample of the heartbeat service's segments is this long.
+pub const MESSAGE_MAX: usize = 512;
 /// How often a running process sends a heartbeat.
 const BEAT_EVERY: Duration = Duration::from_millis(500);
 
@@ -35,6 +36,20 @@ pub fn topology(config: &Config, run_id: &str) -> Topology {
         deadline: Duration::from_secs_f64(p.deadline_s),
         shm_prefix: Some(shm_prefix(run_id)),
     }
+}
+
+/// Whether a process whose last beat was `since_beat` ago, and whose env steps went from
+/// `before` to `after` in an iteration of `per_iteration` env steps, sends a beat now: every
+/// [`BEAT_EVERY`], and in the last iterations of the random steps. Those run through many
+/// iterations a beat, and the first model fit after them can hold every process for minutes:
+/// without these beats the supervisor would show the run at its start all that time.
+fn beat_due(
+    since_beat: Duration,
+    (before, after): (u64, u64),
+    per_iteration: u64,
+    random_steps: u64,
+) -> bool {
+    since_beat >= BEAT_EVERY || (before < random_steps && after + per_iteration >= random_steps)
 }
 
 /// A running pipeline process.
@@ -118,8 +133,11 @@ impl ProcessContext {
     /// # Errors
     /// If the heartbeat cannot be sent.
     pub fn progress(&mut self, update: impl FnOnce(&mut Heartbeat)) -> Result<(), IpcError> {
+        let before = self.beat.env_steps;
         update(&mut self.beat);
-        if self.last_beat.elapsed() >= BEAT_EVERY {
+        let (after, random_steps) = (self.beat.env_steps, self.config.sac.random_steps);
+        let per_iteration = self.config.pipeline.steps_per_iteration();
+        if beat_due(self.last_beat.elapsed(), (before, after), per_iteration, random_steps) {
             self.send_beat()?;
         }
         Ok(())
@@ -159,5 +177,21 @@ impl ProcessContext {
         self.last_beat = Instant::now();
         self.beat.ipc = crate::ipc::ipc_times();
         self.heartbeat.send(Stamp { rows: 1, ..Stamp::default() }, &encode(&self.beat))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_beat_goes_out_when_due_and_as_the_random_steps_end() {
+        let soon = BEAT_EVERY / 10;
+        assert!(!beat_due(soon, (100, 200), 100, 5000), "mid random steps, not yet due");
+        assert!(beat_due(soon, (4800, 4900), 100, 5000), "the last iteration before learning");
+        assert!(beat_due(soon, (4900, 5000), 100, 5000), "the random steps' last iteration");
+        assert!(!beat_due(soon, (5000, 5100), 100, 5000), "learning, not yet due");
+        assert!(beat_due(BEAT_EVERY, (5000, 5100), 100, 5000), "due by time");
+        assert!(!beat_due(soon, (0, 100), 100, 0), "no random steps: none to end");
     }
 }

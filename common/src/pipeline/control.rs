@@ -90,4 +90,14 @@ mod tests {
         assert_eq!(decode::<Command>(&encode(&Command::Stop)).unwrap(), Command::Stop);
         assert!(decode::<Command>(&[200, 1, 2]).is_err());
     }
+
+    #[test]
+    fn the_longest_heartbeat_fits_a_message_with_room_to_spare() {
+        let mut beat = Heartbeat::new("actor-4294967295", ProcessState::Connected);
+        (beat.iterations, beat.env_steps, beat.updates, beat.max_staleness) =
+            (u64::MAX, u64::MAX, u64::MAX, u64::MAX);
+        beat.last_return = Some(f64::MIN);
+        let len = encode(&beat).len();
+        assert!(4 * len <= crate::pipeline::context::MESSAGE_MAX, "{len} bytes");
+    }
 }

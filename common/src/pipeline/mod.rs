@@ -9,3 +9,4 @@ pub mod context;
 pub mod control;
 pub mod intake;
 pub mod parts;
+pub mod shared_memory;

@@ -4,6 +4,8 @@
 //! of the iteration, so the single-process trainer and the model-trainer process imagine the
 //! same sets.
 
+use std::sync::atomic::AtomicBool;
+
 use serde::Serialize;
 
 use super::schedule::{learns_weights, probes_due};
@@ -86,10 +88,23 @@ impl Imagination {
 
     /// Refits on all real data (bootstrap draws from the stream of this fit).
     pub fn refit(&mut self, config: &Config, replay: &ReplayBuffer) -> FitReport {
+        let never = AtomicBool::new(false);
+        let report = self.refit_unless_stopped(config, replay, &never);
+        report.unwrap_or_else(|| unreachable!("a fit that nothing stops runs to its end"))
+    }
+
+    /// [`Imagination::refit`], given up (`None`, the fit not counted) once `stop` is raised.
+    pub fn refit_unless_stopped(
+        &mut self,
+        config: &Config,
+        replay: &ReplayBuffer,
+        stop: &AtomicBool,
+    ) -> Option<FitReport> {
         let mut rng = stream(config.run.seed, Role::ModelTrainer, self.fits);
-        let report = self.model.fit(&ModelData::from_replay(replay), &config.model, &mut rng);
+        let data = ModelData::from_replay(replay);
+        let report = self.model.fit_unless_stopped(&data, &config.model, &mut rng, stop)?;
         self.fits += 1;
-        report
+        Some(report)
     }
 
     /// The `model.jsonl` row of the fit just made.

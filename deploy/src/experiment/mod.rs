@@ -309,11 +309,16 @@ fn start(
     command.spawn().with_context(|| format!("cannot start run {}", spec.name))
 }
 
-/// Checks that the `jobs` largest runs of the grid fit in this machine's memory side by side.
+/// Checks that the `jobs` largest runs of the grid fit in this machine's memory side by side,
+/// and each pipeline run's services in `/dev/shm` (they run one at a time).
 fn check_memory(plan: &Plan, jobs: usize) -> anyhow::Result<()> {
     let pipeline = plan.runner == Runner::Launch;
     let mut runs = Vec::new();
     for spec in &plan.runs {
+        if pipeline {
+            let what = format!("rewsac experiment, run {}", spec.name);
+            crate::preflight::check_shared_memory(&what, &spec.config)?;
+        }
         let footprints = crate::preflight::footprints(&spec.config, pipeline)?;
         let touched: u128 = footprints.iter().map(|(_, f)| f.touched()).sum();
         runs.push((touched, spec.name.as_str(), footprints));

@@ -6,6 +6,7 @@ use std::os::unix::process::ExitStatusExt;
 use std::process::ExitStatus;
 use std::time::Duration;
 
+use rewsac_common::pipeline::shared_memory::SharedMemorySpace;
 use rewsac_common::train::footprint::bytes;
 
 use super::Child;
@@ -66,25 +67,13 @@ pub(super) fn signal_hint(status: Option<ExitStatus>) -> Option<String> {
         libc::SIGSEGV => "SIGSEGV",
         _ => return None,
     };
-    let (_, total) = shm_space()?;
+    let total = SharedMemorySpace::dev_shm()?.size;
     Some(format!(
         "{name} in this pipeline most often means that the shared memory behind its services ran \
          out: /dev/shm holds {} in all; give it more (docker run --shm-size=1g, or mount -o \
          remount,size=1G /dev/shm) and resume.\n",
         bytes(total)
     ))
-}
-
-/// Free and total bytes of `/dev/shm`.
-fn shm_space() -> Option<(u128, u128)> {
-    let path = std::ffi::CString::new("/dev/shm").ok()?;
-    // SAFETY: statvfs(3) fills the zeroed struct it is given for a valid C string.
-    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
-    if unsafe { libc::statvfs(path.as_ptr(), &mut s) } != 0 {
-        return None;
-    }
-    let block = u128::from(s.f_frsize);
-    Some((u128::from(s.f_bavail) * block, u128::from(s.f_blocks) * block))
 }
 
 /// How a process ended, in words.
@@ -96,5 +85,22 @@ pub(super) fn describe(status: Option<ExitStatus>) -> String {
             _ => "ended".to_string(),
         },
         None => "is still running".to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sigbus_or_sigsegv_points_at_shared_memory_and_other_deaths_do_not() {
+        // A raw wait status of a signal number alone: killed by that signal.
+        for signal in [libc::SIGBUS, libc::SIGSEGV] {
+            let hint = signal_hint(Some(ExitStatus::from_raw(signal))).unwrap_or_default();
+            assert!(hint.contains("shared memory behind its services ran out"), "{hint}");
+            assert!(hint.contains("/dev/shm holds") && hint.contains("--shm-size"), "{hint}");
+        }
+        assert_eq!(signal_hint(Some(ExitStatus::from_raw(libc::SIGKILL))), None);
+        assert_eq!(signal_hint(Some(ExitStatus::from_raw(1 << 8))), None, "exit status 1");
     }
 }

@@ -72,6 +72,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     };
     let what = format!("rewsac launch {}", dir.display());
     crate::preflight::check_runs(&what, &[crate::preflight::footprints(&config, true)?])?;
+    let shared = crate::preflight::check_shared_memory(&what, &config)?;
     // Held until the supervisor ends: its processes write this run, nobody else.
     let _lock = RunDir::at(&dir).lock()?;
     let mut specs = processes::plan(&config, cores);
@@ -109,13 +110,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(run_dir.logs_dir())?;
     let run_id = run_id(&dir);
     eprintln!(
-        "rewsac launch: {} on {}, seed {}, {} env steps, {} actors, {} processes -> {} (run id {run_id}, {})",
+        "rewsac launch: {} on {}, seed {}, {} env steps, {} actors, {} processes, {} of shared memory -> {} (run id {run_id}, {})",
         config.run.algo.name(),
         config.run.task,
         config.run.seed,
         config.run.steps,
         config.pipeline.actors,
         specs.len(),
+        rewsac_common::train::footprint::bytes(shared),
         dir.display(),
         env!("REWSAC_BUILD"),
     );

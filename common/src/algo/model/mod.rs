@@ -11,6 +11,7 @@
 
 mod standardizer;
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use rand::Rng;
@@ -269,12 +270,27 @@ impl DynamicsModel {
     /// Refits on `data` (see the module docs); the holdout split, bootstraps and minibatch
     /// order come from `rng`.
     pub fn fit(&mut self, data: &ModelData, config: &ModelConfig, rng: &mut dyn Rng) -> FitReport {
+        let never = AtomicBool::new(false);
+        let report = self.fit_unless_stopped(data, config, rng, &never);
+        report.unwrap_or_else(|| unreachable!("a fit that nothing stops runs to its end"))
+    }
+
+    /// [`Model::fit`], given up (`None`) as soon as `stop` is raised, minibatch by minibatch:
+    /// a fit on a large buffer takes minutes, longer than a process has to stop. The model is
+    /// then half fitted, for a process that will not save it.
+    pub fn fit_unless_stopped(
+        &mut self,
+        data: &ModelData,
+        config: &ModelConfig,
+        rng: &mut dyn Rng,
+        stop: &AtomicBool,
+    ) -> Option<FitReport> {
         let started = Instant::now();
         let (in_dim, d, members) = (self.in_dim(), self.obs_dim, config.members);
         let n = data.len(d);
         if n == 0 {
             // Nothing to fit: the model stays as it is.
-            return FitReport {
+            return Some(FitReport {
                 train_size: 0,
                 holdout_size: 0,
                 epochs: 0,
@@ -282,7 +298,7 @@ impl DynamicsModel {
                 holdout_nll: vec![f64::NAN; members],
                 elites: self.elites.clone(),
                 wall_s: 0.0,
-            };
+            });
         }
         let mut order: Vec<usize> = (0..n).collect();
         order.shuffle(rng);
@@ -307,7 +323,10 @@ impl DynamicsModel {
             for boot in &mut boots {
                 boot.shuffle(rng);
             }
-            self.epoch(&boots, &inputs, &data.targets, config);
+            self.epoch(&boots, &inputs, &data.targets, config, stop);
+            if stop.load(Ordering::Relaxed) {
+                return None;
+            }
             epochs += 1;
             let (mse, nll) = self.evaluate(&holdout_x, &holdout_y);
             let mut improved = false;
@@ -331,7 +350,7 @@ impl DynamicsModel {
         let mut ranked: Vec<usize> = (0..members).collect();
         ranked.sort_by(|&a, &b| best[a].total_cmp(&best[b]));
         self.elites = ranked[..config.elites].to_vec();
-        FitReport {
+        Some(FitReport {
             train_size: train.len(),
             holdout_size,
             epochs,
@@ -339,7 +358,7 @@ impl DynamicsModel {
             holdout_nll: best_nll,
             elites: self.elites.clone(),
             wall_s: started.elapsed().as_secs_f64(),
-        }
+        })
     }
 
     /// One pass over every member's bootstrap sample in minibatches (the last, shorter one
@@ -353,6 +372,7 @@ impl DynamicsModel {
         inputs: &[f32],
         targets: &[f32],
         config: &ModelConfig,
+        stop: &AtomicBool,
     ) {
         let (in_dim, d) = (self.in_dim(), self.obs_dim);
         let member = self.ensemble.member();
@@ -360,6 +380,9 @@ impl DynamicsModel {
         each_member(self.parallel, &mut self.params, &mut self.lanes, |b, p, lane| {
             let boot = &boots[b];
             for batch in boot.chunks(config.batch_size) {
+                if stop.load(Ordering::Relaxed) {
+                    return;
+                }
                 let rows = batch.len();
                 lane.x.clear();
                 lane.y.clear();
