@@ -293,3 +293,66 @@ fn an_interrupt_during_a_model_fit_stops_it_within_the_grace() {
     assert!(log.contains("model-trainer: stopped before the run's end"), "{log}");
     assert_nothing_left(&dir, &run_id);
 }
+
+/// A disk that fills up under a pipeline run (a 1 MiB tmpfs as the run directory, in a private
+/// mount namespace): the process whose write failed is named with the cause and the fix, no
+/// temporary file and no shared memory is left, and once there is room the run resumes from
+/// its last complete checkpoint.
+#[test]
+fn a_full_disk_under_a_pipeline_run_is_named_and_the_run_resumes() {
+    let mount = run_path("full-disk");
+    std::fs::create_dir_all(&mount).unwrap();
+    let (exe, run) = (bin("rewsac"), mount.join("run"));
+    let script = format!(
+        "mount -t tmpfs -o size=1m tmpfs {m} || exit 90; \
+         {exe} launch --preset smoke --algo pe-sac --task Hopper --steps 100000 \
+           --set checkpoint.every=100 --run-dir {r} 2>&1; echo \"exit=$?\"; \
+         ls {r}/checkpoints/parts; \
+         mount -o remount,size=64m {m}; \
+         {exe} launch --resume {r} 2>&1 & p=$!; \
+         while [ ! -s {r}/metrics/pipeline.jsonl ] || [ $(wc -l < {r}/metrics/pipeline.jsonl) -lt 2 ]; do sleep 0.2; done; \
+         kill -TERM $p; wait $p; echo \"exit=$?\"",
+        exe = exe.display(),
+        m = mount.display(),
+        r = run.display()
+    );
+    let out = Command::new("unshare").args(["-m", "sh", "-c", &script]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.code() != Some(90), "cannot mount a tmpfs here: {text}{}", stderr(&out));
+    let (first, rest) = text.split_once("exit=").unwrap_or_else(|| panic!("{text}"));
+    assert!(rest.starts_with('1'), "the full disk ends the run with status 1: {text}");
+    assert!(first.contains("exited with status 1"), "the process is named: {text}");
+    assert!(
+        first.contains("No space left on device") && first.contains("free space on its disk"),
+        "{text}"
+    );
+    let (listing, resumed) = rest.split_once("resuming").unwrap_or_else(|| panic!("{text}"));
+    assert!(!listing.contains(".tmp"), "a partial temporary file is left: {text}");
+    assert!(resumed.contains("after iteration"), "{text}");
+    assert!(resumed.trim_end().ends_with("exit=130"), "the resumed run ran: {text}");
+    assert_eq!(processes_of(&run), Vec::new(), "processes of the run remain");
+    // Both supervisors' runs, by the run ids on their first lines.
+    for line in text.lines().filter(|l| l.contains("(run id ")) {
+        let run_id = line.split("(run id ").nth(1).and_then(|r| r.split(',').next()).unwrap();
+        assert_eq!(shm_of(run_id), Vec::<PathBuf>::new(), "shared memory of {run_id} is left");
+    }
+}
+
+/// SIGTERM as soon as the first process appears, while the others are still starting and
+/// none has passed the start barrier: the run stops as an interrupted one (130), nothing left.
+#[test]
+fn a_sigterm_while_the_processes_start_stops_the_run_cleanly() {
+    let dir = run_path("sigterm-at-start");
+    let args = ["--algo", "rew-pe-sac", "--task", "Hopper", "--actors", "2"];
+    let mut c = rewsac("launch", &dir, &args);
+    let launch = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let run_id = format!("{}-{}", dir.file_name().unwrap().to_string_lossy(), launch.id());
+    let start = Instant::now();
+    while processes_of(&dir).len() < 2 {
+        assert!(start.elapsed() < Duration::from_secs(60), "no process started");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let message = interrupt(launch);
+    assert!(message.contains("interrupted; every process is stopped"), "{message}");
+    assert_nothing_left(&dir, &run_id);
+}

@@ -212,11 +212,15 @@ fn async_runs_use_no_input_staler_than_allowed() {
 /// A bad config or mode is refused before anything starts.
 #[test]
 fn bad_configs_start_nothing() {
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 7] = [
         (&["--set", "sac.lr=-1"], "`sac.lr` = -1"),
         (&["--set", "pipeline.deadline_s=0"], "`pipeline.deadline_s` = 0"),
         (&["--actors", "0"], "`pipeline.actors` = 0"),
         (&["--mode", "sync", "--max-staleness", "2"], "0 in `sync` mode"),
+        // Sizes the machine cannot hold, in memory and in /dev/shm.
+        (&["--set", "replay.capacity=1000000000000"], "lower `replay.capacity`"),
+        (&["--mode", "async", "--max-staleness", "1000000"], "or `pipeline.max_staleness`"),
+        (&["--set", "pipeline.steps_per_actor=100000000"], "real/0"),
     ];
     for (i, (args, expected)) in cases.into_iter().enumerate() {
         let dir = run_path(&format!("bad-{i}"));

@@ -49,7 +49,9 @@ pub fn sizing_keys(channel: Channel) -> &'static str {
         Channel::Real => "`pipeline.steps_per_actor`",
         Channel::Policy | Channel::ActorPolicy | Channel::Critic => "`sac.hidden`",
         Channel::ImaginedMeta => "`reweight.meta_rollouts`, `imagine.horizon`",
-        Channel::ImaginedTrain => "`imagine.rollouts`, `imagine.horizon`, `pipeline.actors`",
+        Channel::ImaginedTrain => {
+            "`imagine.rollouts`, `imagine.horizon`, `pipeline.actors`, `pipeline.steps_per_actor`"
+        }
         Channel::ImaginedProbe => "`reweight.probe_rollouts`, `imagine.horizon`",
         Channel::Weights => "`reweight.gru_hidden`",
         Channel::Heartbeat | Channel::Control => "`pipeline.actors`",

@@ -153,6 +153,26 @@ enum Outcome {
     Failed(anyhow::Error),
 }
 
+/// The processes' exits as they come: index and status.
+type Exits = tokio::sync::mpsc::UnboundedReceiver<(usize, ExitStatus)>;
+
+/// The supervisor's SIGINT (Ctrl-C) and SIGTERM.
+struct Signals {
+    interrupt: tokio::signal::unix::Signal,
+    terminate: tokio::signal::unix::Signal,
+}
+
+impl Signals {
+    fn new() -> anyhow::Result<Self> {
+        use tokio::signal::unix::{SignalKind, signal};
+        let handle = |kind| signal(kind).context("cannot handle SIGINT and SIGTERM");
+        Ok(Self {
+            interrupt: handle(SignalKind::interrupt())?,
+            terminate: handle(SignalKind::terminate())?,
+        })
+    }
+}
+
 async fn supervise(
     config: &Config,
     specs: &[Spec],
@@ -161,6 +181,9 @@ async fn supervise(
     run_id: &str,
 ) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
+    // Handled from before the first process starts: a signal in the next milliseconds stops
+    // the run as any other, instead of ending the supervisor by its default action.
+    let mut signals = Signals::new()?;
     let mut link = Link::open(topology(config, run_id))?;
     let (exit_tx, mut exits) = tokio::sync::mpsc::unbounded_channel();
     let mut children = Vec::new();
@@ -192,7 +215,10 @@ async fn supervise(
     }
     let outcome = match outcome {
         Some(o) => o,
-        None => watch(config, run_dir, &mut link, &mut exits, &mut children, started).await,
+        None => {
+            let running = (&mut link, &mut exits, &mut children[..]);
+            watch(config, run_dir, running, &mut signals, started).await
+        }
     };
     stop_all(&mut link, &mut exits, &mut children).await;
     let closed = link.close();
@@ -208,15 +234,10 @@ async fn supervise(
 async fn watch(
     config: &Config,
     run_dir: &RunDir,
-    link: &mut Link,
-    exits: &mut tokio::sync::mpsc::UnboundedReceiver<(usize, ExitStatus)>,
-    children: &mut [Child],
+    (link, exits, children): (&mut Link, &mut Exits, &mut [Child]),
+    signals: &mut Signals,
     started: Instant,
 ) -> Outcome {
-    let Ok(mut sigterm) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-    else {
-        return Outcome::Failed(anyhow::anyhow!("cannot handle SIGTERM"));
-    };
     let mut tick = tokio::time::interval(Duration::from_millis(500));
     let mut status = match Status::new(config, run_dir) {
         Ok(s) => s,
@@ -260,8 +281,8 @@ async fn watch(
                     return Outcome::Finished;
                 }
             }
-            _ = tokio::signal::ctrl_c() => return Outcome::Interrupted,
-            _ = sigterm.recv() => return Outcome::Interrupted,
+            _ = signals.interrupt.recv() => return Outcome::Interrupted,
+            _ = signals.terminate.recv() => return Outcome::Interrupted,
             _ = tick.tick() => {
                 if stage != ProcessState::Running && stage_since.elapsed() > deadline {
                     // Those that have not yet reported the state the barrier waits for.
@@ -289,11 +310,7 @@ fn status_rows(children: &[Child]) -> Vec<status::Row<'_>> {
 
 /// Tells every process still running to stop, gives it [`GRACE`] to exit, kills what is
 /// left and reaps everything.
-async fn stop_all(
-    link: &mut Link,
-    exits: &mut tokio::sync::mpsc::UnboundedReceiver<(usize, ExitStatus)>,
-    children: &mut [Child],
-) {
+async fn stop_all(link: &mut Link, exits: &mut Exits, children: &mut [Child]) {
     link.send(Command::Stop);
     for c in children.iter().filter(|c| c.exited.is_none()) {
         processes::signal(c.pid, libc::SIGTERM);
