@@ -33,6 +33,7 @@ fn a_killed_actor_stops_the_run_cleanly() {
     assert!(message.contains("actor-1") && message.contains("killed by signal 9"), "{message}");
     assert!(message.contains("last lines"), "{message}");
     assert_nothing_left(&dir, &run_id);
+    assert_checkpoint_loads(&dir, false, "actor-1 killed");
 }
 
 /// A hang, not a death: each kind of process frozen with SIGSTOP in turn. The process that
@@ -66,6 +67,7 @@ fn a_stopped_process_is_named_as_hung() {
             "{message}"
         );
         assert_nothing_left(&dir, &run_id);
+        assert_checkpoint_loads(&dir, false, &format!("{victim} hung"));
     }
 }
 
@@ -137,7 +139,18 @@ fn assert_checkpoint_loads(dir: &Path, resume: bool, case: &str) {
     if !dir.join("checkpoints/parts").read_dir().is_ok_and(|mut d| d.next().is_some()) {
         return;
     }
-    let processes = ["actor-0", "actor-1", "model-trainer", "weight-meta", "learner"];
+    // The run's processes, from their parts' names `<process>-<iteration>.bin`.
+    let mut processes: Vec<String> = std::fs::read_dir(dir.join("checkpoints/parts"))
+        .unwrap()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            Some(name.strip_suffix(".bin")?.rsplit_once('-')?.0.to_string())
+        })
+        .collect();
+    processes.sort();
+    processes.dedup();
+    let processes: Vec<&str> = processes.iter().map(String::as_str).collect();
     let (at, passed_over) = latest_intact(&RunDir::at(dir), &processes);
     assert!(at.is_some() && passed_over.is_empty(), "{case}: {at:?} {passed_over:?}");
     if resume {

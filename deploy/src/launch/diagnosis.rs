@@ -67,12 +67,13 @@ pub(super) fn signal_hint(status: Option<ExitStatus>) -> Option<String> {
         libc::SIGSEGV => "SIGSEGV",
         _ => return None,
     };
-    let total = SharedMemorySpace::dev_shm()?.size;
+    let space = SharedMemorySpace::dev_shm()?;
     Some(format!(
         "{name} in this pipeline most often means that the shared memory behind its services ran \
-         out: /dev/shm holds {} in all; give it more (docker run --shm-size=1g, or mount -o \
-         remount,size=1G /dev/shm) and resume.\n",
-        bytes(total)
+         out: /dev/shm holds {} in all, {} of it free now; give it more (docker run \
+         --shm-size=1g, or mount -o remount,size=1G /dev/shm) and resume.\n",
+        bytes(space.size),
+        bytes(space.free)
     ))
 }
 
