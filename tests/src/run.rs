@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use rewsac_common::pipeline::context::shm_prefix;
 use serde_json::Value;
 
 use crate::{bin, stderr};
@@ -62,18 +61,9 @@ pub fn processes_of(dir: &Path) -> Vec<(String, String)> {
     found
 }
 
-/// The shared-memory and iceoryx2 files of run `run_id`.
+/// The shared-memory and iceoryx2 files of run `run_id` (node directories included).
 pub fn shm_of(run_id: &str) -> Vec<PathBuf> {
-    let prefix = shm_prefix(run_id);
-    let mut found = Vec::new();
-    for root in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
-        for entry in std::fs::read_dir(root).into_iter().flatten().flatten() {
-            if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                found.push(entry.path());
-            }
-        }
-    }
-    found
+    rewsac_common::pipeline::cleanup::leftovers(run_id)
 }
 
 /// Waits until `dir`'s learner has logged a train row, or panics.

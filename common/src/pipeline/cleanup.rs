@@ -32,13 +32,21 @@ pub fn remove(run_id: &str) -> usize {
     remove_prefix(&shm_prefix(run_id))
 }
 
-/// Every iceoryx2 file whose name starts with `prefix` (a topology's `shm_prefix`).
+/// Every iceoryx2 file whose name starts with `prefix` (a topology's `shm_prefix`), and every
+/// node directory holding such files: a node's directory is named by its id alone, and a node
+/// killed before it could remove its directory leaves it behind.
 pub fn files_with_prefix(prefix: &str) -> Vec<std::path::PathBuf> {
+    let has_prefix =
+        |entry: &std::fs::DirEntry| entry.file_name().to_string_lossy().starts_with(prefix);
     let mut found = Vec::new();
     for root in ROOTS {
         let Ok(entries) = std::fs::read_dir(root) else { continue };
         for entry in entries.flatten() {
-            if entry.file_name().to_string_lossy().starts_with(prefix) {
+            let of_prefix = has_prefix(&entry)
+                || (entry.path().is_dir()
+                    && std::fs::read_dir(entry.path())
+                        .is_ok_and(|inside| inside.flatten().any(|e| has_prefix(&e))));
+            if of_prefix {
                 found.push(entry.path());
             }
         }
