@@ -234,7 +234,11 @@ fn predict(
     Prediction { random: fill * random as f64, fits, iterations }
 }
 
-/// Least-squares `(a, b)` of `y = a + b x`; a constant through one point; `(0, 0)` for none.
+/// Least-squares `(a, b)` of `y = a + b x` with `a ≥ 0`; a constant through one point; `(0, 0)`
+/// for none. A cost does not fall below nothing at a small replay: where the free line would
+/// cross zero (an epoch's cost grows a little faster than the buffer between the sizes
+/// measured), the best line through the origin is taken instead, so that the first fit, at
+/// the smallest buffer of a run, is not predicted to cost nothing.
 fn line(points: &[(f64, f64)]) -> (f64, f64) {
     let n = points.len() as f64;
     match points.len() {
@@ -245,7 +249,12 @@ fn line(points: &[(f64, f64)]) -> (f64, f64) {
             let sxx: f64 = points.iter().map(|(x, _)| (x - mx).powi(2)).sum();
             let sxy: f64 = points.iter().map(|(x, y)| (x - mx) * (y - my)).sum();
             let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-            (my - b * mx, b)
+            if my - b * mx >= 0.0 {
+                return (my - b * mx, b);
+            }
+            let xx: f64 = points.iter().map(|(x, _)| x * x).sum();
+            let xy: f64 = points.iter().map(|(x, y)| x * y).sum();
+            (0.0, if xx > 0.0 { xy / xx } else { 0.0 })
         }
     }
 }
@@ -324,6 +333,20 @@ mod tests {
         let (a, b) = line(&[(1.0, 3.0), (2.0, 5.0), (4.0, 9.0)]);
         assert!((a - 1.0).abs() < 1e-12 && (b - 2.0).abs() < 1e-12, "{a} {b}");
         assert_eq!(line(&[(5.0, 7.0)]), (7.0, 0.0));
+    }
+
+    /// PE-SAC's epoch costs on HalfCheetah (s at 20k, 50k, 100k, 200k rows): the free line
+    /// crosses zero near 4 000 rows, the first fit's buffer; the line kept goes through the
+    /// origin, the least-squares one there.
+    #[test]
+    fn a_cost_line_never_starts_below_zero() {
+        let points = [(2e4, 1.706), (5e4, 4.428), (1e5, 8.973), (2e5, 20.986)];
+        let (a, b) = line(&points);
+        assert_eq!(a, 0.0);
+        let through_origin = points.iter().map(|(x, y)| x * y).sum::<f64>()
+            / points.iter().map(|(x, _)| x * x).sum::<f64>();
+        assert!((b - through_origin).abs() < 1e-15, "{b} {through_origin}");
+        assert!(a + b * 5000.0 > 0.4, "the first fit's epoch at 5000 rows costs something");
     }
 
     /// Fits every `every` steps at a per-epoch cost proportional to the replay size, and a
