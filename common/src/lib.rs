@@ -1,6 +1,7 @@
 //! rewsac's library: everything the processes run, as plain functions testable without IPC.
 //!
 //! - [`algo`]: SAC, the dynamics ensemble, imaginary transition sets and their pool.
+//! - [`checksum`]: FNV-1a over bytes and a fast hash over `f32` bits.
 //! - [`config`]: run configs: presets, overrides, validation with errors that name the key.
 //! - [`env`](mod@env): MuJoCo tasks (the paper's six, Gymnasium v5) behind the [`env::Task`] trait.
 //! - [`ipc`]: the pipeline's iceoryx2 services, checked frames, deadlines.
@@ -16,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod algo;
+pub mod checksum;
 pub mod config;
 pub mod env;
 pub mod ipc;

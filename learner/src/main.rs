@@ -13,9 +13,10 @@ use rewsac_common::ipc::{Channel, FramePublisher, Stamp};
 use rewsac_common::pipeline::codec::*;
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader, recv_at};
+use rewsac_common::pipeline::parts::{part_due, part_path, save_part};
 use rewsac_common::process::{ProcessArgs, exit_code};
-use rewsac_common::train::Trainer;
 use rewsac_common::train::schedule::iterations;
+use rewsac_common::train::{Checkpoint, Trainer};
 
 /// The learner of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
@@ -36,9 +37,20 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let spec = make_task(&config.run.task)?.spec().clone();
     let (obs, act) = (spec.obs_dim, spec.act_dim);
     let (mut trainer, first) = match args.resume_at {
-        Some(t) => (Trainer::resume_pipeline_learner(&config, &args.run_dir, t)?, t + 1),
+        Some(t) => {
+            let part = Checkpoint::load(&part_path(&ctx.dir, "learner", t))?;
+            (Trainer::resume_pipeline_learner(&config, &args.run_dir, part)?, t + 1)
+        }
         None => (Trainer::pipeline_learner(&config, &args.run_dir)?, 0),
     };
+    // Its part of the run's checkpoint, when the other processes write theirs.
+    let (part_config, part_dir) = (config.clone(), ctx.dir.clone());
+    trainer.put_checkpoints_in(Box::new(move |iteration, checkpoint| {
+        match part_due(&part_config, iteration) {
+            true => save_part(&part_config, &part_dir, "learner", iteration, checkpoint),
+            false => Ok(()),
+        }
+    }));
     let dims = (obs, act, set_samples(&config));
     let model_based = config.run.algo != Algo::Sac;
     let e = &ctx.endpoint;

@@ -21,13 +21,13 @@ pub trait Element: ZeroCopySend + Copy + std::fmt::Debug + 'static {
 
 impl Element for f32 {
     fn checksum(values: &[Self]) -> u64 {
-        super::frame::checksum(values)
+        crate::checksum::checksum(values)
     }
 }
 
 impl Element for u8 {
     fn checksum(values: &[Self]) -> u64 {
-        crate::nn::snapshot::fnv1a(values)
+        crate::checksum::fnv1a(values)
     }
 }
 

@@ -3,6 +3,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+pub use crate::checksum::checksum;
+
 /// What a frame's payload holds; its number is the header's `kind`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u32)]
@@ -75,38 +77,7 @@ pub struct FrameHeader {
 
 /// A 64-bit tag of a run id, carried in every header.
 pub fn run_tag(run_id: &str) -> u64 {
-    crate::nn::snapshot::fnv1a(run_id.as_bytes())
-}
-
-/// The checksum of a payload: four interleaved multiply–xorshift lanes over its bits, so that
-/// a megabyte costs tens of microseconds, not the milliseconds of a byte-serial hash.
-pub fn checksum(payload: &[f32]) -> u64 {
-    const K: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut lanes = [
-        0x243F_6A88_85A3_08D3u64,
-        0x1319_8A2E_0370_7344,
-        0xA409_3822_299F_31D0,
-        0x082E_FA98_EC4E_6C89,
-    ];
-    let mut chunks = payload.chunks_exact(8);
-    for chunk in &mut chunks {
-        for (lane, pair) in lanes.iter_mut().zip(chunk.chunks_exact(2)) {
-            let word = u64::from(pair[0].to_bits()) | (u64::from(pair[1].to_bits()) << 32);
-            *lane = (*lane ^ word).wrapping_mul(K);
-            *lane ^= *lane >> 29;
-        }
-    }
-    let mut tail = lanes[0];
-    for x in chunks.remainder() {
-        tail = (tail ^ u64::from(x.to_bits())).wrapping_mul(K);
-        tail ^= tail >> 29;
-    }
-    lanes[0] = tail;
-    let mut h = payload.len() as u64;
-    for lane in lanes {
-        h = (h.rotate_left(23) ^ lane).wrapping_mul(K);
-    }
-    h ^ (h >> 32)
+    crate::checksum::fnv1a(run_id.as_bytes())
 }
 
 #[cfg(test)]

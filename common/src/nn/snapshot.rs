@@ -8,6 +8,7 @@
 
 use super::Real;
 use super::params::ParamLayout;
+use crate::checksum::fnv1a;
 
 const MAGIC: &[u8; 4] = b"RWSP";
 const VERSION: u16 = 1;
@@ -75,13 +76,6 @@ pub enum SnapshotError {
         /// Checksum of the values read.
         computed: u64,
     },
-}
-
-/// FNV-1a, the checksum of snapshots and checkpoints.
-pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes
-        .iter()
-        .fold(0xCBF2_9CE4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))
 }
 
 fn describe(name: &str, shape: &[usize]) -> String {

@@ -75,11 +75,7 @@ pub fn decode_policy(payload: &[f32], sac: &mut SacState<f32>) -> Result<(), Dec
 
 /// `θ_q`, `θ̄_q` and `log α` into `out` (replacing its contents).
 pub fn encode_critic(sac: &SacState<f32>, out: &mut Vec<f32>) {
-    out.clear();
-    let mut w = WordWriter::new(out);
-    w.f32s(&sac.q);
-    w.f32s(&sac.q_target);
-    w.f32s(&[sac.log_alpha]);
+    sac.critic_vector(out);
 }
 
 /// Replaces `sac`'s critics, targets and `log α` with the payload's.
@@ -192,7 +188,11 @@ pub fn encode_weights(state: &ReweightState, meta: &MetaStats, out: &mut Vec<f32
     out.clear();
     let mut w = WordWriter::new(out);
     w.f32s(&state.theta_w);
-    state.features.write_words(&mut w);
+    let (count, mean, m2, scale) = state.features.sums();
+    w.u64(count);
+    for column in [mean, m2, scale] {
+        w.f64s(column);
+    }
     w.u64(state.meta_steps);
     w.u64(state.version);
     w.f64s(&meta.to_array());
@@ -216,7 +216,12 @@ pub fn decode_weights(
     }
     let theta_w = r.f32s(state.theta_w.len())?;
     state.theta_w.copy_from_slice(theta_w);
-    state.features.read_words(&mut r)?;
+    let dim = state.features.dim();
+    let (count, mean, m2, scale) = state.features.sums_mut();
+    *count = r.u64()?;
+    for column in [mean, m2, scale] {
+        r.f64s_into(dim, column)?;
+    }
     state.meta_steps = r.u64()?;
     state.version = r.u64()?;
     let mut stats = [0.0; MetaStats::LEN];

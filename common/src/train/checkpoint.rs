@@ -16,7 +16,7 @@ use super::model_based::ModelBasedState;
 use super::run_dir::write_atomically;
 use super::trainer::IntervalStats;
 use crate::algo::sac::SacState;
-use crate::nn::snapshot::fnv1a;
+use crate::checksum::fnv1a;
 use crate::replay::ReplayBuffer;
 
 const MAGIC: &[u8; 8] = b"RWSCKPT\0";

@@ -48,4 +48,4 @@ pub use evaluate::{CriticCheck, EvalResult, evaluate};
 pub use metrics::MetricsWriter;
 pub use model_based::ModelBasedState;
 pub use run_dir::{ParamChecksums, RunDir, RunLock, Summary, checksum_hex, write_atomically};
-pub use trainer::{Outcome, Progress, TrainOptions, Trainer, train};
+pub use trainer::{Outcome, PartSink, Progress, TrainOptions, Trainer, train};

@@ -66,7 +66,7 @@ pub struct Summary {
     pub checksums: ParamChecksums,
 }
 
-/// [`crate::ipc::checksum`]s of a run's final parameters, as hex: what a `sync` pipeline run
+/// [`crate::checksum::checksum`]s of a run's final parameters, as hex: what a `sync` pipeline run
 /// and the single-process run of its config must share bit for bit.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ParamChecksums {
@@ -82,7 +82,7 @@ pub struct ParamChecksums {
 
 /// A checksum as the summary writes it.
 pub fn checksum_hex(values: &[f32]) -> String {
-    format!("{:016x}", crate::ipc::checksum(values))
+    format!("{:016x}", crate::checksum::checksum(values))
 }
 
 /// Paths of one run directory.

@@ -28,6 +28,10 @@ use crate::nn::snapshot;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::{Role, stream};
 
+/// Takes a pipeline learner's checkpoint at the end of an iteration: the iteration and the
+/// checkpoint (the learner process writes it as its part of the run's checkpoint when due).
+pub type PartSink = Box<dyn FnMut(u64, &Checkpoint) -> anyhow::Result<()>>;
+
 /// How a call to [`train`] ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
@@ -178,8 +182,11 @@ pub struct Trainer {
     /// nor checkpoints the run).
     resources: Option<ResourceLog>,
     /// The learner of a pipeline: its inputs come from other processes, it has no actors
-    /// and writes no model rows or checkpoints.
+    /// and writes no model rows; its checkpoints go to `part_sink`.
     pipeline_learner: bool,
+    /// Where a pipeline's learner puts its checkpoint at the end of an iteration (the
+    /// iteration and the checkpoint): the process's own part of the run's checkpoint.
+    part_sink: Option<PartSink>,
     env_steps: u64,
     episodes: u64,
     evals: u64,
@@ -333,19 +340,23 @@ impl Trainer {
         Self::from_checkpoint(config, dir, ck, false)
     }
 
-    /// The learner of the pipeline run in `root`, continued from its part of iteration
-    /// `iteration` (see [`crate::pipeline::parts`]).
+    /// The learner of the pipeline run in `root`, continued from `ck`, its part of the run's
+    /// checkpoint.
     ///
     /// # Errors
-    /// If the part cannot be read or does not match `config`.
+    /// If `ck` does not match `config`.
     pub fn resume_pipeline_learner(
         config: &Config,
         root: &Path,
-        iteration: u64,
+        ck: Checkpoint,
     ) -> anyhow::Result<Self> {
-        let dir = RunDir::at(root);
-        let ck = Checkpoint::load(&crate::pipeline::parts::part_path(&dir, "learner", iteration))?;
-        Self::from_checkpoint(config, dir, ck, true)
+        Self::from_checkpoint(config, RunDir::at(root), ck, true)
+    }
+
+    /// Makes a pipeline's learner hand each checkpoint to `sink` (with the iteration it ends)
+    /// instead of writing the run's `latest.bin`.
+    pub fn put_checkpoints_in(&mut self, sink: PartSink) {
+        self.part_sink = Some(sink);
     }
 
     fn from_checkpoint(
@@ -443,6 +454,7 @@ impl Trainer {
             writers,
             resources: None,
             pipeline_learner: false,
+            part_sink: None,
             env_steps: 0,
             episodes: 0,
             evals: 0,
@@ -608,13 +620,12 @@ impl Trainer {
             }
             return Ok(());
         }
-        // A pipeline's learner writes its part of the run's checkpoint, when the other
-        // processes write theirs.
+        // A pipeline's learner hands its part of the run's checkpoint to its process.
         let iteration = self.env_steps / self.config.pipeline.steps_per_iteration() - 1;
-        if crate::pipeline::parts::part_due(&self.config, iteration) {
-            crate::pipeline::parts::save_part(&self.config, &self.dir, "learner", iteration, &ck)?;
+        match &mut self.part_sink {
+            Some(sink) => sink(iteration, &ck),
+            None => anyhow::bail!("a pipeline's learner has nowhere to put its checkpoint"),
         }
-        Ok(())
     }
 
     fn checkpoint_state(&mut self) -> anyhow::Result<Checkpoint> {
@@ -653,7 +664,7 @@ impl Trainer {
     /// Checksums of the parameters as they stand.
     pub fn checksums(&self) -> ParamChecksums {
         let mut critic = Vec::new();
-        crate::pipeline::codec::encode_critic(&self.sac.state, &mut critic);
+        self.sac.state.critic_vector(&mut critic);
         let mb = self.model_based.as_ref();
         ParamChecksums {
             policy: checksum_hex(&self.sac.state.policy),

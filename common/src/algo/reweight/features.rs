@@ -4,7 +4,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::ipc::{DecodeError, WordReader, WordWriter};
 use crate::nn::Real;
 
 /// A dimension whose standard deviation is below this passes through shifted, not scaled
@@ -75,25 +74,16 @@ impl RunningStandardizer {
         self.scale[j]
     }
 
-    /// The statistics, bit-exactly (for the `weights` channel): the count, then the means,
-    /// sums of squares and scales of every dimension.
-    pub fn write_words(&self, w: &mut WordWriter<'_>) {
-        w.u64(self.count);
-        w.f64s(&self.mean);
-        w.f64s(&self.m2);
-        w.f64s(&self.scale);
+    /// The statistics as they are kept, for a transport to copy bit for bit: the count, and
+    /// per dimension the mean, the sum of squared deviations and the scale.
+    pub fn sums(&self) -> (u64, &[f64], &[f64], &[f64]) {
+        (self.count, &self.mean, &self.m2, &self.scale)
     }
 
-    /// Replaces the statistics with those [`RunningStandardizer::write_words`] wrote.
-    ///
-    /// # Errors
-    /// If the payload is short (another feature width).
-    pub fn read_words(&mut self, r: &mut WordReader<'_>) -> Result<(), DecodeError> {
-        let dim = self.dim();
-        self.count = r.u64()?;
-        r.f64s_into(dim, &mut self.mean)?;
-        r.f64s_into(dim, &mut self.m2)?;
-        r.f64s_into(dim, &mut self.scale)
+    /// The same statistics, to be overwritten by a copy of another's [`sums`](Self::sums)
+    /// (of the same width).
+    pub fn sums_mut(&mut self) -> (&mut u64, &mut Vec<f64>, &mut Vec<f64>, &mut Vec<f64>) {
+        (&mut self.count, &mut self.mean, &mut self.m2, &mut self.scale)
     }
 
     /// Writes `clip((x − μ) / σ, ±CLIP)` of the rows `x` into `out` (same layout).

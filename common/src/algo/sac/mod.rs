@@ -39,6 +39,17 @@ pub struct SacState<T> {
     pub updates: u64,
 }
 
+impl<T: Copy> SacState<T> {
+    /// `θ_Q`, `θ̄_Q` and `log α` end to end into `out` (replacing its contents): what weight
+    /// meta needs of the learner's critics, and what the critic checksum covers.
+    pub fn critic_vector(&self, out: &mut Vec<T>) {
+        out.clear();
+        out.extend_from_slice(&self.q);
+        out.extend_from_slice(&self.q_target);
+        out.push(self.log_alpha);
+    }
+}
+
 /// What one update measured.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct SacStats {
