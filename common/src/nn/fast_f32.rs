@@ -146,9 +146,9 @@ pub fn silu_forward(z: &[f32], y: &mut [f32]) {
         return unsafe { avx512::silu_forward(z, y) };
     }
     #[cfg(target_arch = "x86_64")]
-    if super::gemm_avx2::available() {
+    if super::gemm::avx2::available() {
         // SAFETY: the CPU supports AVX2 and FMA (just checked).
-        return unsafe { super::gemm_avx2::silu_forward(z, y) };
+        return unsafe { super::gemm::avx2::silu_forward(z, y) };
     }
     for (y, &z) in y.iter_mut().zip(z) {
         *y = z * sigmoid(z);

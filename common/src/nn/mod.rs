@@ -22,10 +22,6 @@ mod ensemble;
 pub mod fast_f32;
 mod gaussian;
 mod gemm;
-#[cfg(target_arch = "x86_64")]
-mod gemm_avx2;
-#[cfg(target_arch = "x86_64")]
-mod gemm_avx512;
 pub mod gradcheck;
 mod gru;
 mod init;

@@ -2,13 +2,13 @@
 //! loads of `A` and twelve broadcasts of `B` per step) with a 16 × 12 variant for the last ≤ 16
 //! rows of a block, f64 16 × 12 with an 8 × 12 tail, the fused epilogues of a finished f32 tile
 //! (activations and the Adam store, from `fast_f32::avx512`) and the 16 × 16 transposing pack.
-//! Each element's sum is one FMA chain over a `KC` slab, as in `gemm_avx2`.
+//! Each element's sum is one FMA chain over a `KC` slab, as in `avx2`.
 
 use std::arch::x86_64::*;
 
-use super::fast_f32::AdamStep;
-use super::fast_f32::avx512::{activate, activate_with_slope, adam_lanes, times_slope};
-use super::gemm::{Epilogue, MicroKernel, Pointwise, update};
+use super::{Epilogue, MicroKernel, Pointwise, update};
+use crate::nn::fast_f32::AdamStep;
+use crate::nn::fast_f32::avx512::{activate, activate_with_slope, adam_lanes, times_slope};
 
 /// Packs `w` rows that are contiguous along the depth (row `x` at `from + x·sx`) into
 /// step-major panel order (`panel[p·w + x]`): 16 × 16 blocks are transposed in registers
