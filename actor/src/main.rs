@@ -11,7 +11,6 @@ use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::{Freshness, SnapshotReader};
 use rewsac_common::pipeline::parts::{ActorPart, part_due, part_path, save_part};
 use rewsac_common::process::{ProcessArgs, exit_code};
-use rewsac_common::rng::{Role, stream};
 use rewsac_common::train::actor::Actor;
 use rewsac_common::train::load_framed;
 use rewsac_common::train::real_batch::RealBatch;
@@ -47,8 +46,7 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
     let spec = rewsac_common::env::make_task(&config.run.task)?.spec().clone();
     let (obs, act) = (spec.obs_dim, spec.act_dim);
     // The learner's initial policy, drawn from the same stream.
-    let mut sac =
-        Sac::new(obs, act, &config.sac, &mut stream(config.run.seed, Role::Learner, u64::MAX));
+    let mut sac = Sac::initial(obs, act, &config.sac, config.run.seed);
     let (mut actor, first) = match cli.args.resume_at {
         Some(t) => {
             let part: ActorPart = load_framed(&part_path(&ctx.dir, name, t))?;

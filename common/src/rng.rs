@@ -47,6 +47,11 @@ impl Role {
     }
 }
 
+/// The id of the stream from which a role draws its networks' initial parameters (SAC's, the
+/// ensemble's, the weight network's): above every iteration's and fit's id, so it is drawn
+/// from no other stream.
+pub const INITIAL: u64 = u64::MAX;
+
 /// SplitMix64's finaliser: a bijective mix, so distinct inputs give distinct words.
 fn mix(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);

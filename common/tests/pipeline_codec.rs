@@ -30,7 +30,7 @@ fn bits(values: &[f32]) -> Vec<u32> {
 fn real_and_imagined(config: &Config) -> (RealBatch, TransitionSets, Sac<f32>) {
     let mut actor = Actor::new(config, 0).unwrap();
     let (obs, act) = (actor.spec().obs_dim, actor.spec().act_dim);
-    let mut sac = Sac::new(obs, act, &config.sac, &mut stream(1, Role::Learner, u64::MAX));
+    let mut sac = Sac::initial(obs, act, &config.sac, 1);
     let mut real = RealBatch::new(obs, act);
     actor.collect(&mut sac, config, 0, 300, &mut real).unwrap();
     let mut replay = ReplayBuffer::new(obs, act, 1000).unwrap();
@@ -71,7 +71,7 @@ fn real_rows_and_transition_sets_round_trip_bit_for_bit() {
 fn snapshots_replace_exactly_what_their_consumer_needs() {
     let config = config();
     let (_, sets, learner) = real_and_imagined(&config);
-    let mut replica = Sac::new(11, 3, &config.sac, &mut stream(2, Role::Learner, u64::MAX));
+    let mut replica = Sac::initial(11, 3, &config.sac, 2);
     assert_ne!(bits(&replica.state.policy), bits(&learner.state.policy));
     let mut payload = Vec::new();
     encode_policy(&learner.state, &mut payload);
@@ -83,7 +83,7 @@ fn snapshots_replace_exactly_what_their_consumer_needs() {
     assert_eq!(bits(&replica.state.q), bits(&learner.state.q));
     assert_eq!(bits(&replica.state.q_target), bits(&learner.state.q_target));
     assert_eq!(replica.state.log_alpha.to_bits(), learner.state.log_alpha.to_bits());
-    let other = Sac::new(11, 3, &config.sac, &mut stream(2, Role::Learner, u64::MAX));
+    let other = Sac::initial(11, 3, &config.sac, 2);
     let mut small = other.state.clone();
     small.q.pop();
     let refused = decode_critic(&payload, &mut small);

@@ -8,7 +8,6 @@ use rewsac_common::algo::sac::Sac;
 use rewsac_common::config::load_resolved;
 use rewsac_common::env::make_task;
 use rewsac_common::nn::snapshot;
-use rewsac_common::rng::{Role, stream};
 use rewsac_common::train::{Checkpoint, RunDir, evaluate};
 
 /// Evaluation ids of `rewsac eval` start here, far above any training evaluation's.
@@ -37,12 +36,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     crate::preflight::check_runs(&what, &[crate::preflight::evaluation(&config)?])?;
     let mut task = make_task(&config.run.task)?;
     let spec = task.spec().clone();
-    let mut sac = Sac::<f32>::new(
-        spec.obs_dim,
-        spec.act_dim,
-        &config.sac,
-        &mut stream(config.run.seed, Role::Learner, u64::MAX),
-    );
+    let mut sac = Sac::<f32>::initial(spec.obs_dim, spec.act_dim, &config.sac, config.run.seed);
     let path = match &args.checkpoint {
         Some(path) => path.clone(),
         None => default_checkpoint(&dir)?,

@@ -14,7 +14,6 @@ use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader};
 use rewsac_common::pipeline::parts::{ModelTrainerPart, part_due, part_path, save_part};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::ReplayBuffer;
-use rewsac_common::rng::{Role, stream};
 use rewsac_common::train::imagination::Imagination;
 use rewsac_common::train::load_framed;
 use rewsac_common::train::schedule::{fit_due, iterations, learning, meta_due};
@@ -39,8 +38,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let config = ctx.config.clone();
     let task = make_task(&config.run.task)?;
     let (obs, act) = (task.spec().obs_dim, task.spec().act_dim);
-    let mut sac =
-        Sac::new(obs, act, &config.sac, &mut stream(config.run.seed, Role::Learner, u64::MAX));
+    let mut sac = Sac::initial(obs, act, &config.sac, config.run.seed);
     let mut replay = ReplayBuffer::new(obs, act, config.replay.capacity)?;
     let mut imagination = Imagination::new(&config, obs, act);
     let (mut first, mut model_bytes) = (0, 0);

@@ -16,7 +16,7 @@ use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader, rec
 use rewsac_common::pipeline::parts::{WeightMetaPart, part_due, part_path, save_part};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::{Batch, ReplayBuffer};
-use rewsac_common::rng::{Role, stream};
+use rewsac_common::rng::{INITIAL, Role, stream};
 use rewsac_common::train::schedule::{iterations, learning, meta_due};
 use rewsac_common::train::weight_meta::meta_step;
 use rewsac_common::train::{checksum_hex, load_framed};
@@ -40,9 +40,9 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let spec = make_task(&config.run.task)?.spec().clone();
     let (obs, act) = (spec.obs_dim, spec.act_dim);
     let seed = config.run.seed;
-    let mut sac = Sac::new(obs, act, &config.sac, &mut stream(seed, Role::Learner, u64::MAX));
+    let mut sac = Sac::initial(obs, act, &config.sac, seed);
     let mut replay = ReplayBuffer::new(obs, act, config.replay.capacity)?;
-    let mut rng = stream(seed, Role::WeightMeta, u64::MAX);
+    let mut rng = stream(seed, Role::WeightMeta, INITIAL);
     let mut reweighter = Reweighter::new(obs, act, &config.reweight, &mut rng);
     let mut first = 0;
     if let Some(t) = args.resume_at {

@@ -174,8 +174,7 @@ mod tests {
     fn critic_check_follows_the_return_to_go_formula() {
         let config = resolve(Preset::Smoke, &Overrides::default()).unwrap();
         let (obs_dim, act_dim) = (3, 2);
-        let mut sac =
-            Sac::<f32>::new(obs_dim, act_dim, &config.sac, &mut stream(1, Role::Learner, u64::MAX));
+        let mut sac = Sac::<f32>::initial(obs_dim, act_dim, &config.sac, 1);
         let (len, gamma) = (10, 0.5f64);
         let mut v = episode(len, obs_dim, act_dim);
         let mut q = vec![0.0f32; len];

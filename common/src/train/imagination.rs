@@ -16,7 +16,7 @@ use crate::config::Config;
 use crate::env::Task;
 use crate::nn::with_gemm_threads;
 use crate::replay::{Batch, ReplayBuffer, SequenceBatch};
-use crate::rng::{Role, stream};
+use crate::rng::{INITIAL, Role, stream};
 
 /// One row of `metrics/model.jsonl`.
 #[derive(Debug, Serialize)]
@@ -43,7 +43,7 @@ pub struct Imagination {
 impl Imagination {
     /// A fresh ensemble for `config`'s task dimensions (drawn from the model-trainer's stream).
     pub fn new(config: &Config, obs_dim: usize, act_dim: usize) -> Self {
-        let mut rng = stream(config.run.seed, Role::ModelTrainer, u64::MAX);
+        let mut rng = stream(config.run.seed, Role::ModelTrainer, INITIAL);
         Self {
             model: DynamicsModel::new(obs_dim, act_dim, &config.model, &mut rng),
             fits: 0,

@@ -19,7 +19,7 @@ use crate::algo::sac::{Sac, SacStats};
 use crate::config::Config;
 use crate::env::Task;
 use crate::replay::{Batch, ReplayBuffer};
-use crate::rng::{Role, stream};
+use crate::rng::{INITIAL, Role, stream};
 
 /// What a checkpoint holds of the model-based part.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,7 +49,7 @@ pub(super) struct ModelBased {
 impl ModelBased {
     pub(super) fn new(config: &Config, obs_dim: usize, act_dim: usize) -> Self {
         let reweighter = learns_weights(config).then(|| {
-            let mut rng = stream(config.run.seed, Role::WeightMeta, u64::MAX);
+            let mut rng = stream(config.run.seed, Role::WeightMeta, INITIAL);
             Reweighter::new(obs_dim, act_dim, &config.reweight, &mut rng)
         });
         Self {

@@ -86,7 +86,7 @@ pub fn trace_sac<T: Real>(
     task.reset(&mut stream(seed, Role::Reset, 0));
     let spec = task.spec().clone();
     let (od, ad) = (spec.obs_dim, spec.act_dim);
-    let mut sac = Sac::<T>::new(od, ad, &config.sac, &mut stream(seed, Role::Learner, u64::MAX));
+    let mut sac = Sac::<T>::initial(od, ad, &config.sac, seed);
     let mut replay = ReplayBuffer::new(od, ad, config.replay.capacity)?;
     let meta = serde_json::json!({
         "task": config.run.task, "obs_dim": od, "act_dim": ad,

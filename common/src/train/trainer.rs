@@ -26,7 +26,6 @@ use crate::config::{Algo, Config};
 use crate::env::{Task, TaskSpec, make_task};
 use crate::nn::snapshot;
 use crate::replay::{Batch, ReplayBuffer};
-use crate::rng::{Role, stream};
 
 /// Takes a pipeline learner's checkpoint at the end of an iteration: the iteration and the
 /// checkpoint (the learner process writes it as its part of the run's checkpoint when due).
@@ -307,8 +306,7 @@ impl Trainer {
     /// A fresh SAC learner (from the learner's stream) and an empty replay buffer for a task
     /// of `spec`'s dimensions.
     fn fresh_learner(config: &Config, spec: &TaskSpec) -> anyhow::Result<(Sac<f32>, ReplayBuffer)> {
-        let mut rng = stream(config.run.seed, Role::Learner, u64::MAX);
-        let sac = Sac::new(spec.obs_dim, spec.act_dim, &config.sac, &mut rng);
+        let sac = Sac::initial(spec.obs_dim, spec.act_dim, &config.sac, config.run.seed);
         Ok((sac, ReplayBuffer::new(spec.obs_dim, spec.act_dim, config.replay.capacity)?))
     }
 

@@ -95,6 +95,18 @@ impl<T: Real> Sac<T> {
     /// A fresh learner for `obs_dim`-wide observations and `act_dim` actions; initial
     /// parameters are drawn from `rng` (PyTorch's default initialisation, as the references).
     pub fn new(obs_dim: usize, act_dim: usize, config: &SacConfig, rng: &mut dyn Rng) -> Self {
+        Self::init(obs_dim, act_dim, config, rng)
+    }
+
+    /// The learner's networks at the start of the run seeded with `seed`, from its
+    /// [`INITIAL`](crate::rng::INITIAL) stream: every process that needs them before the
+    /// learner's first snapshot (an actor's policy, weight-meta's copy) builds the same ones.
+    pub fn initial(obs_dim: usize, act_dim: usize, config: &SacConfig, seed: u64) -> Self {
+        let mut rng = crate::rng::stream(seed, crate::rng::Role::Learner, crate::rng::INITIAL);
+        Self::init(obs_dim, act_dim, config, &mut rng)
+    }
+
+    fn init(obs_dim: usize, act_dim: usize, config: &SacConfig, rng: &mut dyn Rng) -> Self {
         let nets = SacNets::for_config(obs_dim, act_dim, config);
         let mut q = vec![T::zero(); nets.twin_len()];
         let per = nets.critic.num_params();
