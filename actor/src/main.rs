@@ -14,7 +14,7 @@ use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::train::actor::Actor;
 use rewsac_common::train::load_framed;
 use rewsac_common::train::real_batch::RealBatch;
-use rewsac_common::train::schedule::{iterations, learning};
+use rewsac_common::train::schedule::{iterations, policy_of};
 
 /// One actor of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
@@ -68,10 +68,8 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
     let per_iteration = config.pipeline.steps_per_iteration();
     for t in first..iterations(&config) {
         ctx.check_stop()?;
-        // The learner publishes its networks after every iteration that learned.
-        if t > 0
-            && learning(&config, t * per_iteration)
-            && let Some(frame) = policy.take(t - 1)?
+        if let Some(previous) = policy_of(&config, t)
+            && let Some(frame) = policy.take(previous)?
         {
             decode_policy(frame.payload(), &mut sac.state)?;
         }

@@ -16,7 +16,7 @@ use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::ReplayBuffer;
 use rewsac_common::train::imagination::Imagination;
 use rewsac_common::train::load_framed;
-use rewsac_common::train::schedule::{fit_due, iterations, learning, meta_due};
+use rewsac_common::train::schedule::{fit_due, iterations, learning, meta_due, policy_of};
 use rewsac_common::train::tensorboard::{EventFile, PIPELINE_PROCESSES};
 use rewsac_common::train::{MetricsWriter, checksum_hex};
 
@@ -79,10 +79,8 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     for t in first..iterations(&config) {
         real.receive(t)?.push_into(&mut replay)?;
         let env_steps = (t + 1) * per_iteration;
-        // The learner publishes its networks after every iteration that learned.
-        if t > 0
-            && learning(&config, t * per_iteration)
-            && let Some(frame) = policy.take(t - 1)?
+        if let Some(previous) = policy_of(&config, t)
+            && let Some(frame) = policy.take(previous)?
         {
             decode_policy(frame.payload(), &mut sac.state)?;
         }

@@ -17,7 +17,7 @@ use rewsac_common::pipeline::parts::{WeightMetaPart, part_due, part_path, save_p
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::{Batch, ReplayBuffer};
 use rewsac_common::rng::{INITIAL, Role, stream};
-use rewsac_common::train::schedule::{iterations, learning, meta_due};
+use rewsac_common::train::schedule::{iterations, learning, meta_due, policy_of};
 use rewsac_common::train::weight_meta::meta_step;
 use rewsac_common::train::{checksum_hex, load_framed};
 
@@ -79,12 +79,11 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     for t in first..iterations(&config) {
         real.receive(t)?.push_into(&mut replay)?;
         let env_steps = (t + 1) * per_iteration;
-        // The learner publishes its networks after every iteration that learned.
-        if t > 0 && learning(&config, t * per_iteration) {
-            if let Some(frame) = policy.take(t - 1)? {
+        if let Some(previous) = policy_of(&config, t) {
+            if let Some(frame) = policy.take(previous)? {
                 decode_policy(frame.payload(), &mut sac.state)?;
             }
-            if let Some(frame) = critic.take(t - 1)? {
+            if let Some(frame) = critic.take(previous)? {
                 decode_critic(frame.payload(), &mut sac.state)?;
             }
         }

@@ -9,6 +9,14 @@ pub fn iterations(config: &Config) -> u64 {
     config.run.steps.div_ceil(config.pipeline.steps_per_iteration())
 }
 
+/// The iteration whose policy snapshot a process takes at the start of iteration `t`: the
+/// learner publishes its networks after every iteration that learned, so `t − 1` when that
+/// one learned, and none before.
+pub fn policy_of(config: &Config, t: u64) -> Option<u64> {
+    let previous = t.checked_sub(1)?;
+    learning(config, t * config.pipeline.steps_per_iteration()).then_some(previous)
+}
+
 /// Whether the iteration that ended at `env_steps` learns: the random steps are done.
 pub fn learning(config: &Config, env_steps: u64) -> bool {
     env_steps >= config.sac.random_steps
@@ -68,7 +76,23 @@ pub fn crossed(env_steps: u64, steps_per_iteration: u64, offset: u64, period: u6
 
 #[cfg(test)]
 mod tests {
-    use super::crossed;
+    use super::{crossed, policy_of};
+    use crate::config::{Overrides, Preset, resolve};
+
+    #[test]
+    fn a_process_takes_the_policy_of_the_iteration_before_once_the_learner_learned_in_it() {
+        let mut config = resolve(Preset::Smoke, &Overrides::default()).unwrap();
+        config.sac.random_steps = 10;
+        config.pipeline.actors = 2;
+        config.pipeline.steps_per_actor = 1;
+        // Iterations of 2 env steps: iteration 4 ends at 10, the first that learns.
+        let taken: Vec<(u64, Option<u64>)> = (0..7).map(|t| (t, policy_of(&config, t))).collect();
+        let expected = [(0, None), (1, None), (2, None), (3, None), (4, None), (5, Some(4))];
+        assert_eq!(&taken[..6], &expected);
+        assert_eq!(taken[6], (6, Some(5)));
+        config.sac.random_steps = 0;
+        assert_eq!((policy_of(&config, 0), policy_of(&config, 1)), (None, Some(0)));
+    }
 
     #[test]
     fn one_step_iterations_fire_on_the_multiples() {
