@@ -28,6 +28,7 @@ mod evaluate;
 pub mod footprint;
 pub mod imaginary_learner;
 pub mod imagination;
+mod metric_streams;
 mod metrics;
 mod model_based;
 pub mod real_batch;

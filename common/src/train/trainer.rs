@@ -12,7 +12,7 @@ use super::actor::Actor;
 use super::checkpoint::Checkpoint;
 use super::episodes::{EpisodeEnd, Episodes};
 use super::evaluate::{CriticCheck, EvalResult, evaluate};
-use super::metrics::MetricsWriter;
+use super::metric_streams::{MetricStreams, write_row};
 use super::model_based::ModelBased;
 use super::real_batch::RealBatch;
 use super::resources::ResourceLog;
@@ -147,14 +147,6 @@ struct EvalRow<'a> {
 
 mod phases;
 
-const STREAMS: [&str; 6] = ["train", "episodes", "eval", "model", "weights", "probes"];
-const TRAIN: usize = 0;
-const EPISODES: usize = 1;
-const EVAL: usize = 2;
-const MODEL: usize = 3;
-const WEIGHTS: usize = 4;
-const PROBES: usize = 5;
-
 /// A training run of SAC, PE-SAC or ReW-PE-SAC in one process, and its run directory; a
 /// [`Checkpoint`] is a copy of its state.
 ///
@@ -175,8 +167,8 @@ pub struct Trainer {
     replay: ReplayBuffer,
     /// The ensemble and the imaginary pool (PE-SAC).
     model_based: Option<ModelBased>,
-    /// One per stream of [`STREAMS`]; `None` for a stream another process writes.
-    writers: Vec<Option<MetricsWriter>>,
+    /// The metrics streams; `None` for a stream another process writes.
+    streams: MetricStreams,
     /// `metrics/resources.jsonl` (the single process only: a pipeline's learner neither fits
     /// nor checkpoints the run).
     resources: Option<ResourceLog>,
@@ -296,8 +288,8 @@ impl Trainer {
             .map(|id| Actor::new(config, id))
             .collect::<anyhow::Result<Vec<_>>>()?;
         let (sac, replay) = Self::fresh_learner(config, actors[0].spec())?;
-        let writers = Self::open_writers(&dir, &[], &STREAMS)?;
-        let mut trainer = Self::assemble(config, dir, actors, sac, replay, writers)?;
+        let streams = MetricStreams::open(&dir, &[], &MetricStreams::NAMES)?;
+        let mut trainer = Self::assemble(config, dir, actors, sac, replay, streams)?;
         trainer.resources = Some(ResourceLog::open(&trainer.dir.metrics_path("resources"), 0)?);
         trainer.open_tensorboard()?;
         Ok(trainer)
@@ -320,9 +312,10 @@ impl Trainer {
     pub fn pipeline_learner(config: &Config, root: &Path) -> anyhow::Result<Self> {
         let dir = RunDir::at(root);
         let (sac, replay) = Self::fresh_learner(config, make_task(&config.run.task)?.spec())?;
-        let streams: Vec<&str> = STREAMS.iter().copied().filter(|&s| s != "model").collect();
-        let writers = Self::open_writers(&dir, &[], &streams)?;
-        let mut trainer = Self::assemble(config, dir, Vec::new(), sac, replay, writers)?;
+        let names: Vec<&str> =
+            (MetricStreams::NAMES.into_iter()).filter(|&s| s != "model").collect();
+        let streams = MetricStreams::open(&dir, &[], &names)?;
+        let mut trainer = Self::assemble(config, dir, Vec::new(), sac, replay, streams)?;
         trainer.pipeline_learner = true;
         trainer.open_tensorboard()?;
         Ok(trainer)
@@ -399,10 +392,10 @@ impl Trainer {
             );
         }
         let sac = Sac::from_state(nets, ck.sac, &config.sac);
-        let streams: Vec<&str> =
-            STREAMS.iter().copied().filter(|&s| !learner || s != "model").collect();
-        let writers = Self::open_writers(&dir, &ck.metrics_bytes, &streams)?;
-        let mut run = Self::assemble(config, dir, actors, sac, ck.replay, writers)?;
+        let names: Vec<&str> =
+            (MetricStreams::NAMES.into_iter()).filter(|&s| !learner || s != "model").collect();
+        let streams = MetricStreams::open(&dir, &ck.metrics_bytes, &names)?;
+        let mut run = Self::assemble(config, dir, actors, sac, ck.replay, streams)?;
         run.pipeline_learner = learner;
         run.env_steps = ck.env_steps;
         run.episodes = ck.episodes;
@@ -433,7 +426,7 @@ impl Trainer {
         actors: Vec<Actor>,
         sac: Sac<f32>,
         replay: ReplayBuffer,
-        writers: Vec<Option<MetricsWriter>>,
+        streams: MetricStreams,
     ) -> anyhow::Result<Self> {
         let eval_task = make_task(&config.run.task)?;
         let spec = eval_task.spec();
@@ -449,7 +442,7 @@ impl Trainer {
             sac,
             replay,
             model_based,
-            writers,
+            streams,
             resources: None,
             pipeline_learner: false,
             part_sink: None,
@@ -469,25 +462,6 @@ impl Trainer {
         })
     }
 
-    /// Writers of the streams in `open` (the others `None`), each cut to its length in
-    /// `keep` (a checkpoint's) or emptied.
-    fn open_writers(
-        dir: &RunDir,
-        keep: &[(String, u64)],
-        open: &[&str],
-    ) -> anyhow::Result<Vec<Option<MetricsWriter>>> {
-        STREAMS
-            .iter()
-            .map(|name| {
-                if !open.contains(name) {
-                    return Ok(None);
-                }
-                let bytes = keep.iter().find(|(n, _)| n == name).map_or(0, |(_, b)| *b);
-                Ok(Some(MetricsWriter::open(&dir.metrics_path(name), bytes)?))
-            })
-            .collect()
-    }
-
     /// Opens this process's TensorBoard event file — replaying the streams it writes, as
     /// they stand after [`Trainer::open_writers`] cut them back, into a new file in place of
     /// its old ones — and has every stream write its rows to it too.
@@ -497,15 +471,15 @@ impl Trainer {
         } else {
             tensorboard::TRAIN_PROCESS
         };
-        let mut streams: Vec<&str> = (STREAMS.iter().zip(&self.writers))
-            .filter_map(|(name, w)| w.as_ref().map(|_| *name))
+        let mut names: Vec<&str> = (self.streams.named().into_iter())
+            .filter_map(|(name, w)| w.as_ref().map(|_| name))
             .collect();
         if self.resources.is_some() {
-            streams.push("resources");
+            names.push("resources");
         }
-        debug_assert_eq!(streams, expected, "the streams of {process}");
-        let events = tensorboard::EventFile::shared_for_process(&self.dir, process, &streams)?;
-        for (name, w) in STREAMS.iter().zip(&mut self.writers) {
+        debug_assert_eq!(names, expected, "the streams of {process}");
+        let events = tensorboard::EventFile::shared_for_process(&self.dir, process, &names)?;
+        for (name, w) in self.streams.named() {
             if let Some(w) = w {
                 w.mirror_to(events.clone(), name);
             }
@@ -514,14 +488,6 @@ impl Trainer {
             log.mirror_to(events);
         }
         Ok(())
-    }
-
-    /// Writes `row` to stream `stream` (if this process writes it).
-    fn write_row<R: Serialize>(&mut self, stream: usize, row: &R) -> std::io::Result<()> {
-        match &mut self.writers[stream] {
-            Some(w) => w.write(row),
-            None => Ok(()),
-        }
     }
 
     fn wall_s(&self) -> f64 {
@@ -537,7 +503,7 @@ impl Trainer {
             length: end.length,
             real_critic_loss: end.real_critic_loss,
         };
-        self.write_row(EPISODES, &row)?;
+        write_row(&mut self.streams.episodes, &row)?;
         let i = &mut self.interval;
         i.episodes += 1;
         i.return_sum += end.episode_return;
@@ -574,7 +540,7 @@ impl Trainer {
             env_steps_per_s: (self.env_steps - self.interval_first_step) as f64 / secs,
             wall_s: self.wall_s(),
         };
-        self.write_row(TRAIN, &row)?;
+        write_row(&mut self.streams.train, &row)?;
         self.interval =
             IntervalStats { last_return: self.interval.last_return, ..Default::default() };
         self.interval_started = Instant::now();
@@ -594,7 +560,7 @@ impl Trainer {
             self.env_steps,
             Some(self.config.sac.gamma),
         )?;
-        self.write_row(EVAL, &EvalRow { result: &result, critic })?;
+        write_row(&mut self.streams.eval, &EvalRow { result: &result, critic })?;
         self.evals += 1;
         self.best_eval_mean = self.best_eval_mean.max(result.return_mean);
         self.last_eval = Some(result);
@@ -627,8 +593,8 @@ impl Trainer {
     }
 
     fn checkpoint_state(&mut self) -> anyhow::Result<Checkpoint> {
-        let mut metrics_bytes = Vec::with_capacity(STREAMS.len());
-        for (name, w) in STREAMS.iter().zip(&mut self.writers) {
+        let mut metrics_bytes = Vec::with_capacity(MetricStreams::NAMES.len());
+        for (name, w) in self.streams.named() {
             if let Some(w) = w {
                 metrics_bytes.push((name.to_string(), w.flush()?));
             }

@@ -4,10 +4,11 @@
 //! updates and [`Trainer::end_iteration`]) on inputs the other processes made with the same
 //! role functions, so both runs are one computation.
 
-use super::{MODEL, PROBES, Trainer, WEIGHTS};
+use super::Trainer;
 use crate::algo::imagine::TransitionSets;
 use crate::algo::model::FitReport;
 use crate::algo::reweight::{MetaStats, ReweightState};
+use crate::train::metric_streams::write_row;
 use crate::train::real_batch::RealBatch;
 use crate::train::sac_step::real_update;
 use crate::train::schedule;
@@ -104,9 +105,7 @@ impl Trainer {
         if let Some(log) = &mut self.resources {
             log.add_fit(report.wall_s);
         }
-        if let Some(w) = &mut self.writers[MODEL] {
-            w.write(&mb.row(self.env_steps, &report))?;
-        }
+        write_row(&mut self.streams.model, &mb.row(self.env_steps, &report))?;
         Ok(Some(report))
     }
 
@@ -157,7 +156,7 @@ impl Trainer {
         let (config, step, task) = (&self.config, self.env_steps, self.eval_task.as_ref());
         let row = mb.probe(config, step, task, &self.replay, &mut self.sac)?;
         if let Some(row) = row {
-            self.write_row(PROBES, &row)?;
+            write_row(&mut self.streams.probes, &row)?;
         }
         Ok(())
     }
@@ -184,7 +183,7 @@ impl Trainer {
         let Some(mb) = self.model_based.as_mut() else { return Ok(()) };
         mb.add_train_sets()?;
         if let Some(row) = mb.weights_row(self.env_steps, meta) {
-            self.write_row(WEIGHTS, &row)?;
+            write_row(&mut self.streams.weights, &row)?;
         }
         Ok(())
     }
@@ -203,7 +202,7 @@ impl Trainer {
     pub fn take_probes(&mut self, probes: &[TransitionSets]) -> anyhow::Result<()> {
         let Some(mb) = self.model_based.as_mut() else { return Ok(()) };
         if let Some(row) = mb.score_probes(&self.config, self.env_steps, probes)? {
-            self.write_row(PROBES, &row)?;
+            write_row(&mut self.streams.probes, &row)?;
         }
         Ok(())
     }
