@@ -7,7 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rewsac_common::nn::*;
 
 /// Three training steps of `net` both ways from one start; every value must agree exactly.
-fn fused_equals_separate<T: Real>(net: &GaussianMlp, n: usize, decay: Option<WeightDecay>) {
+fn fused_equals_separate<T: Scalar>(net: &GaussianMlp, n: usize, decay: Option<WeightDecay>) {
     let mut rng = StdRng::seed_from_u64(7);
     let mut p = vec![T::zero(); net.num_params()];
     net.init(&mut p, Init::XavierUniform, &mut rng);

@@ -4,7 +4,7 @@
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rewsac_common::nn::gradcheck::assert_gradient;
-use rewsac_common::nn::{Activation, Init, Mlp, MlpCache, Real, gaussian_nll, mse};
+use rewsac_common::nn::{Activation, Init, Mlp, MlpCache, Scalar, gaussian_nll, mse};
 
 const TOL: f64 = 1e-6;
 
@@ -72,7 +72,7 @@ fn single_linear_layer_gradient() {
 fn backward_overwrites_the_gradient() {
     // Whatever the gradient buffer held (here NaN, or a previous gradient), backward writes
     // every value of it: in f64 (portable kernel) and in f32 (AVX-512 kernel where present).
-    fn check<T: Real>(rng: &mut StdRng) {
+    fn check<T: Scalar>(rng: &mut StdRng) {
         let mlp = Mlp::new(&[3, 40, 2], Activation::Tanh, Activation::Identity);
         let of = |v: Vec<f64>| v.into_iter().map(T::of).collect::<Vec<T>>();
         let p = of(randn(rng, mlp.num_params()));

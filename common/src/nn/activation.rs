@@ -8,9 +8,9 @@
 //! | tanh | tanh z | 1 − tanh² z |
 //! | sigmoid | σ(z) = 1/(1 + e^{−z}) | σ(z)(1 − σ(z)) |
 
-use super::Real;
+use super::Scalar;
 use super::fast_f32;
-use super::real::{as_f32, as_f32_mut};
+use super::scalar::{as_f32, as_f32_mut};
 
 /// An element-wise nonlinearity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -31,7 +31,7 @@ pub enum Activation {
 /// The logistic function `1 / (1 + e^{−z})`, stable for large |z| (f32 uses the
 /// vectorisable exponential of [`super::fast_f32`]).
 #[inline(always)]
-pub fn sigmoid<T: Real>(z: T) -> T {
+pub fn sigmoid<T: Scalar>(z: T) -> T {
     if z >= T::zero() {
         T::one() / (T::one() + (-z).fast_exp())
     } else {
@@ -42,7 +42,7 @@ pub fn sigmoid<T: Real>(z: T) -> T {
 
 impl Activation {
     /// `y = f(z)` element-wise.
-    pub fn forward<T: Real>(self, z: &[T], y: &mut [T]) {
+    pub fn forward<T: Scalar>(self, z: &[T], y: &mut [T]) {
         debug_assert_eq!(z.len(), y.len());
         if let (Some(z), Some(y)) = (as_f32(z), as_f32_mut(y)) {
             return match self {
@@ -66,7 +66,7 @@ impl Activation {
     /// In place: `d ← d · f'(z)`, given the output `y = f(z)` and, for an activation that
     /// [needs it](Self::needs_slope), the slope `s = f'(z)` from the forward pass (otherwise
     /// `s` is not read and may be empty).
-    pub fn backward<T: Real>(self, y: &[T], s: &[T], d: &mut [T]) {
+    pub fn backward<T: Scalar>(self, y: &[T], s: &[T], d: &mut [T]) {
         debug_assert!(y.len() == d.len() && (!self.needs_slope() || s.len() == d.len()));
         if let (Some(y), Some(s), Some(d)) = (as_f32(y), as_f32(s), as_f32_mut(d)) {
             return match self {
@@ -86,7 +86,7 @@ impl Activation {
 
     /// `f(z)` of one value.
     #[inline(always)]
-    pub fn value<T: Real>(self, z: T) -> T {
+    pub fn value<T: Scalar>(self, z: T) -> T {
         match self {
             Activation::Identity => z,
             Activation::Relu => z.max(T::zero()),
@@ -99,7 +99,7 @@ impl Activation {
     /// `(f(z), f'(z))` of one value: what the forward pass keeps for an activation that
     /// [needs its slope](Self::needs_slope). SiLU's slope `σ(1 + z(1 − σ))` is `σ + y(1 − σ)`.
     #[inline(always)]
-    pub fn value_and_slope<T: Real>(self, z: T) -> (T, T) {
+    pub fn value_and_slope<T: Scalar>(self, z: T) -> (T, T) {
         match self {
             Activation::Silu => {
                 let s = sigmoid(z);
@@ -117,7 +117,7 @@ impl Activation {
     /// ReLU selects rather than multiplies, so a dead unit passes exactly zero whatever `d` is
     /// (`y > 0` exactly when `z > 0`).
     #[inline(always)]
-    pub fn times_slope<T: Real>(self, d: T, y: T, s: T) -> T {
+    pub fn times_slope<T: Scalar>(self, d: T, y: T, s: T) -> T {
         match self {
             Activation::Identity => d,
             Activation::Relu => {

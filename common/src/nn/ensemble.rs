@@ -10,7 +10,7 @@ use std::ops::Range;
 
 use rand::Rng;
 
-use super::Real;
+use super::Scalar;
 use super::activation::Activation;
 use super::gaussian::GaussianHead;
 use super::init::Init;
@@ -80,13 +80,13 @@ impl GaussianMlp {
     }
 
     /// Fresh weights and the head's initial bounds.
-    pub fn init<T: Real>(&self, p: &mut [T], init: Init, rng: &mut dyn Rng) {
+    pub fn init<T: Scalar>(&self, p: &mut [T], init: Init, rng: &mut dyn Rng) {
         self.mlp.init(p, init, None, rng);
         self.head.init(p);
     }
 
     /// `μ` and `logvar` of `n` samples into `cache.mean` / `cache.logvar`.
-    pub fn forward<T: Real>(&self, p: &[T], x: &[T], n: usize, cache: &mut GaussianCache<T>) {
+    pub fn forward<T: Scalar>(&self, p: &[T], x: &[T], n: usize, cache: &mut GaussianCache<T>) {
         let d = self.out_dim();
         cache.mean.resize(d * n, T::zero());
         cache.logvar.resize(d * n, T::zero());
@@ -95,7 +95,7 @@ impl GaussianMlp {
     }
 
     /// Inference: `μ` and `logvar` (each `D × n`) of `n` samples, without a backward cache.
-    pub fn predict<T: Real>(
+    pub fn predict<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -111,7 +111,7 @@ impl GaussianMlp {
     }
 
     /// Backpropagates `∂L/∂μ`, `∂L/∂logvar` (each `D × n`) into `g`.
-    pub fn backward<T: Real>(
+    pub fn backward<T: Scalar>(
         &self,
         p: &[T],
         cache: &mut GaussianCache<T>,
@@ -135,7 +135,7 @@ impl GaussianMlp {
     ///
     /// # Panics
     /// If `p`, `g` or `adam` is not of this network's length (before anything changes).
-    pub fn backward_step<T: Real>(
+    pub fn backward_step<T: Scalar>(
         &self,
         p: &mut [T],
         cache: &mut GaussianCache<T>,
@@ -209,7 +209,7 @@ impl Ensemble {
     }
 
     /// Independent initialisation of every member from one stream.
-    pub fn init<T: Real>(&self, p: &mut [T], init: Init, rng: &mut dyn Rng) {
+    pub fn init<T: Scalar>(&self, p: &mut [T], init: Init, rng: &mut dyn Rng) {
         for b in 0..self.members {
             self.member.init(&mut p[self.range(b)], init, rng);
         }
@@ -217,7 +217,7 @@ impl Ensemble {
 
     /// Runs member `b` on `counts[b]` rows each; `x` holds the rows grouped by member in order
     /// (`in × Σ counts`). `caches[b]` receives member `b`'s outputs.
-    pub fn forward_grouped<T: Real>(
+    pub fn forward_grouped<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -241,7 +241,7 @@ impl Ensemble {
 
     /// Inference of member `b` on `counts[b]` rows each (rows grouped by member, as in
     /// [`Ensemble::forward_grouped`]); `mean` and `logvar` (`D × Σ counts`) follow the rows.
-    pub fn predict_grouped<T: Real>(
+    pub fn predict_grouped<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -271,7 +271,7 @@ impl Ensemble {
 
     /// Backpropagates every member's output gradients (`d_mean[b]`, `d_logvar[b]`, laid out like
     /// `caches[b]`) into `g` (all members).
-    pub fn backward_grouped<T: Real>(
+    pub fn backward_grouped<T: Scalar>(
         &self,
         p: &[T],
         caches: &mut [GaussianCache<T>],
@@ -295,7 +295,7 @@ impl Ensemble {
     /// member, run, and scattered back into `mean` / `logvar` (`D × n`). `scratch` holds the
     /// gathered inputs and caches between calls.
     #[allow(clippy::too_many_arguments)]
-    pub fn forward_indexed<T: Real>(
+    pub fn forward_indexed<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],

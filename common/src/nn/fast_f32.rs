@@ -580,9 +580,9 @@ pub struct AdamStep<T = f32> {
     pub decoupled: T,
 }
 
-impl<T: super::Real> AdamStep<T> {
+impl<T: super::Scalar> AdamStep<T> {
     /// The same constants in another scalar type (an identity between f32 and f32).
-    pub fn cast<U: super::Real>(self) -> AdamStep<U> {
+    pub fn cast<U: super::Scalar>(self) -> AdamStep<U> {
         let c = |x: T| U::of(x.f64());
         AdamStep {
             beta: (c(self.beta.0), c(self.beta.1)),
@@ -616,7 +616,7 @@ impl<T: super::Real> AdamStep<T> {
 /// microcode assist (~100× slower; measured: Adam went from 7 % to 15 % of a training step).
 /// The flushed values would change a step by less than 1e-22 relative.
 #[inline(always)]
-fn flush_tiny<T: super::Real>(x: T) -> T {
+fn flush_tiny<T: super::Scalar>(x: T) -> T {
     if x.abs() < T::of(1e-30) { T::zero() } else { x }
 }
 

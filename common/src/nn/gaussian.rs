@@ -6,15 +6,15 @@
 //! The bounds start at `max = 0.5`, `min = −10` and are trained with the penalty
 //! `c · (Σ max − Σ min)` ([`GaussianHead::bound_penalty`]), which pulls them towards the data.
 
-use super::Real;
+use super::Scalar;
 use super::activation::sigmoid;
 use super::fast_f32;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{as_f32, as_f32_mut};
+use super::scalar::{as_f32, as_f32_mut};
 
 /// `softplus(x) = ln(1 + eˣ)`, stable for large |x|.
 #[inline(always)]
-pub fn softplus<T: Real>(x: T) -> T {
+pub fn softplus<T: Scalar>(x: T) -> T {
     if x > T::of(20.0) { x } else { x.fast_exp().fast_ln_1p() }
 }
 
@@ -43,13 +43,20 @@ impl GaussianHead {
     }
 
     /// Sets the bounds to their initial values.
-    pub fn init<T: Real>(&self, p: &mut [T]) {
+    pub fn init<T: Scalar>(&self, p: &mut [T]) {
         p[self.max..self.max + self.dim].fill(T::of(Self::INIT_MAX));
         p[self.min..self.min + self.dim].fill(T::of(Self::INIT_MIN));
     }
 
     /// Splits raw outputs (`2D × n`) into `mean` and bounded `logvar` (each `D × n`).
-    pub fn forward<T: Real>(&self, p: &[T], raw: &[T], n: usize, mean: &mut [T], logvar: &mut [T]) {
+    pub fn forward<T: Scalar>(
+        &self,
+        p: &[T],
+        raw: &[T],
+        n: usize,
+        mean: &mut [T],
+        logvar: &mut [T],
+    ) {
         let d = self.dim;
         if let (true, Some(p), Some(raw), Some(mean), Some(logvar)) = (
             d <= fast_f32::HEAD_MAX_DIM,
@@ -76,7 +83,7 @@ impl GaussianHead {
     /// Given `∂L/∂mean` and `∂L/∂logvar`, writes `∂L/∂raw` and the bounds'
     /// gradients into `g`.
     #[allow(clippy::too_many_arguments)]
-    pub fn backward<T: Real>(
+    pub fn backward<T: Scalar>(
         &self,
         p: &[T],
         raw: &[T],
@@ -124,7 +131,7 @@ impl GaussianHead {
 
     /// `coef · (Σ max − Σ min)`, its gradient added into `g` (after the backward pass, which
     /// writes the bounds' gradients).
-    pub fn bound_penalty<T: Real>(&self, p: &[T], coef: T, g: &mut [T]) -> T {
+    pub fn bound_penalty<T: Scalar>(&self, p: &[T], coef: T, g: &mut [T]) -> T {
         let mut sum = T::zero();
         for i in 0..self.dim {
             sum += p[self.max + i] - p[self.min + i];

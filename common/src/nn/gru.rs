@@ -11,13 +11,13 @@
 
 use rand::{Rng, RngExt};
 
-use super::Real;
+use super::Scalar;
 use super::activation::sigmoid;
 use super::fast_f32;
 use super::linear::add_column_sums;
 use super::mlp::fit;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias};
+use super::scalar::{Mat, MatMut, as_f32, as_f32_mut, gemm, gemm_bias};
 
 /// A GRU's shape and where its tensors sit in a flat parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -53,7 +53,7 @@ pub struct GruCache<T> {
     dh: Vec<T>,
 }
 
-impl<T: Real> GruCache<T> {
+impl<T: Scalar> GruCache<T> {
     /// All hidden states h_0 … h_{T−1}, step-major (`T` blocks of `H × n`).
     pub fn hidden_states(&self) -> &[T] {
         &self.h[self.state_len..]
@@ -85,7 +85,7 @@ impl Gru {
     }
 
     /// PyTorch's initialisation: every tensor `U(±1/√H)`.
-    pub fn init<T: Real>(&self, p: &mut [T], rng: &mut dyn Rng) {
+    pub fn init<T: Scalar>(&self, p: &mut [T], rng: &mut dyn Rng) {
         let bound = 1.0 / (self.hidden as f64).sqrt();
         let end = self.b_h + 3 * self.hidden;
         for v in &mut p[self.w_i..end] {
@@ -93,17 +93,17 @@ impl Gru {
         }
     }
 
-    fn w_i<'a, T: Real>(&self, p: &'a [T]) -> Mat<'a, T> {
+    fn w_i<'a, T: Scalar>(&self, p: &'a [T]) -> Mat<'a, T> {
         Mat::col_major(&p[self.w_i..], 3 * self.hidden, self.in_dim)
     }
 
-    fn w_h<'a, T: Real>(&self, p: &'a [T]) -> Mat<'a, T> {
+    fn w_h<'a, T: Scalar>(&self, p: &'a [T]) -> Mat<'a, T> {
         Mat::col_major(&p[self.w_h..], 3 * self.hidden, self.hidden)
     }
 
     /// Runs `n` sequences of `steps` inputs (`x` step-major, `I × n` per step) from the zero
     /// state; the hidden states are `cache.hidden_states()`.
-    pub fn forward<T: Real>(
+    pub fn forward<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -116,7 +116,7 @@ impl Gru {
 
     /// As [`Gru::forward`], from the state `h0` (`H × n`) when given: one step (`steps = 1`)
     /// is the GRU cell `h' = GRU(x, h)`.
-    pub fn forward_from<T: Real>(
+    pub fn forward_from<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -191,7 +191,7 @@ impl Gru {
     /// Backpropagation through time: `dh_out` is `∂L/∂h_t` for every step (step-major, like
     /// the hidden states); writes `∂L/∂θ` into `g` and `∂L/∂x` if asked, and leaves
     /// `∂L/∂h_{−1}` in `cache.initial_state_grad()`.
-    pub fn backward<T: Real>(
+    pub fn backward<T: Scalar>(
         &self,
         p: &[T],
         cache: &mut GruCache<T>,

@@ -2,7 +2,7 @@
 
 use rand::{Rng, RngExt};
 
-use super::Real;
+use super::Scalar;
 
 /// How weight matrices are drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -28,7 +28,7 @@ impl Init {
 
     /// Fills a `fan_out × fan_in` weight matrix and its bias; biases are zero except for
     /// [`Init::TorchDefault`].
-    pub fn fill<T: Real>(
+    pub fn fill<T: Scalar>(
         self,
         w: &mut [T],
         b: &mut [T],

@@ -5,16 +5,16 @@
 //! `dW = dy · xᵀ`, `db = dy · 1`, `dx = Wᵀ · dy` (the parameter gradient is written, not added,
 //! so no caller zeroes it first).
 
-use super::Real;
+use super::Scalar;
 use super::activation::Activation;
 use super::fast_f32;
 use super::optim::AdamPass;
 use super::params::{ParamKind, ParamLayout};
-use super::real::{Fused, Mat, MatMut, as_f32, as_f32_mut, product};
+use super::scalar::{Fused, Mat, MatMut, as_f32, as_f32_mut, product};
 
 /// `g += Σ_columns m` for a column-major `m` with `g.len()` rows: the gradient of a bias
 /// broadcast over the columns.
-pub(crate) fn add_column_sums<T: Real>(m: &[T], g: &mut [T]) {
+pub(crate) fn add_column_sums<T: Scalar>(m: &[T], g: &mut [T]) {
     if let (Some(m), Some(g)) = (as_f32(m), as_f32_mut(g)) {
         return fast_f32::add_column_sums(m, g);
     }
@@ -81,12 +81,12 @@ impl Linear {
     }
 
     /// The weight matrix as a view into `p`.
-    pub fn weight<'a, T: Real>(&self, p: &'a [T]) -> Mat<'a, T> {
+    pub fn weight<'a, T: Scalar>(&self, p: &'a [T]) -> Mat<'a, T> {
         Mat::col_major(&p[self.weight_range()], self.out_dim, self.in_dim)
     }
 
     /// `y = W x + b` for `n` samples.
-    pub fn forward<T: Real>(&self, p: &[T], x: &[T], n: usize, y: &mut [T]) {
+    pub fn forward<T: Scalar>(&self, p: &[T], x: &[T], n: usize, y: &mut [T]) {
         self.product_with_bias(p, x, n, Fused::None, y);
     }
 
@@ -94,7 +94,7 @@ impl Linear {
     /// slope `f'(W x + b)` into `slope` if the activation [needs it](Activation::needs_slope)
     /// (otherwise `slope` is not touched and may be empty). One pass: the activation and its
     /// slope are computed in the product's store.
-    pub fn forward_activated<T: Real>(
+    pub fn forward_activated<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -112,12 +112,12 @@ impl Linear {
     }
 
     /// `y = f(W x + b)` for `n` samples, without keeping `W x + b` (inference).
-    pub fn forward_apply<T: Real>(&self, p: &[T], x: &[T], n: usize, f: Activation, y: &mut [T]) {
+    pub fn forward_apply<T: Scalar>(&self, p: &[T], x: &[T], n: usize, f: Activation, y: &mut [T]) {
         self.product_with_bias(p, x, n, Fused::Apply(f), y);
     }
 
     /// `out = W x + b`, then the fused step.
-    fn product_with_bias<T: Real>(
+    fn product_with_bias<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -132,7 +132,7 @@ impl Linear {
     }
 
     /// Writes `dW = dy xᵀ` and `db = Σ dy` into `g`, and `dx = Wᵀ dy` if asked.
-    pub fn backward<T: Real>(
+    pub fn backward<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -151,7 +151,7 @@ impl Linear {
     /// `x`: `dx = (Wᵀ dy) ⊙ f'(z)`, given `x = f(z)` and the slope that layer kept (see
     /// [`Linear::forward_activated`]); one pass over `dx`.
     #[allow(clippy::too_many_arguments)]
-    pub fn backward_through<T: Real>(
+    pub fn backward_through<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -168,7 +168,7 @@ impl Linear {
 
     /// `dx = (Wᵀ dy) ⊙ f'(z)` only, given the previous layer's `x = f(z)` and kept slope.
     #[allow(clippy::too_many_arguments)]
-    pub fn backward_input_through<T: Real>(
+    pub fn backward_input_through<T: Scalar>(
         &self,
         p: &[T],
         dy: &[T],
@@ -182,7 +182,7 @@ impl Linear {
     }
 
     /// `dx = Wᵀ dy` into `dx`, then the fused step (every form of the input gradient).
-    fn input_gradient<T: Real>(
+    fn input_gradient<T: Scalar>(
         &self,
         p: &[T],
         dy: &[T],
@@ -206,7 +206,7 @@ impl Linear {
     /// If `through` is [`Through::OverSlope`] and the layer is wider than
     /// [`Linear::IN_PLACE_MAX_OUT`] or the activation keeps no slope.
     #[allow(clippy::too_many_arguments)]
-    pub fn backward_step<T: Real>(
+    pub fn backward_step<T: Scalar>(
         &self,
         p: &mut [T],
         x: &[T],
@@ -231,13 +231,13 @@ impl Linear {
     }
 
     /// `dW = dy xᵀ` and `db = Σ dy` into `g`.
-    fn param_gradient<T: Real>(&self, x: &[T], dy: &[T], n: usize, g: &mut [T]) {
+    fn param_gradient<T: Scalar>(&self, x: &[T], dy: &[T], n: usize, g: &mut [T]) {
         self.weight_gradient(x, dy, n, Fused::None, g);
         self.bias_gradient(dy, n, g);
     }
 
     /// `dW = dy xᵀ` into `g`, then the fused step.
-    fn weight_gradient<T: Real>(
+    fn weight_gradient<T: Scalar>(
         &self,
         x: &[T],
         dy: &[T],
@@ -253,20 +253,20 @@ impl Linear {
     }
 
     /// `db = Σ dy` into `g`.
-    fn bias_gradient<T: Real>(&self, dy: &[T], n: usize, g: &mut [T]) {
+    fn bias_gradient<T: Scalar>(&self, dy: &[T], n: usize, g: &mut [T]) {
         let gb = &mut g[self.b..self.b + self.out_dim];
         gb.fill(T::zero());
         add_column_sums(&dy[..self.out_dim * n], gb);
     }
 
     /// Writes `dx = Wᵀ dy` only: the input gradient without the parameter gradient.
-    pub fn backward_input<T: Real>(&self, p: &[T], dy: &[T], n: usize, dx: &mut [T]) {
+    pub fn backward_input<T: Scalar>(&self, p: &[T], dy: &[T], n: usize, dx: &mut [T]) {
         self.input_gradient(p, dy, n, Fused::None, dx);
     }
 
     /// Per-sample `⟨∂L_r/∂θ, v⟩` of this layer, added into `out[r]`: with `δ = dy`,
     /// `⟨δ_r x_rᵀ, V_W⟩ + ⟨δ_r, v_b⟩ = δ_rᵀ (V_W x_r + v_b)`. `scratch` holds `out × n` values.
-    pub fn sample_dots<T: Real>(
+    pub fn sample_dots<T: Scalar>(
         &self,
         v: &[T],
         x: &[T],

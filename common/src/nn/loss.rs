@@ -3,12 +3,12 @@
 //! Each returns the loss and writes `∂loss/∂prediction` (already divided by the batch, so a
 //! backward pass of it gives the gradient of the mean).
 
-use super::Real;
+use super::Scalar;
 use super::fast_f32;
-use super::real::{as_f32, as_f32_mut};
+use super::scalar::{as_f32, as_f32_mut};
 
 /// Mean squared error `(1/N) Σ (ŷ − y)²` over all `N` values; `grad = 2(ŷ − y)/N`.
-pub fn mse<T: Real>(pred: &[T], target: &[T], grad: &mut [T]) -> T {
+pub fn mse<T: Scalar>(pred: &[T], target: &[T], grad: &mut [T]) -> T {
     let n = T::of(pred.len() as f64);
     let mut loss = T::zero();
     for ((g, &p), &t) in grad.iter_mut().zip(pred).zip(target) {
@@ -22,7 +22,7 @@ pub fn mse<T: Real>(pred: &[T], target: &[T], grad: &mut [T]) -> T {
 /// Gaussian negative log-likelihood without constants, as PETS/MBPO train ensembles:
 /// `(1/N) Σ [(μ − y)² e^{−logvar} + logvar]` over all `N` values. Writes `∂/∂μ` and
 /// `∂/∂logvar`.
-pub fn gaussian_nll<T: Real>(
+pub fn gaussian_nll<T: Scalar>(
     mean: &[T],
     logvar: &[T],
     target: &[T],

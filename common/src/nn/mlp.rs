@@ -7,7 +7,7 @@
 
 use rand::Rng;
 
-use super::Real;
+use super::Scalar;
 use super::activation::Activation;
 use super::init::Init;
 use super::linear::{Linear, Through};
@@ -37,7 +37,7 @@ pub struct MlpCache<T> {
     delta: Vec<Vec<T>>,
 }
 
-impl<T: Real> MlpCache<T> {
+impl<T: Scalar> MlpCache<T> {
     /// The batch size of the last forward pass.
     pub fn batch(&self) -> usize {
         self.n
@@ -93,7 +93,7 @@ pub struct PredictScratch<T> {
 }
 
 /// Sizes a reusable buffer (growing keeps its capacity, so steady state allocates nothing).
-pub(crate) fn fit<T: Real>(v: &mut Vec<T>, len: usize) {
+pub(crate) fn fit<T: Scalar>(v: &mut Vec<T>, len: usize) {
     v.resize(len, T::zero());
 }
 
@@ -144,7 +144,7 @@ impl Mlp {
     }
 
     /// Draws fresh parameters; the last layer's bias is set to `last_bias` if given.
-    pub fn init<T: Real>(
+    pub fn init<T: Scalar>(
         &self,
         p: &mut [T],
         init: Init,
@@ -166,7 +166,7 @@ impl Mlp {
     }
 
     /// Runs `n` samples (`x` is `in × n`, column-major) and returns the output (`out × n`).
-    pub fn forward<'c, T: Real>(
+    pub fn forward<'c, T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -193,7 +193,7 @@ impl Mlp {
 
     /// Backpropagates `dy = ∂L/∂y` (`out × n`) through the last forward pass: writes `∂L/∂θ`
     /// into `g` (every value of the MLP's layout) and `∂L/∂x` into `dx` if asked.
-    pub fn backward<T: Real>(
+    pub fn backward<T: Scalar>(
         &self,
         p: &[T],
         cache: &mut MlpCache<T>,
@@ -223,7 +223,7 @@ impl Mlp {
     ///
     /// # Panics
     /// If `adam` does not optimise a vector of `p`'s length (before any parameter moves).
-    pub fn backward_step<T: Real>(
+    pub fn backward_step<T: Scalar>(
         &self,
         p: &mut [T],
         cache: &mut MlpCache<T>,
@@ -250,7 +250,7 @@ impl Mlp {
     /// `over_slope`, a delta is written over the slope it consumes where it can be
     /// ([`Through::OverSlope`]) and the two buffers trade places: the cache's deltas are right
     /// afterwards and its slopes are spent.
-    fn backprop<T: Real>(
+    fn backprop<T: Scalar>(
         &self,
         cache: &mut MlpCache<T>,
         dy: &[T],
@@ -290,7 +290,7 @@ impl Mlp {
 
     /// Backpropagates `dy` to the input only (`dx`, `in × n`), skipping the parameter
     /// gradient: SAC's actor loss differentiates through the critics without training them.
-    pub fn backward_input<T: Real>(
+    pub fn backward_input<T: Scalar>(
         &self,
         p: &[T],
         cache: &mut MlpCache<T>,
@@ -314,7 +314,7 @@ impl Mlp {
 
     /// Inference without a backward pass: the batch is cut into chunks that stay in cache, and
     /// no pre-activations are kept. Writes `out × n` outputs into `out`.
-    pub fn predict<T: Real>(
+    pub fn predict<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -347,7 +347,7 @@ impl Mlp {
     /// Per-sample `⟨∂L_r/∂θ, v⟩` after `backward`, for a direction `v` in parameter space;
     /// added into `out[r]`. `scratch` is resized as needed. This is the kernel of the
     /// meta-gradient: per-set dot products without per-set gradients.
-    pub fn sample_dots<T: Real>(
+    pub fn sample_dots<T: Scalar>(
         &self,
         v: &[T],
         cache: &MlpCache<T>,

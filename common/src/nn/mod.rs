@@ -3,7 +3,7 @@
 //! Every network is a *structure* (shapes and offsets) plus a flat parameter slice `p: &[T]`;
 //! gradients are a slice of the same layout. Activations are column-major `features × batch`
 //! (each sample's features contiguous). Forward passes fill a cache; backward passes write
-//! the gradient slice (they overwrite it: no caller zeroes it first). Everything is generic over [`Real`] (`f32` for training,
+//! the gradient slice (they overwrite it: no caller zeroes it first). Everything is generic over [`Scalar`] (`f32` for training,
 //! `f64` for the finite-difference tests).
 //!
 //! ```
@@ -31,7 +31,7 @@ mod mlp;
 mod optim;
 mod params;
 mod policy;
-mod real;
+mod scalar;
 pub mod snapshot;
 
 pub use activation::{Activation, sigmoid};
@@ -46,4 +46,4 @@ pub use mlp::{Mlp, MlpCache, PredictScratch};
 pub use optim::{Adam, AdamConfig, AdamPass, WeightDecay, polyak, sgd_step};
 pub use params::{Param, ParamKind, ParamLayout};
 pub use policy::{LOG_STD_MAX, LOG_STD_MIN, TanhGaussian};
-pub use real::{Mat, MatMut, Real, gemm, gemm_bias};
+pub use scalar::{Mat, MatMut, Scalar, gemm, gemm_bias};

@@ -3,10 +3,10 @@
 
 use std::ops::Range;
 
-use super::Real;
+use super::Scalar;
 use super::fast_f32::{self, AdamStep};
 use super::params::{ParamKind, ParamLayout};
-use super::real::{as_f32, as_f32_mut};
+use super::scalar::{as_f32, as_f32_mut};
 
 /// Adam's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -50,7 +50,7 @@ pub struct Adam<T> {
     decay: Vec<(Range<usize>, WeightDecay)>,
 }
 
-impl<T: Real> Adam<T> {
+impl<T: Scalar> Adam<T> {
     /// Zero moments for `len` parameters, no weight decay.
     pub fn new(config: AdamConfig, len: usize) -> Self {
         Self { config, m: vec![T::zero(); len], v: vec![T::zero(); len], t: 0, decay: Vec::new() }
@@ -142,7 +142,7 @@ pub(crate) struct FusedAdam<'a, T> {
     pub(crate) step: AdamStep<T>,
 }
 
-impl<T: Real> AdamPass<'_, T> {
+impl<T: Scalar> AdamPass<'_, T> {
     /// Length of the optimised vector.
     pub fn len(&self) -> usize {
         self.m.len()
@@ -253,14 +253,14 @@ fn adam_update_split(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], s: 
 }
 
 /// `θ ← θ − lr · g`.
-pub fn sgd_step<T: Real>(p: &mut [T], g: &[T], lr: T) {
+pub fn sgd_step<T: Scalar>(p: &mut [T], g: &[T], lr: T) {
     for (p, &g) in p.iter_mut().zip(g) {
         *p -= lr * g;
     }
 }
 
 /// Polyak averaging of a target network: `θ̄ ← (1 − τ) θ̄ + τ θ`.
-pub fn polyak<T: Real>(target: &mut [T], online: &[T], tau: T) {
+pub fn polyak<T: Scalar>(target: &mut [T], online: &[T], tau: T) {
     for (t, &o) in target.iter_mut().zip(online) {
         *t = (T::one() - tau) * *t + tau * o;
     }

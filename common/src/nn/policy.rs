@@ -21,7 +21,7 @@
 //! effect depends on the setting, its mechanism is not known. For `T = f64` the arithmetic is the
 //! generic code's, bit for bit.
 
-use super::Real;
+use super::Scalar;
 use super::gaussian::softplus;
 
 /// Lower clamp of the pre-tanh log-std (SpinningUp / SB3).
@@ -96,7 +96,7 @@ impl TanhGaussian {
 
     /// Samples actions (`A × n`) and their log-probabilities (`n`) from raw outputs (`2A × n`)
     /// and noise `eps` (`A × n`) at temperature factor `temperature` (1 for π itself), in f64.
-    pub fn sample<T: Real>(
+    pub fn sample<T: Scalar>(
         &self,
         raw: &[T],
         eps: &[T],
@@ -123,7 +123,7 @@ impl TanhGaussian {
     }
 
     /// The deterministic (evaluation) action `tanh μ`.
-    pub fn mode<T: Real>(&self, raw: &[T], n: usize, actions: &mut [T]) {
+    pub fn mode<T: Scalar>(&self, raw: &[T], n: usize, actions: &mut [T]) {
         let a_dim = self.act_dim;
         for r in 0..n {
             for i in 0..a_dim {
@@ -135,7 +135,7 @@ impl TanhGaussian {
     /// Given `∂L/∂a` (`A × n`) and `∂L/∂log π` (`n`) at the same `raw`, `eps`, `temperature` as
     /// [`TanhGaussian::sample`], writes `∂L/∂raw` (`2A × n`), computed in f64.
     #[allow(clippy::too_many_arguments)]
-    pub fn backward<T: Real>(
+    pub fn backward<T: Scalar>(
         &self,
         raw: &[T],
         eps: &[T],

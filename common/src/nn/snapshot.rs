@@ -6,7 +6,7 @@
 //! (FNV-1a over the value bytes), and the values. Decoding checks every field against the
 //! expected layout and names the first that does not match, tensor by tensor.
 
-use super::Real;
+use super::Scalar;
 use super::params::ParamLayout;
 use crate::checksum::fnv1a;
 
@@ -86,7 +86,7 @@ fn describe(name: &str, shape: &[usize]) -> String {
 ///
 /// # Panics
 /// If `values` does not have the layout's length.
-pub fn encode<T: Real>(layout: &ParamLayout, values: &[T]) -> Vec<u8> {
+pub fn encode<T: Scalar>(layout: &ParamLayout, values: &[T]) -> Vec<u8> {
     assert_eq!(values.len(), layout.len(), "values do not match the layout");
     let mut out = Vec::with_capacity(64 + values.len() * T::BYTES);
     out.extend_from_slice(MAGIC);
@@ -137,7 +137,7 @@ impl<'a> Reader<'a> {
 }
 
 /// Decodes a snapshot of `layout`, rejecting anything else with the reason.
-pub fn decode<T: Real>(layout: &ParamLayout, bytes: &[u8]) -> Result<Vec<T>, SnapshotError> {
+pub fn decode<T: Scalar>(layout: &ParamLayout, bytes: &[u8]) -> Result<Vec<T>, SnapshotError> {
     let mut r = Reader { bytes, at: 0 };
     let head = r.take(12)?;
     let mut magic = [0u8; 4];

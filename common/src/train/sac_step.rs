@@ -5,14 +5,14 @@
 use rand::RngExt;
 
 use crate::algo::sac::{Sac, SacBatch, SacStats};
-use crate::nn::Real;
+use crate::nn::Scalar;
 use crate::replay::{Batch, ReplayBuffer, ReplayError};
 use crate::rng::{Role, stream};
 
 /// The action in `[−1, 1]^A` at env step `env_step` of the run seeded `seed`, from the actor's
 /// stream of that step: uniform during the first `random_steps` steps, then a sample of
 /// `π(·|obs)`.
-pub(crate) fn explore<T: Real>(
+pub(crate) fn explore<T: Scalar>(
     sac: &mut Sac<T>,
     obs: &[T],
     seed: u64,
@@ -30,7 +30,7 @@ pub(crate) fn explore<T: Real>(
 }
 
 /// `to` becomes `from` in precision `T` (exact: every f32 is a T), reusing `to`'s allocation.
-pub(crate) fn widen<T: Real>(from: &[f32], to: &mut Vec<T>) {
+pub(crate) fn widen<T: Scalar>(from: &[f32], to: &mut Vec<T>) {
     to.clear();
     to.extend(from.iter().map(|&x| T::of(f64::from(x))));
 }
@@ -45,7 +45,7 @@ pub(crate) struct Minibatch<T> {
     terminated: Vec<T>,
 }
 
-impl<T: Real> Minibatch<T> {
+impl<T: Scalar> Minibatch<T> {
     fn load(&mut self, b: &Batch) -> SacBatch<'_, T> {
         widen(&b.obs, &mut self.obs);
         widen(&b.actions, &mut self.actions);
@@ -65,7 +65,7 @@ impl<T: Real> Minibatch<T> {
 
 /// One SAC update on `batch_size` transitions drawn uniformly from `replay`: the learner's
 /// stream of this update number draws the indices, then the update's noise.
-pub(crate) fn real_update<T: Real>(
+pub(crate) fn real_update<T: Scalar>(
     sac: &mut Sac<T>,
     replay: &ReplayBuffer,
     seed: u64,

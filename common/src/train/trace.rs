@@ -36,7 +36,7 @@ use super::sac_step::{Minibatch, explore, real_update, widen};
 use crate::algo::sac::{Sac, SacState};
 use crate::config::Config;
 use crate::env::make_task;
-use crate::nn::Real;
+use crate::nn::Scalar;
 use crate::replay::{Batch, ReplayBuffer, Transition};
 use crate::rng::{Role, stream};
 
@@ -50,12 +50,12 @@ impl Values {
         Ok(Self(BufWriter::new(file)))
     }
 
-    fn put<T: Real>(&mut self, values: &[T]) -> std::io::Result<()> {
+    fn put<T: Scalar>(&mut self, values: &[T]) -> std::io::Result<()> {
         values.iter().try_for_each(|v| self.0.write_all(&v.f64().to_le_bytes()))
     }
 }
 
-fn put_params<T: Real>(out: &mut Values, s: &SacState<T>, target: bool) -> std::io::Result<()> {
+fn put_params<T: Scalar>(out: &mut Values, s: &SacState<T>, target: bool) -> std::io::Result<()> {
     out.put(&s.q)?;
     if target {
         out.put(&s.q_target)?;
@@ -64,7 +64,7 @@ fn put_params<T: Real>(out: &mut Values, s: &SacState<T>, target: bool) -> std::
     out.put(&[s.log_alpha])
 }
 
-fn narrow<T: Real>(from: &[T], to: &mut [f32]) {
+fn narrow<T: Scalar>(from: &[T], to: &mut [f32]) {
     to.iter_mut().zip(from).for_each(|(t, f)| *t = f.f64() as f32);
 }
 
@@ -74,7 +74,7 @@ fn narrow<T: Real>(from: &[T], to: &mut [f32]) {
 /// # Errors
 /// An unknown task, a replay capacity the machine cannot hold, or a file that cannot be
 /// written.
-pub fn trace_sac<T: Real>(
+pub fn trace_sac<T: Scalar>(
     config: &Config,
     record_every: u64,
     dir: &Path,

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::nn::Real;
+use crate::nn::Scalar;
 
 /// A dimension whose standard deviation is below this passes through shifted, not scaled
 /// (MBPO's rule for constant inputs): early in training the uncertainty features can be
@@ -87,7 +87,7 @@ impl RunningStandardizer {
     }
 
     /// Writes `clip((x − μ) / σ, ±CLIP)` of the rows `x` into `out` (same layout).
-    pub fn apply<T: Real>(&self, x: &[f32], out: &mut [T]) {
+    pub fn apply<T: Scalar>(&self, x: &[f32], out: &mut [T]) {
         let dim = self.dim();
         for (row, o) in x.chunks_exact(dim).zip(out.chunks_exact_mut(dim)) {
             for j in 0..dim {

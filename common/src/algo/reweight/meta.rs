@@ -26,7 +26,7 @@
 //! `J_π` with `θ_π` alone).
 
 use crate::algo::sac::{SacBatch, SacNets, SacWorkspace};
-use crate::nn::Real;
+use crate::nn::Scalar;
 
 /// The SAC parameters a meta step differentiates through (not modified).
 #[derive(Debug, Clone, Copy)]
@@ -116,13 +116,13 @@ pub struct MetaWorkspace<T> {
 }
 
 /// `sqrt(mean(x²))`.
-fn rms<T: Real>(x: &[T]) -> T {
+fn rms<T: Scalar>(x: &[T]) -> T {
     let n = T::of(x.len().max(1) as f64);
     (x.iter().fold(T::zero(), |a, &v| a + v * v) / n).sqrt()
 }
 
 /// `θ − μ g` into `out`.
-fn inner_step<T: Real>(theta: &[T], g: &[T], mu: T, out: &mut Vec<T>) {
+fn inner_step<T: Scalar>(theta: &[T], g: &[T], mu: T, out: &mut Vec<T>) {
     out.clear();
     out.extend(theta.iter().zip(g).map(|(&t, &g)| t - mu * g));
 }
@@ -133,7 +133,7 @@ fn inner_step<T: Real>(theta: &[T], g: &[T], mu: T, out: &mut Vec<T>) {
 /// # Panics
 /// If the slices do not have the lengths the docs of their fields give.
 #[allow(clippy::too_many_arguments)]
-pub fn meta_gradient<T: Real>(
+pub fn meta_gradient<T: Scalar>(
     nets: &SacNets,
     params: &MetaParams<'_, T>,
     sets: &MetaSets<'_, T>,

@@ -13,7 +13,7 @@ use crate::algo::imagine::TransitionSets;
 use crate::algo::pool::SetScorer;
 use crate::algo::sac::{Sac, SacBatch, SacNets, normal_noise};
 use crate::config::{ReweightConfig, WeightOptimizer};
-use crate::nn::{Adam, AdamConfig, Real};
+use crate::nn::{Adam, AdamConfig, Scalar};
 use crate::replay::Batch;
 
 /// Buffers of [`weight_net_gradient`].
@@ -33,7 +33,7 @@ pub struct ChainWorkspace<T> {
 /// `g` by Eq. 5 and backpropagation through the weight network. The weights and
 /// `w_i ∂J_meta/∂w_i` stay in `ws`.
 #[allow(clippy::too_many_arguments)]
-pub fn weight_net_gradient<T: Real>(
+pub fn weight_net_gradient<T: Scalar>(
     net: &WeightNet,
     theta_w: &[T],
     x: &[T],

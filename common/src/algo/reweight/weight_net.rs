@@ -10,7 +10,7 @@
 
 use rand::Rng;
 
-use crate::nn::{Gru, GruCache, Init, Linear, ParamLayout, Real, sigmoid};
+use crate::nn::{Gru, GruCache, Init, Linear, ParamLayout, Scalar, sigmoid};
 
 /// The weight network's shape and where its tensors sit in `θ_w`.
 #[derive(Debug, Clone, PartialEq)]
@@ -172,7 +172,7 @@ impl WeightNet {
 
     /// PyTorch's initialisation of the GRU and the head, then the head's bias set to
     /// `last_bias` (3.0: every weight starts near σ(3) ≈ 0.95, docs/design.md §3).
-    pub fn init<T: Real>(&self, p: &mut [T], last_bias: f64, rng: &mut dyn Rng) {
+    pub fn init<T: Scalar>(&self, p: &mut [T], last_bias: f64, rng: &mut dyn Rng) {
         self.gru.init(p, rng);
         let h = &self.head;
         let (w, rest) = p[h.w..].split_at_mut(h.in_dim);
@@ -182,7 +182,7 @@ impl WeightNet {
 
     /// The weights (into `weights`, one per set) of the sets placed on `grid`, from their
     /// standardised feature rows `x` (`feature_dim × sets`, in the sets' order).
-    pub fn forward<T: Real>(
+    pub fn forward<T: Scalar>(
         &self,
         p: &[T],
         x: &[T],
@@ -206,7 +206,7 @@ impl WeightNet {
 
     /// `∂L/∂θ_w` into `g` from `∂L/∂z_i` of every set's logit `z_i` (`w_i = σ(z_i)`), through
     /// the last [`WeightNet::forward`] on `grid`.
-    pub fn backward<T: Real>(
+    pub fn backward<T: Scalar>(
         &self,
         p: &[T],
         grid: &SetGrid,

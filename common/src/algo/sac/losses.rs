@@ -9,7 +9,7 @@
 //!
 //! `d` is the termination flag only: a truncated episode still bootstraps.
 
-use crate::nn::{Activation, Mlp, MlpCache, PredictScratch, Real, TanhGaussian};
+use crate::nn::{Activation, Mlp, MlpCache, PredictScratch, Scalar, TanhGaussian};
 
 /// The networks of SAC: twin critics `Q(s, a)` (one layout, two parameter blocks) and the
 /// tanh-Gaussian policy `π(a|s)`. Actions live in `[−1, 1]^A`.
@@ -76,7 +76,7 @@ pub struct SacWorkspace<T> {
     d_raw: Vec<T>,
 }
 
-impl<T: Real> SacWorkspace<T> {
+impl<T: Scalar> SacWorkspace<T> {
     /// Empty buffers; `parallel` runs the twin critics on two threads.
     pub fn new(parallel: bool) -> Self {
         Self { parallel, ..Self::default() }
@@ -140,7 +140,7 @@ pub struct ActorPass<T> {
     pub entropy: T,
 }
 
-fn resize<T: Real>(v: &mut Vec<T>, len: usize) {
+fn resize<T: Scalar>(v: &mut Vec<T>, len: usize) {
     v.resize(len, T::zero());
 }
 
@@ -152,7 +152,7 @@ fn clear_with_room<V>(v: &mut Vec<V>, capacity: usize) {
 }
 
 /// Writes `[a_r; b_r]` for every sample into `out` (`(da + db) × n`).
-fn stack_columns<T: Real>(a: &[T], da: usize, b: &[T], db: usize, n: usize, out: &mut Vec<T>) {
+fn stack_columns<T: Scalar>(a: &[T], da: usize, b: &[T], db: usize, n: usize, out: &mut Vec<T>) {
     resize(out, (da + db) * n);
     for r in 0..n {
         let col = &mut out[r * (da + db)..(r + 1) * (da + db)];
@@ -161,7 +161,7 @@ fn stack_columns<T: Real>(a: &[T], da: usize, b: &[T], db: usize, n: usize, out:
     }
 }
 
-fn weight<T: Real>(weights: Option<&[T]>, r: usize) -> T {
+fn weight<T: Scalar>(weights: Option<&[T]>, r: usize) -> T {
     weights.map_or(T::one(), |w| w[r])
 }
 
@@ -206,7 +206,7 @@ impl SacNets {
     /// Samples `a ~ π(·|s)` for `n` observations with noise `eps` (`A × n`) at temperature
     /// factor `temperature`; actions into `ws.actions`, log-probabilities into `ws.log_prob`.
     /// Keeps the policy's forward cache for [`SacNets::actor_loss`].
-    fn sample_cached<T: Real>(
+    fn sample_cached<T: Scalar>(
         &self,
         policy: &[T],
         obs: &[T],
@@ -222,7 +222,7 @@ impl SacNets {
 
     /// Critic targets `y` (`n`) of docs/design.md §3, with `a' = tanh(μ(s') + σ(s') ε')`.
     #[allow(clippy::too_many_arguments)]
-    pub fn critic_targets<T: Real>(
+    pub fn critic_targets<T: Scalar>(
         &self,
         policy: &[T],
         q_target: &[T],
@@ -258,7 +258,7 @@ impl SacNets {
 
     /// `J_Q` at critic parameters `q` against fixed targets `y`; writes `∂J_Q/∂θ_Q` into
     /// `grad` (twin length). The critics' caches stay in `ws` (for per-sample dots).
-    pub fn critic_loss<T: Real>(
+    pub fn critic_loss<T: Scalar>(
         &self,
         q: &[T],
         batch: &SacBatch<'_, T>,
@@ -302,7 +302,7 @@ impl SacNets {
     /// noise `eps` (`A × n`); writes `∂J_π/∂θ_π` into `grad`. Leaves `log π(â|s)` in
     /// `ws.log_prob`.
     #[allow(clippy::too_many_arguments)]
-    pub fn actor_loss<T: Real>(
+    pub fn actor_loss<T: Scalar>(
         &self,
         policy: &[T],
         q: &[T],
@@ -368,14 +368,14 @@ impl SacNets {
     }
 
     /// `∂J(α)/∂log α = −mean(log π + H̄)` over the log-probabilities of the last actor pass.
-    pub fn temperature_gradient<T: Real>(log_prob: &[T], target_entropy: T) -> T {
+    pub fn temperature_gradient<T: Scalar>(log_prob: &[T], target_entropy: T) -> T {
         let n = T::of(log_prob.len() as f64);
         -log_prob.iter().fold(T::zero(), |s, &lp| s + lp + target_entropy) / n
     }
 
     /// Both critics (parameters `q`, twin length) on the `n` stacked inputs in
     /// `ws.critic_input`, without a backward cache: `Q_i` into lane `i`'s `q`.
-    fn predict_twins<T: Real>(&self, q: &[T], n: usize, ws: &mut SacWorkspace<T>) {
+    fn predict_twins<T: Scalar>(&self, q: &[T], n: usize, ws: &mut SacWorkspace<T>) {
         let input = &ws.critic_input;
         both(ws.parallel, ws.lanes.each_mut(), |i, lane| {
             resize(&mut lane.q, n);
@@ -385,7 +385,7 @@ impl SacNets {
 
     /// `min(Q₁, Q₂)(s, a)` of `n` observations (`obs × n`) and actions (`A × n`) at critic
     /// parameters `q` (twin length), into `out` (`n`).
-    pub fn q_min<T: Real>(
+    pub fn q_min<T: Scalar>(
         &self,
         q: &[T],
         obs: &[T],
@@ -405,7 +405,7 @@ impl SacNets {
     /// Actions (`A × n`, in `[−1, 1]`) for `n` observations: `tanh μ(s)` if `eps` is `None`,
     /// else a sample with noise `eps` (`A × n`) at temperature factor `temperature`.
     #[allow(clippy::too_many_arguments)]
-    pub fn act<T: Real>(
+    pub fn act<T: Scalar>(
         &self,
         policy: &[T],
         obs: &[T],

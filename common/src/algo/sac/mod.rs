@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 pub use losses::{ActorPass, CriticPass, SacBatch, SacNets, SacWorkspace};
 
 use crate::config::SacConfig;
-use crate::nn::{Adam, AdamConfig, Init, Real, polyak, with_gemm_threads};
+use crate::nn::{Adam, AdamConfig, Init, Scalar, polyak, with_gemm_threads};
 
 /// Everything of a SAC learner that a checkpoint must hold: parameters and optimiser moments.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,14 +84,14 @@ pub struct Sac<T> {
 }
 
 /// Fills `out` with standard normal draws.
-pub fn normal_noise<T: Real>(rng: &mut dyn Rng, out: &mut [T]) {
+pub fn normal_noise<T: Scalar>(rng: &mut dyn Rng, out: &mut [T]) {
     for x in out {
         let z: f64 = StandardNormal.sample(rng);
         *x = T::of(z);
     }
 }
 
-impl<T: Real> Sac<T> {
+impl<T: Scalar> Sac<T> {
     /// A fresh learner for `obs_dim`-wide observations and `act_dim` actions; initial
     /// parameters are drawn from `rng` (PyTorch's default initialisation, as the references).
     pub fn new(obs_dim: usize, act_dim: usize, config: &SacConfig, rng: &mut dyn Rng) -> Self {

@@ -47,7 +47,7 @@ pub struct AdamTile<T> {
     pub(crate) step: *const AdamStep<T>,
 }
 
-impl<T: Real> Epilogue<T> {
+impl<T: Scalar> Epilogue<T> {
     /// The epilogue of the tile whose origin is row `row`, element `offset` of `C`.
     ///
     /// # Safety
@@ -76,13 +76,13 @@ impl<T: Real> Epilogue<T> {
 
 /// `c ← α·v + β·c + bias[i]`, then the pointwise step, for row `i` of a tile; `at` is the
 /// element's offset from the tile's origin. Raw reads and writes only: a slope may be read
-/// from `c`'s own element ([`Fused::SlopeInPlace`](crate::nn::real::Fused)).
+/// from `c`'s own element ([`Fused::SlopeInPlace`](crate::nn::scalar::Fused)).
 ///
 /// # Safety
 /// `c` is the tile's origin and `c + at` is inside it; a non-null `out.bias` holds at least
 /// `i + 1` values; `out.pointwise`'s matrices hold the element `at`.
 #[inline(always)]
-pub(crate) unsafe fn update<T: Real>(
+pub(crate) unsafe fn update<T: Scalar>(
     c: *mut T,
     at: usize,
     v: T,

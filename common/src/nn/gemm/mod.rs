@@ -17,7 +17,7 @@
 
 use std::cell::RefCell;
 
-use super::Real;
+use super::Scalar;
 use super::activation::Activation;
 use super::fast_f32::AdamStep;
 
@@ -65,7 +65,7 @@ pub(crate) struct Operand<T> {
 /// A register-blocked micro-kernel: `C[0..rows, 0..cols] = α · Ā · B̄` combined with `C` as
 /// its [`Epilogue`] says, for one packed `A` panel (`kc × MR`, step-major) and one packed `B`
 /// panel (`kc × NR`, step-major).
-pub(crate) trait MicroKernel<T: Real> {
+pub(crate) trait MicroKernel<T: Scalar> {
     const MR: usize;
     const NR: usize;
     /// Panel height for the last rows of a block (`MR` unless a narrower kernel exists).
@@ -108,7 +108,7 @@ pub(crate) trait MicroKernel<T: Real> {
 ///
 /// # Safety
 /// As [`gemm_f32`].
-unsafe fn blocked<T: Real, K: MicroKernel<T>>(job: Job<T>, buf: &mut PackBuffers<T>) {
+unsafe fn blocked<T: Scalar, K: MicroKernel<T>>(job: Job<T>, buf: &mut PackBuffers<T>) {
     let Job { m, k, n, alpha, a, b, out, c, csc } = job;
     // SAFETY (whole body): every index below stays inside the shapes the caller vouched for.
     unsafe {

@@ -9,7 +9,7 @@ pub(crate) struct PackBuffers<T> {
     pub(super) b: Vec<T>,
 }
 
-impl<T: Real> PackBuffers<T> {
+impl<T: Scalar> PackBuffers<T> {
     pub(super) const fn new() -> Self {
         Self { a: Vec::new(), b: Vec::new() }
     }
@@ -22,7 +22,7 @@ thread_local! {
 
 /// Packs into panels `w` wide (a kernel's `MR`, `MR_TAIL` or `NR`), `w` made a constant.
 #[allow(clippy::too_many_arguments)]
-pub(super) unsafe fn pack_width<T: Real>(
+pub(super) unsafe fn pack_width<T: Scalar>(
     w: usize,
     dst: &mut [T],
     src: Operand<T>,
@@ -51,7 +51,7 @@ pub(super) unsafe fn pack_width<T: Real>(
 ///
 /// # Safety
 /// As those packs, minus the CPU feature, which is checked here.
-pub(super) unsafe fn transposed_f32<T: Real>(
+pub(super) unsafe fn transposed_f32<T: Scalar>(
     panel: *mut T,
     from: *const T,
     sx: isize,
@@ -87,7 +87,7 @@ pub(super) unsafe fn transposed_f32<T: Real>(
 /// holds, for each depth step `p`, the `W` rows `q·W..`. For `B`: the block is depth
 /// `r0..r0+kc` (here `r0` is the depth start) and columns `d0..d0+len`.
 #[allow(clippy::too_many_arguments)]
-pub(super) unsafe fn pack<T: Real, const W: usize>(
+pub(super) unsafe fn pack<T: Scalar, const W: usize>(
     dst: &mut [T],
     src: Operand<T>,
     r0: usize,

@@ -6,7 +6,7 @@ use super::*;
 /// The portable kernel.
 pub(crate) struct Portable;
 
-impl<T: Real> MicroKernel<T> for Portable {
+impl<T: Scalar> MicroKernel<T> for Portable {
     const MR: usize = 8;
     const NR: usize = 4;
     unsafe fn run(

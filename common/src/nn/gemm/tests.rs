@@ -1,9 +1,9 @@
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
-use crate::nn::{Activation, Mat, MatMut, Real, gemm};
+use crate::nn::{Activation, Mat, MatMut, Scalar, gemm};
 
-fn check<T: Real>(
+fn check<T: Scalar>(
     m: usize,
     k: usize,
     n: usize,
@@ -83,8 +83,8 @@ fn blocked_gemm_crosses_every_block_boundary() {
 
 /// The fused activation and derivative equal the product followed by the slice kernels,
 /// on full tiles, edge tiles and a depth of two slabs (where only the last may activate).
-fn fused_matches_unfused<T: Real>(rng: &mut StdRng, tol: f64) {
-    use crate::nn::real::{Fused, product};
+fn fused_matches_unfused<T: Scalar>(rng: &mut StdRng, tol: f64) {
+    use crate::nn::scalar::{Fused, product};
     let all = [
         Activation::Identity,
         Activation::Relu,
@@ -298,9 +298,9 @@ fn two_threads_give_bit_identical_products() {
             with_gemm_threads(threads, || {
                 let (am, bm) = (Mat::col_major(&a, m, k), Mat::col_major(&b, k, n));
                 let silu = crate::nn::Activation::Silu;
-                let fused = crate::nn::real::Fused::WithSlope(silu, &mut s);
+                let fused = crate::nn::scalar::Fused::WithSlope(silu, &mut s);
                 let mut c = MatMut::col_major(&mut y, m, n);
-                crate::nn::real::product(1.0, am, bm, 0.0, Some(&bias), fused, &mut c);
+                crate::nn::scalar::product(1.0, am, bm, 0.0, Some(&bias), fused, &mut c);
             });
             (y, s)
         };

@@ -51,7 +51,7 @@ pub(super) struct Job<T> {
 // on columns of `C` no other thread touches.
 unsafe impl<T: Send> Send for Job<T> {}
 
-impl<T: Real> Job<T> {
+impl<T: Scalar> Job<T> {
     /// Columns `from..from + n` of this product.
     ///
     /// # Safety

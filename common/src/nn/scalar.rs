@@ -1,4 +1,4 @@
-//! [`Real`]: the scalar types networks run in (f32 for training, f64 for gradient checks), and
+//! [`Scalar`]: the scalar types networks run in (f32 for training, f64 for gradient checks), and
 //! strided matrix views with one GEMM entry point.
 //!
 //! Matrices are column-major views over slices with explicit row and column strides, so a
@@ -16,7 +16,7 @@ use super::gemm::{AdamTile, Epilogue, Operand, Pointwise};
 use super::optim::FusedAdam;
 
 /// A floating-point scalar of the networks.
-pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'static {
+pub trait Scalar: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'static {
     /// `x` rounded to this type.
     fn of(x: f64) -> Self;
     /// This value as f64.
@@ -61,7 +61,7 @@ pub trait Real: nalgebra::RealField + Copy + Default + Debug + Send + Sync + 'st
 
 macro_rules! impl_real {
     ($t:ty, $gemm:path, $exp:expr, $tanh:expr, $ln_1p:expr) => {
-        impl Real for $t {
+        impl Scalar for $t {
             #[inline(always)]
             fn of(x: f64) -> Self {
                 x as $t
@@ -127,7 +127,7 @@ impl_real!(
 impl_real!(f64, super::gemm::gemm_f64, f64::exp, f64::tanh, f64::ln_1p);
 
 /// `x` as an f32 slice when `T` is f32 (to call the vectorised kernels).
-pub(crate) fn as_f32<T: Real>(x: &[T]) -> Option<&[f32]> {
+pub(crate) fn as_f32<T: Scalar>(x: &[T]) -> Option<&[f32]> {
     if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
         // SAFETY: T is f32, so the slice has that type.
         Some(unsafe { &*(x as *const [T] as *const [f32]) })
@@ -137,7 +137,7 @@ pub(crate) fn as_f32<T: Real>(x: &[T]) -> Option<&[f32]> {
 }
 
 /// `x` as a mutable f32 slice when `T` is f32.
-pub(crate) fn as_f32_mut<T: Real>(x: &mut [T]) -> Option<&mut [f32]> {
+pub(crate) fn as_f32_mut<T: Scalar>(x: &mut [T]) -> Option<&mut [f32]> {
     if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
         // SAFETY: T is f32, so the slice has that type.
         Some(unsafe { &mut *(x as *mut [T] as *mut [f32]) })
@@ -156,7 +156,7 @@ pub struct Mat<'a, T> {
     cs: usize,
 }
 
-impl<'a, T: Real> Mat<'a, T> {
+impl<'a, T: Scalar> Mat<'a, T> {
     /// Column-major `rows × cols` (column `j` is `data[j·rows..(j+1)·rows]`).
     ///
     /// # Panics
@@ -200,7 +200,7 @@ pub struct MatMut<'a, T> {
     cols: usize,
 }
 
-impl<'a, T: Real> MatMut<'a, T> {
+impl<'a, T: Scalar> MatMut<'a, T> {
     /// Column-major `rows × cols` over the first `rows · cols` values of `data`.
     ///
     /// # Panics
@@ -220,7 +220,7 @@ impl<'a, T: Real> MatMut<'a, T> {
 ///
 /// # Panics
 /// If the shapes do not match.
-pub fn gemm<T: Real>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut MatMut<'_, T>) {
+pub fn gemm<T: Scalar>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut MatMut<'_, T>) {
     product(alpha, a, b, beta, None, Fused::None, c)
 }
 
@@ -229,7 +229,7 @@ pub fn gemm<T: Real>(alpha: T, a: Mat<'_, T>, b: Mat<'_, T>, beta: T, c: &mut Ma
 ///
 /// # Panics
 /// If the shapes do not match or `bias` has fewer than `c`'s rows.
-pub fn gemm_bias<T: Real>(a: Mat<'_, T>, b: Mat<'_, T>, bias: &[T], c: &mut MatMut<'_, T>) {
+pub fn gemm_bias<T: Scalar>(a: Mat<'_, T>, b: Mat<'_, T>, bias: &[T], c: &mut MatMut<'_, T>) {
     product(T::one(), a, b, T::zero(), Some(bias), Fused::None, c)
 }
 
@@ -260,7 +260,7 @@ pub(crate) enum Fused<'a, T> {
 ///
 /// # Panics
 /// If the shapes do not match, or `bias` or a fused matrix is too short.
-pub(crate) fn product<T: Real>(
+pub(crate) fn product<T: Scalar>(
     alpha: T,
     a: Mat<'_, T>,
     b: Mat<'_, T>,
