@@ -119,6 +119,7 @@ macro_rules! kernel {
         }
     };
 }
+pub(crate) use kernel;
 
 kernel!(
     /// `y = max(z, 0)`.
@@ -450,71 +451,6 @@ kernel!(
             for i in 0..d {
                 g_max[i] += gx_rep[c * d + i];
                 g_min[i] += gn_rep[c * d + i];
-            }
-        }
-    }
-);
-
-kernel!(
-    /// One GRU step's gates for every sample (see [`super::Gru`]): from `gi = W_i x + b_i` and
-    /// `gh = W_h h + b_h` (`3H × n`, gates `[r; z; n]`) and `h_prev` (`H × n`), writes the
-    /// gates, `hn = W_hn h + b_hn` (kept for the backward pass) and the new state.
-    gru_gates(hidden: usize, gi: &[f32], gh: &[f32], h_prev: &[f32], gates: &mut [f32], hn: &mut [f32], h: &mut [f32]) {
-        let h3 = 3 * hidden;
-        let columns = gi.chunks_exact(h3).zip(gh.chunks_exact(h3)).zip(h_prev.chunks_exact(hidden));
-        let outputs = gates.chunks_exact_mut(h3).zip(hn.chunks_exact_mut(hidden)).zip(h.chunks_exact_mut(hidden));
-        for (((gi, gh), hp), ((gates, hn), h)) in columns.zip(outputs) {
-            let (gi_r, rest) = gi.split_at(hidden);
-            let (gi_z, gi_n) = rest.split_at(hidden);
-            let (gh_r, rest) = gh.split_at(hidden);
-            let (gh_z, gh_n) = rest.split_at(hidden);
-            let (g_r, rest) = gates.split_at_mut(hidden);
-            let (g_z, g_n) = rest.split_at_mut(hidden);
-            let inputs = gi_r.iter().zip(gi_z).zip(gi_n).zip(gh_r).zip(gh_z).zip(gh_n).zip(hp);
-            let outs = g_r.iter_mut().zip(g_z.iter_mut()).zip(g_n.iter_mut()).zip(hn.iter_mut()).zip(h.iter_mut());
-            for (((((((&ir, &iz), &inn), &hr), &hz), &hnn), &hp), ((((r_o, z_o), n_o), hn_o), h_o)) in inputs.zip(outs) {
-                let r = sigmoid(ir + hr);
-                let z = sigmoid(iz + hz);
-                let cand = tanh(inn + r * hnn);
-                *r_o = r;
-                *z_o = z;
-                *n_o = cand;
-                *hn_o = hnn;
-                *h_o = (1.0 - z) * cand + z * hp;
-            }
-        }
-    }
-);
-
-kernel!(
-    /// One GRU step backwards for every sample: with `carry = ∂L/∂h_t` from later steps and
-    /// `dh_out` this step's own gradient, writes `∂L/∂gi`, `∂L/∂gh` and replaces `carry` by the
-    /// direct path `∂h_t/∂h_{t−1} = z` (the `W_h` path is a GEMM added by the caller).
-    gru_gates_backward(hidden: usize, gates: &[f32], hn: &[f32], h_prev: &[f32], dh_out: &[f32], carry: &mut [f32], d_gi: &mut [f32], d_gh: &mut [f32]) {
-        let h3 = 3 * hidden;
-        let columns = gates.chunks_exact(h3).zip(hn.chunks_exact(hidden)).zip(h_prev.chunks_exact(hidden)).zip(dh_out.chunks_exact(hidden));
-        let outputs = carry.chunks_exact_mut(hidden).zip(d_gi.chunks_exact_mut(h3)).zip(d_gh.chunks_exact_mut(h3));
-        for ((((gates, hn), hp), dho), ((carry, d_gi), d_gh)) in columns.zip(outputs) {
-            let (g_r, rest) = gates.split_at(hidden);
-            let (g_z, g_n) = rest.split_at(hidden);
-            let (di_r, rest) = d_gi.split_at_mut(hidden);
-            let (di_z, di_n) = rest.split_at_mut(hidden);
-            let (dh_r, rest) = d_gh.split_at_mut(hidden);
-            let (dh_z, dh_n) = rest.split_at_mut(hidden);
-            let inputs = g_r.iter().zip(g_z).zip(g_n).zip(hn).zip(hp).zip(dho);
-            let outs = carry.iter_mut().zip(di_r.iter_mut()).zip(di_z.iter_mut()).zip(di_n.iter_mut()).zip(dh_r.iter_mut()).zip(dh_z.iter_mut()).zip(dh_n.iter_mut());
-            for ((((((&r, &z), &cand), &hn), &hp), &dho), ((((((c, ir), iz), inn), hr), hz), hnn)) in inputs.zip(outs) {
-                let dh = *c + dho;
-                let d_an = dh * (1.0 - z) * (1.0 - cand * cand);
-                let d_ar = d_an * hn * r * (1.0 - r);
-                let d_az = dh * (hp - cand) * z * (1.0 - z);
-                *ir = d_ar;
-                *iz = d_az;
-                *inn = d_an;
-                *hr = d_ar;
-                *hz = d_az;
-                *hnn = d_an * r;
-                *c = dh * z;
             }
         }
     }
