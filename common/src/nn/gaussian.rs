@@ -8,7 +8,6 @@
 
 use super::Scalar;
 use super::activation::sigmoid;
-use super::fast_f32;
 use super::params::{ParamKind, ParamLayout};
 use super::scalar::{as_f32, as_f32_mut};
 
@@ -59,7 +58,7 @@ impl GaussianHead {
     ) {
         let d = self.dim;
         if let (true, Some(p), Some(raw), Some(mean), Some(logvar)) = (
-            d <= fast_f32::HEAD_MAX_DIM,
+            d <= kernels::HEAD_MAX_DIM,
             as_f32(p),
             as_f32(raw),
             as_f32_mut(mean),
@@ -67,7 +66,7 @@ impl GaussianHead {
         ) {
             let (max, min) = (&p[self.max..self.max + d], &p[self.min..self.min + d]);
             let (raw, mean, logvar) = (&raw[..2 * d * n], &mut mean[..d * n], &mut logvar[..d * n]);
-            return fast_f32::head_forward(max, min, raw, mean, logvar);
+            return kernels::head_forward(max, min, raw, mean, logvar);
         }
         let (max, min) = (&p[self.max..self.max + d], &p[self.min..self.min + d]);
         for r in 0..n {
@@ -97,7 +96,7 @@ impl GaussianHead {
         g[self.max..self.max + d].fill(T::zero());
         g[self.min..self.min + d].fill(T::zero());
         if let (true, Some(p), Some(raw), Some(dm), Some(dl), Some(g), Some(d_raw)) = (
-            self.min == self.max + d && d <= fast_f32::HEAD_MAX_DIM,
+            self.min == self.max + d && d <= kernels::HEAD_MAX_DIM,
             as_f32(p),
             as_f32(raw),
             as_f32(d_mean),
@@ -110,7 +109,7 @@ impl GaussianHead {
             let (g_max, g_min) = g[self.max..self.min + d].split_at_mut(d);
             let (raw, dm, dl, d_raw) =
                 (&raw[..2 * d * n], &dm[..d * n], &dl[..d * n], &mut d_raw[..2 * d * n]);
-            return fast_f32::head_backward(max, min, raw, dm, dl, d_raw, g_max, g_min);
+            return kernels::head_backward(max, min, raw, dm, dl, d_raw, g_max, g_min);
         }
         for r in 0..n {
             let col = &raw[r * 2 * d..(r + 1) * 2 * d];
@@ -140,4 +139,106 @@ impl GaussianHead {
         }
         coef * sum
     }
+}
+
+/// The f32 bounded log-variance of the head, one kernel over every sample (built as
+/// [`super::fast_f32`]'s kernels are: the same bits on every CPU).
+mod kernels {
+    use super::super::fast_f32::{kernel, sigmoid, sigmoid_softplus, softplus};
+
+    /// Columns the head kernels process at once: with the bounds repeated this many times, a
+    /// block of `D × COLUMNS` log-variances is one contiguous run (no length-`D` inner loop with a
+    /// scalar tail per sample).
+    const COLUMNS: usize = 16;
+    /// The largest `D × COLUMNS` the stack buffers hold; wider heads go column by column.
+    const SPAN: usize = 1024;
+    /// The widest head the kernels take ([`super::GaussianHead`] falls back to its generic code
+    /// beyond).
+    pub(super) const HEAD_MAX_DIM: usize = SPAN;
+
+    kernel!(
+        /// The Gaussian head's bounded log-variance for every sample (see [`super::GaussianHead`]):
+        /// per column `r` and dimension `i`, `ℓ₁ = max − softplus(max − ρ)`,
+        /// `logvar = min + softplus(ℓ₁ − min)`, with `ρ = raw[r·2D + D + i]`.
+        head_forward(max: &[f32], min: &[f32], raw: &[f32], mean: &mut [f32], logvar: &mut [f32]) {
+            let d = max.len();
+            let block = if d * COLUMNS <= SPAN { COLUMNS } else { 1 };
+            let (mut max_rep, mut min_rep) = ([0.0f32; SPAN], [0.0f32; SPAN]);
+            for c in 0..block {
+                max_rep[c * d..(c + 1) * d].copy_from_slice(max);
+                min_rep[c * d..(c + 1) * d].copy_from_slice(min);
+            }
+            let n = raw.len() / (2 * d);
+            for start in (0..n).step_by(block) {
+                let cols = block.min(n - start);
+                for c in start..start + cols {
+                    let col = &raw[c * 2 * d..(c + 1) * 2 * d];
+                    for (m, &x) in mean[c * d..(c + 1) * d].iter_mut().zip(&col[..d]) {
+                        *m = x;
+                    }
+                    for (l, &x) in logvar[c * d..(c + 1) * d].iter_mut().zip(&col[d..]) {
+                        *l = x;
+                    }
+                }
+                let run = &mut logvar[start * d..(start + cols) * d];
+                for ((lv, &mx), &mn) in run.iter_mut().zip(&max_rep[..]).zip(&min_rep[..]) {
+                    let l1 = mx - softplus(mx - *lv);
+                    *lv = mn + softplus(l1 - mn);
+                }
+            }
+        }
+    );
+
+    kernel!(
+        /// The head's backward pass (see [`super::GaussianHead::backward`]): writes `∂L/∂raw` and
+        /// adds the bounds' gradients into `g_max`, `g_min`.
+        head_backward(max: &[f32], min: &[f32], raw: &[f32], d_mean: &[f32], d_logvar: &[f32], d_raw: &mut [f32], g_max: &mut [f32], g_min: &mut [f32]) {
+            let d = max.len();
+            let block = if d * COLUMNS <= SPAN { COLUMNS } else { 1 };
+            let (mut max_rep, mut min_rep) = ([0.0f32; SPAN], [0.0f32; SPAN]);
+            let (mut gx_rep, mut gn_rep) = ([0.0f32; SPAN], [0.0f32; SPAN]);
+            for c in 0..block {
+                max_rep[c * d..(c + 1) * d].copy_from_slice(max);
+                min_rep[c * d..(c + 1) * d].copy_from_slice(min);
+            }
+            let (mut rho, mut d_rho) = ([0.0f32; SPAN], [0.0f32; SPAN]);
+            let n = raw.len() / (2 * d);
+            for start in (0..n).step_by(block) {
+                let cols = block.min(n - start);
+                for (k, c) in (start..start + cols).enumerate() {
+                    let col = &raw[c * 2 * d..(c + 1) * 2 * d];
+                    for (r, &x) in rho[k * d..(k + 1) * d].iter_mut().zip(&col[d..]) {
+                        *r = x;
+                    }
+                }
+                let len = cols * d;
+                let dl = &d_logvar[start * d..start * d + len];
+                let lanes = rho[..len].iter().zip(dl).zip(&max_rep[..len]).zip(&min_rep[..len]);
+                let outs = d_rho[..len].iter_mut().zip(gx_rep[..len].iter_mut()).zip(gn_rep[..len].iter_mut());
+                for ((((&rho, &dl), &mx), &mn), ((o, gx), gn)) in lanes.zip(outs) {
+                    let (s_upper, sp_upper) = sigmoid_softplus(mx - rho);
+                    let s_lower = sigmoid(mx - sp_upper - mn);
+                    *o = dl * s_lower * s_upper;
+                    *gx += dl * s_lower * (1.0 - s_upper);
+                    *gn += dl * (1.0 - s_lower);
+                }
+                for (k, c) in (start..start + cols).enumerate() {
+                    let out = &mut d_raw[c * 2 * d..(c + 1) * 2 * d];
+                    let (out_mu, out_rho) = out.split_at_mut(d);
+                    for (o, &x) in out_mu.iter_mut().zip(&d_mean[c * d..(c + 1) * d]) {
+                        *o = x;
+                    }
+                    for (o, &x) in out_rho.iter_mut().zip(&d_rho[k * d..(k + 1) * d]) {
+                        *o = x;
+                    }
+                }
+            }
+            for c in 0..block {
+                for i in 0..d {
+                    g_max[i] += gx_rep[c * d + i];
+                    g_min[i] += gn_rep[c * d + i];
+                }
+            }
+        }
+    );
 }
