@@ -1,4 +1,6 @@
-//! Vectorised f32 element-wise kernels: activations and their derivatives, and the Adam update.
+//! Vectorised f32 element-wise kernels: the activations and their derivatives, column sums and
+//! the ensemble's Gaussian NLL, and the [`kernel!`] macro that builds them; the GRU's gates,
+//! the Gaussian head's bounds and the Adam update are built with it beside their layers.
 //!
 //! The library is built for baseline x86-64 (SSE2), so loops the compiler vectorises are 4
 //! wide at best, and `f32::exp` is a scalar libm call (~7 ns). Here each kernel is written once
@@ -182,7 +184,7 @@ pub(crate) mod avx512 {
         _mm512_mul_ps(r, _mm512_fnmadd_ps(x, r, _mm512_set1_ps(2.0)))
     }
 
-    /// [`super::AdamStep::apply`] on 16 lanes (the fused GEMM store's Adam): `(p, m, v)` after
+    /// [`AdamStep::apply`](crate::nn::optim::AdamStep::apply) on 16 lanes (the fused GEMM store's Adam): `(p, m, v)` after
     /// one step along `g`, the same operations in the same order, so the result is the scalar
     /// one bit for bit. The square root and the division stay on the divider: with one
     /// division fewer than PyTorch's formula, Adam is no longer divider-bound (measured over
@@ -191,7 +193,7 @@ pub(crate) mod avx512 {
     #[inline]
     #[target_feature(enable = "avx512f")]
     pub(crate) fn adam_lanes(
-        s: &super::AdamStep<f32>,
+        s: &crate::nn::optim::AdamStep<f32>,
         g: __m512,
         p: __m512,
         m: __m512,
@@ -401,74 +403,6 @@ kernel!(
     }
 );
 
-/// Constants of one Adam step (see [`super::Adam`]), in the scalar type of the parameters.
-#[derive(Debug, Clone, Copy)]
-pub struct AdamStep<T = f32> {
-    /// β₁, β₂.
-    pub beta: (T, T),
-    /// `1 − β₁`, `1 − β₂`, rounded from f64 (as PyTorch: `1 − f32(0.999)` is 1.3e-5 off).
-    pub one_minus_beta: (T, T),
-    /// `lr / (1 − β₁ᵗ)`.
-    pub step_size: T,
-    /// `1 / √(1 − β₂ᵗ)`.
-    pub inv_bias2_sqrt: T,
-    /// ε.
-    pub eps: T,
-    /// L2 coefficient added to the gradient.
-    pub l2: T,
-    /// Decoupled decay factor `lr · λ`.
-    pub decoupled: T,
-}
-
-impl<T: super::Scalar> AdamStep<T> {
-    /// The same constants in another scalar type (an identity between f32 and f32).
-    pub fn cast<U: super::Scalar>(self) -> AdamStep<U> {
-        let c = |x: T| U::of(x.f64());
-        AdamStep {
-            beta: (c(self.beta.0), c(self.beta.1)),
-            one_minus_beta: (c(self.one_minus_beta.0), c(self.one_minus_beta.1)),
-            step_size: c(self.step_size),
-            inv_bias2_sqrt: c(self.inv_bias2_sqrt),
-            eps: c(self.eps),
-            l2: c(self.l2),
-            decoupled: c(self.decoupled),
-        }
-    }
-
-    /// One parameter's update along its gradient `g` (PyTorch's formula; `√v` is multiplied
-    /// by `1/√(1 − β₂ᵗ)` where PyTorch divides, and moments below 1e-30 are flushed to zero).
-    /// Every Adam path computes exactly this — the slice kernel, the portable GEMM store and
-    /// (in vector form, `avx512::adam_lanes`) the AVX-512 one — so a fused step gives the
-    /// parameters a separate one would.
-    #[inline(always)]
-    pub fn apply(&self, p: &mut T, g: T, m: &mut T, v: &mut T) {
-        let ((b1, b2), (c1, c2)) = (self.beta, self.one_minus_beta);
-        let gi = g + self.l2 * *p;
-        *m = flush_tiny(b1 * *m + c1 * gi);
-        *v = flush_tiny(b2 * *v + c2 * gi * gi);
-        let denom = v.sqrt() * self.inv_bias2_sqrt + self.eps;
-        *p = *p * (T::one() - self.decoupled) - self.step_size * *m / denom;
-    }
-}
-
-/// Zero for |x| < 1e-30: a parameter whose gradient stays zero (a dead ReLU unit) would decay
-/// its moments by β each step into subnormal numbers, and arithmetic on subnormals takes a
-/// microcode assist (~100× slower; measured: Adam went from 7 % to 15 % of a training step).
-/// The flushed values would change a step by less than 1e-22 relative.
-#[inline(always)]
-fn flush_tiny<T: super::Scalar>(x: T) -> T {
-    if x.abs() < T::of(1e-30) { T::zero() } else { x }
-}
-
-kernel!(
-    /// One Adam update of a range ([`AdamStep::apply`] on every element).
-    adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], s: AdamStep) {
-        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-            s.apply(p, g, m, v);
-        }
-    }
-);
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -528,52 +462,5 @@ mod tests {
         let mut d = vec![1.0; z.len()];
         relu_backward(&relu, &mut d);
         assert!(d.iter().zip(&z).all(|(d, z)| *d == if *z > 0.0 { 1.0 } else { 0.0 }));
-    }
-
-    #[test]
-    fn the_adam_kernel_is_the_exact_step_to_f32_precision() {
-        // Parameters, gradients and moments over many scales, exact zeros among them, and
-        // both kinds of decay.
-        let n = 4099;
-        let x = |i: usize, salt: usize| {
-            let u = ((i * 2_654_435_761 + salt * 40_503) % 10_007) as f32 / 10_007.0 - 0.5;
-            if i % 97 == salt { 0.0 } else { u * 10f32.powi((i % 11) as i32 - 6) }
-        };
-        for (l2, decoupled) in [(0.0, 0.0), (1e-4, 0.0), (0.0, 3e-6)] {
-            let s = AdamStep {
-                beta: (0.9, 0.999),
-                one_minus_beta: (0.1, (1.0f64 - 0.999) as f32),
-                step_size: 1e-3 / (1.0 - 0.9f32.powi(3)),
-                inv_bias2_sqrt: (1.0 / (1.0 - 0.999f64.powi(3)).sqrt()) as f32,
-                eps: 1e-8,
-                l2,
-                decoupled,
-            };
-            let g: Vec<f32> = (0..n).map(|i| x(i, 1)).collect();
-            let mut p: Vec<f32> = (0..n).map(|i| x(i, 2) * 100.0).collect();
-            let mut m: Vec<f32> = (0..n).map(|i| x(i, 3)).collect();
-            let mut v: Vec<f32> = (0..n).map(|i| x(i, 4).abs()).collect();
-            let (p0, m0, v0) = (p.clone(), m.clone(), v.clone());
-            adam_update(&mut p, &g, &mut m, &mut v, s);
-            let s64: AdamStep<f64> = s.cast();
-            for i in 0..n {
-                // The moments take the scalar f32 arithmetic exactly.
-                let (mut pe, mut me, mut ve) = (p0[i], m0[i], v0[i]);
-                s.apply(&mut pe, g[i], &mut me, &mut ve);
-                assert_eq!((m[i], v[i]), (me, ve), "moments at {i}");
-                // The parameter: the scalar f32 arithmetic exactly, and the f64 step to within
-                // two f32 roundings of p and 1e-6 of the step.
-                assert_eq!(p[i], pe, "parameter at {i}");
-                let (mut p64, mut m64, mut v64) = (p0[i] as f64, m0[i] as f64, v0[i] as f64);
-                s64.apply(&mut p64, g[i] as f64, &mut m64, &mut v64);
-                let step = (p64 - p0[i] as f64).abs();
-                let tol = 2.0 * f32::EPSILON as f64 * p64.abs() + 1e-6 * step + 1e-45;
-                assert!(
-                    (p[i] as f64 - p64).abs() <= tol,
-                    "p at {i}: {} against {p64} (step {step:e})",
-                    p[i]
-                );
-            }
-        }
     }
 }

@@ -11,8 +11,8 @@
 use std::fmt::Debug;
 
 use super::activation::Activation;
-use super::fast_f32::AdamStep;
 use super::gemm::{AdamTile, Epilogue, Operand, Pointwise};
+use super::optim::AdamStep;
 use super::optim::FusedAdam;
 
 /// A floating-point scalar of the networks.

@@ -18,7 +18,7 @@ use std::arch::x86_64::*;
 
 use super::{Epilogue, MicroKernel, Pointwise};
 use crate::nn::activation::Activation;
-use crate::nn::fast_f32::AdamStep;
+use crate::nn::optim::AdamStep;
 
 /// The f32 kernels for AVX2 + FMA: 16 × 6, and 8 × 6 for the last rows of a block.
 pub(crate) struct Avx2;

@@ -7,8 +7,8 @@
 use std::arch::x86_64::*;
 
 use super::{Epilogue, MicroKernel, Pointwise, update};
-use crate::nn::fast_f32::AdamStep;
 use crate::nn::fast_f32::avx512::{activate, activate_with_slope, adam_lanes, times_slope};
+use crate::nn::optim::AdamStep;
 
 /// Packs `w` rows that are contiguous along the depth (row `x` at `from + x·sx`) into
 /// step-major panel order (`panel[p·w + x]`): 16 × 16 blocks are transposed in registers

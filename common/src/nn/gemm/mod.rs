@@ -19,7 +19,7 @@ use std::cell::RefCell;
 
 use super::Scalar;
 use super::activation::Activation;
-use super::fast_f32::AdamStep;
+use super::optim::AdamStep;
 
 #[cfg(target_arch = "x86_64")]
 pub(super) mod avx2;

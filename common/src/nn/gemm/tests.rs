@@ -215,7 +215,7 @@ impl super::MicroKernel<f32> for FmaReference {
 #[test]
 fn f32_kernels_are_one_fma_chain_per_element() {
     use super::{AdamTile, Epilogue, Job, Operand, PackBuffers, Pointwise, blocked, gemm_f32};
-    use crate::nn::fast_f32::AdamStep;
+    use crate::nn::optim::AdamStep;
     if super::F32Kernel::detect() == super::F32Kernel::Portable {
         // The portable kernel multiplies and adds: another rounding, by design.
         eprintln!("no vector f32 kernel on this CPU: nothing to check");
