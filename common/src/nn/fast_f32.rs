@@ -1,5 +1,5 @@
 //! Vectorised f32 element-wise kernels: the activations and their derivatives, column sums and
-//! the ensemble's Gaussian NLL, and the [`kernel!`] macro that builds them; the GRU's gates,
+//! the ensemble's Gaussian NLL, and the `kernel!` macro that builds them; the GRU's gates,
 //! the Gaussian head's bounds and the Adam update are built with it beside their layers.
 //!
 //! The library is built for baseline x86-64 (SSE2), so loops the compiler vectorises are 4
@@ -184,7 +184,7 @@ pub(crate) mod avx512 {
         _mm512_mul_ps(r, _mm512_fnmadd_ps(x, r, _mm512_set1_ps(2.0)))
     }
 
-    /// [`AdamStep::apply`](crate::nn::optim::AdamStep::apply) on 16 lanes (the fused GEMM store's Adam): `(p, m, v)` after
+    /// `AdamStep::apply` on 16 lanes (the fused GEMM store's Adam): `(p, m, v)` after
     /// one step along `g`, the same operations in the same order, so the result is the scalar
     /// one bit for bit. The square root and the division stay on the divider: with one
     /// division fewer than PyTorch's formula, Adam is no longer divider-bound (measured over

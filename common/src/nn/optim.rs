@@ -39,7 +39,7 @@ pub enum WeightDecay {
 /// Adam (Kingma & Ba 2015) with bias correction, over a flat parameter vector:
 /// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
 /// `θ ← θ − (lr / (1−β₁ᵗ)) · m / (√v · (1/√(1−β₂ᵗ)) + ε)` (PyTorch's formula; see
-/// [`AdamStep::apply`] for the arithmetic).
+/// `AdamStep::apply` for the arithmetic).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Adam<T> {
     /// Hyper-parameters.

@@ -275,7 +275,7 @@ impl DynamicsModel {
         report.unwrap_or_else(|| unreachable!("a fit that nothing stops runs to its end"))
     }
 
-    /// [`Model::fit`], given up (`None`) as soon as `stop` is raised, minibatch by minibatch:
+    /// [`DynamicsModel::fit`], given up (`None`) as soon as `stop` is raised, minibatch by minibatch:
     /// a fit on a large buffer takes minutes, longer than a process has to stop. The model is
     /// then half fitted, for a process that will not save it.
     pub fn fit_unless_stopped(
