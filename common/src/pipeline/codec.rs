@@ -4,7 +4,7 @@
 //!
 //! | channel | payload |
 //! |---|---|
-//! | `real` | [`RealBatch`](crate::train::real_batch::RealBatch) rows |
+//! | `real` | [`RealBatch`] rows |
 //! | `policy` | `θ_π` |
 //! | `critic` | `θ_q`, `θ̄_q`, `log α` |
 //! | `imagined/*` | one row per transition set (see [`sets_width`]) |
