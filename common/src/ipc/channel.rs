@@ -108,11 +108,10 @@ impl Channel {
         }
     }
 
-    /// The processes that subscribe to the channel, and one spare for a diagnostic reader:
-    /// each subscriber's buffer is a part of every publisher's segment, so a channel keeps
-    /// room for its own readers only.
+    /// The processes that subscribe to the channel: each subscriber's buffer is a part of
+    /// every publisher's segment, so a channel keeps room for its own readers only.
     fn subscribers(self, actors: usize) -> usize {
-        let readers = match self {
+        match self {
             // The model-trainer, weight-meta and the learner.
             Channel::Real => 3,
             // The model-trainer and weight-meta.
@@ -128,8 +127,7 @@ impl Channel {
             Channel::Heartbeat => 1,
             // Every process.
             Channel::Control => actors + 3,
-        };
-        readers + 1
+        }
     }
 
     /// The channel's settings in a run with `actors` actors whose consumers may lag

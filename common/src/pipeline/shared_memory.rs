@@ -244,9 +244,9 @@ mod tests {
         let needed: u128 = services.iter().map(|s| s.bytes).sum();
         let roomy = SharedMemorySpace { free: needed, size: needed };
         assert_eq!(check(&services, roomy), Ok(()));
-        let small = SharedMemorySpace { free: 60 << 20, size: 64 << 20 };
+        let small = SharedMemorySpace { free: 16 << 20, size: 20 << 20 };
         let message = check(&services, small).unwrap_err().to_string();
-        assert!(message.contains("60.0 MiB free in /dev/shm (of 64.0 MiB)"), "{message}");
+        assert!(message.contains("16.0 MiB free in /dev/shm (of 20.0 MiB)"), "{message}");
         assert!(message.contains("imagined/train") && message.contains("`imagine.rollouts`"));
         assert!(message.contains("--shm-size"), "{message}");
     }
