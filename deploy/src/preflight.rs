@@ -13,8 +13,7 @@ use rewsac_common::train::footprint::{Footprint, Holder, MachineMemory, check, f
 /// # Errors
 /// If the task cannot be built (its sizes come from it).
 pub fn footprints(config: &Config, pipeline: bool) -> anyhow::Result<Vec<(String, Footprint)>> {
-    let task = make_task(&config.run.task)?;
-    let (obs, act) = (task.spec().obs_dim, task.spec().act_dim);
+    let (obs, act) = task_dims(config)?;
     if !pipeline {
         return Ok(vec![("train".into(), footprint(config, obs, act, Holder::SingleProcess))]);
     }
@@ -38,8 +37,7 @@ pub fn footprints(config: &Config, pipeline: bool) -> anyhow::Result<Vec<(String
 /// # Errors
 /// If the task cannot be built.
 pub fn evaluation(config: &Config) -> anyhow::Result<Vec<(String, Footprint)>> {
-    let task = make_task(&config.run.task)?;
-    let (obs, act) = (task.spec().obs_dim, task.spec().act_dim);
+    let (obs, act) = task_dims(config)?;
     Ok(vec![("eval".into(), footprint(config, obs, act, Holder::Evaluator))])
 }
 
@@ -62,8 +60,7 @@ pub fn check_runs(what: &str, runs: &[Vec<(String, Footprint)>]) -> anyhow::Resu
 /// If the task cannot be built, or with the shared memory needed and free, the largest
 /// services and their keys.
 pub fn check_shared_memory(what: &str, config: &Config) -> anyhow::Result<u128> {
-    let task = make_task(&config.run.task)?;
-    let (obs, act) = (task.spec().obs_dim, task.spec().act_dim);
+    let (obs, act) = task_dims(config)?;
     let plan = crate::launch::pipeline_processes(config, 1);
     let names: Vec<&str> = plan.iter().map(|p| p.name.as_str()).collect();
     let services = shared_memory::run_services(config, obs, act, &names);
@@ -71,4 +68,10 @@ pub fn check_shared_memory(what: &str, config: &Config) -> anyhow::Result<u128> 
         shared_memory::check(&services, space).map_err(|e| anyhow::anyhow!("{what}: {e}"))?;
     }
     Ok(services.iter().map(|s| s.bytes).sum())
+}
+
+/// The state and action widths of `config`'s task, which size every array.
+fn task_dims(config: &Config) -> anyhow::Result<(usize, usize)> {
+    let task = make_task(&config.run.task)?;
+    Ok((task.spec().obs_dim, task.spec().act_dim))
 }

@@ -22,10 +22,7 @@ fn run_path(name: &str) -> PathBuf {
 fn a_killed_actor_stops_the_run_cleanly() {
     let dir = run_path("killed");
     let (launch, run_id) = launch_training(&dir, "pe-sac");
-    let actor = processes_of(&dir)
-        .into_iter()
-        .find(|(_, cmd)| cmd.contains("rewsac-actor") && cmd.contains("--actor-id 1"));
-    let (pid, _) = actor.expect("actor-1 is running");
+    let pid = process_with(&dir, "--actor-id 1");
     assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
     let out = launch.wait_with_output().unwrap();
     let message = stderr(&out);
@@ -54,8 +51,7 @@ fn a_stopped_process_is_named_as_hung() {
             "actor-1" => "--actor-id 1".to_string(),
             name => format!("rewsac-{name} "),
         };
-        let found = processes_of(&dir).into_iter().find(|(_, cmd)| cmd.contains(&needle));
-        let (pid, _) = found.unwrap_or_else(|| panic!("{victim} is running"));
+        let pid = process_with(&dir, &needle);
         assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
         let out = launch.wait_with_output().unwrap();
         let message = stderr(&out);

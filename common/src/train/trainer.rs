@@ -288,11 +288,18 @@ impl Trainer {
             .map(|id| Actor::new(config, id))
             .collect::<anyhow::Result<Vec<_>>>()?;
         let (sac, replay) = Self::fresh_learner(config, actors[0].spec())?;
-        let streams = MetricStreams::open(&dir, &[], &MetricStreams::NAMES)?;
+        let streams = MetricStreams::open(&dir, &[], &Self::stream_names(false))?;
         let mut trainer = Self::assemble(config, dir, actors, sac, replay, streams)?;
         trainer.resources = Some(ResourceLog::open(&trainer.dir.metrics_path("resources"), 0)?);
         trainer.open_tensorboard()?;
         Ok(trainer)
+    }
+
+    /// The metrics streams this process writes: all of them, but `model` in a pipeline's
+    /// learner (the model-trainer writes it).
+    fn stream_names(pipeline_learner: bool) -> Vec<&'static str> {
+        let names = MetricStreams::NAMES.into_iter();
+        names.filter(|&s| !pipeline_learner || s != "model").collect()
     }
 
     /// A fresh SAC learner (from the learner's stream) and an empty replay buffer for a task
@@ -312,9 +319,7 @@ impl Trainer {
     pub fn pipeline_learner(config: &Config, root: &Path) -> anyhow::Result<Self> {
         let dir = RunDir::at(root);
         let (sac, replay) = Self::fresh_learner(config, make_task(&config.run.task)?.spec())?;
-        let names: Vec<&str> =
-            (MetricStreams::NAMES.into_iter()).filter(|&s| s != "model").collect();
-        let streams = MetricStreams::open(&dir, &[], &names)?;
+        let streams = MetricStreams::open(&dir, &[], &Self::stream_names(true))?;
         let mut trainer = Self::assemble(config, dir, Vec::new(), sac, replay, streams)?;
         trainer.pipeline_learner = true;
         trainer.open_tensorboard()?;
@@ -392,9 +397,7 @@ impl Trainer {
             );
         }
         let sac = Sac::from_state(nets, ck.sac, &config.sac);
-        let names: Vec<&str> =
-            (MetricStreams::NAMES.into_iter()).filter(|&s| !learner || s != "model").collect();
-        let streams = MetricStreams::open(&dir, &ck.metrics_bytes, &names)?;
+        let streams = MetricStreams::open(&dir, &ck.metrics_bytes, &Self::stream_names(learner))?;
         let mut run = Self::assemble(config, dir, actors, sac, ck.replay, streams)?;
         run.pipeline_learner = learner;
         run.env_steps = ck.env_steps;
@@ -463,7 +466,7 @@ impl Trainer {
     }
 
     /// Opens this process's TensorBoard event file — replaying the streams it writes, as
-    /// they stand after [`Trainer::open_writers`] cut them back, into a new file in place of
+    /// they stand after [`MetricStreams::open`] cut them back, into a new file in place of
     /// its old ones — and has every stream write its rows to it too.
     fn open_tensorboard(&mut self) -> anyhow::Result<()> {
         let (process, expected) = if self.pipeline_learner {
