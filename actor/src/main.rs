@@ -6,15 +6,15 @@
 use clap::Parser;
 use rewsac_common::algo::sac::Sac;
 use rewsac_common::ipc::{Channel, Stamp};
-use rewsac_common::pipeline::codec::{decode_policy, max_payload};
+use rewsac_common::pipeline::codec::max_payload;
 use rewsac_common::pipeline::context::ProcessContext;
-use rewsac_common::pipeline::intake::{Freshness, SnapshotReader};
 use rewsac_common::pipeline::parts::{ActorPart, part_due, part_path, save_part};
+use rewsac_common::pipeline::ports::NetworksIn;
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::train::actor::Actor;
 use rewsac_common::train::load_framed;
 use rewsac_common::train::real_batch::RealBatch;
-use rewsac_common::train::schedule::{iterations, policy_of};
+use rewsac_common::train::schedule::{Due, iterations};
 
 /// One actor of a pipeline run (started by `rewsac launch`).
 #[derive(Parser)]
@@ -55,42 +55,29 @@ fn run(name: &str, cli: &Cli) -> anyhow::Result<()> {
         }
         None => (Actor::new(&config, id)?, 0),
     };
-    let steps = config.pipeline.steps_per_actor;
     let mut rows = RealBatch::new(obs, act);
     let longest = max_payload(&config, obs, act, Channel::Real);
     let real = ctx.endpoint.publisher::<f32>(Channel::Real, longest, id as u32)?;
-    let sub = ctx.endpoint.subscriber::<f32>(Channel::ActorPolicy)?;
-    let mut policy = SnapshotReader::new(sub, Freshness::of(&config, true));
+    let mut networks = NetworksIn::new(&ctx.endpoint, &config, Channel::ActorPolicy, false)?;
     ctx.start(|| {
         real.connect()?;
-        policy.subscriber().connect()
+        networks.connect()
     })?;
-    let per_iteration = config.pipeline.steps_per_iteration();
     for t in first..iterations(&config) {
         ctx.check_stop()?;
-        if let Some(previous) = policy_of(&config, t)
-            && let Some(frame) = policy.take(previous)?
-        {
-            decode_policy(frame.payload(), &mut sac.state)?;
-        }
+        let due = Due::of(&config, t);
+        networks.take(&due, &mut sac.state)?;
         rows.clear();
-        actor.collect(
-            &mut sac,
-            &config,
-            t * per_iteration + id as u64 * steps,
-            steps,
-            &mut rows,
-        )?;
+        actor.interact(&mut sac, &config, t, &mut rows)?;
         real.send(Stamp { version: 0, iteration: t, rows: rows.len() as u64 }, rows.as_slice())?;
         if part_due(&config, t) {
             let part = ActorPart { actor: actor.state(), policy: sac.state.policy.clone() };
             save_part(&config, &ctx.dir, name, t, &part)?;
         }
-        let staleness = policy.staleness(t.saturating_sub(1));
         ctx.progress(|b| {
             b.iterations = t + 1;
-            b.env_steps = (t + 1) * per_iteration;
-            b.max_staleness = b.max_staleness.max(staleness);
+            b.env_steps = due.env_steps;
+            b.max_staleness = b.max_staleness.max(networks.staleness(t));
         })?;
     }
     ctx.finish()

@@ -167,9 +167,7 @@ fn measure(args: &Args, algo: Algo, size: u64, dir: &Path) -> anyhow::Result<Mea
     }
     let fill_s_per_step = started.elapsed().as_secs_f64() / (size - 1) as f64;
     // The iteration that reaches `size` fits the ensemble on all of it (Algorithm 1's order).
-    trainer.interact()?;
-    let fit = trainer.fit_model()?;
-    learn(&mut trainer)?;
+    let fit = trainer.iteration()?;
     let mut iteration_s = Vec::with_capacity(args.iterations as usize);
     for _ in 1..args.iterations {
         let t = Instant::now();
@@ -179,16 +177,6 @@ fn measure(args: &Args, algo: Algo, size: u64, dir: &Path) -> anyhow::Result<Mea
     let epoch_s = fit.map(|f| f.wall_s / f.epochs.max(1) as f64);
     std::fs::remove_dir_all(dir).with_context(|| format!("cannot remove {}", dir.display()))?;
     Ok(Measured { size, fill_s_per_step, epoch_s, iteration_s, peak_rss: memory().1 })
-}
-
-/// The rest of a learning iteration after the fit (as [`Trainer::iteration`] runs it).
-fn learn(trainer: &mut Trainer) -> anyhow::Result<()> {
-    trainer.imagine_meta()?;
-    trainer.meta_step()?;
-    trainer.imagine_train()?;
-    trainer.imaginary_updates()?;
-    trainer.real_updates()?;
-    trainer.end_iteration()
 }
 
 /// The predicted wall time of a run, in seconds, by part.

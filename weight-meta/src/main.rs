@@ -1,24 +1,22 @@
 //! `rewsac-weight-meta`: the weight-meta process of a ReW-PE-SAC pipeline run. Each iteration
-//! it adds the actors' real rows to its replay buffer, takes the meta step of the weight
-//! network on the model-trainer's meta sets against the learner's newest critics and policy,
+//! it adds the actors' real rows to its replay buffer, takes the learner's newest critics and
+//! policy, lets its [`WeightMeta`] take the meta step on the model-trainer's meta sets,
 //! publishes the weight network, and merges the features of the training rollouts into its
 //! statistics (docs/design.md §2, the meta-step row). Started by `rewsac launch`, not by hand.
 
 use clap::Parser;
 use rewsac_common::algo::imagine::TransitionSets;
-use rewsac_common::algo::reweight::Reweighter;
 use rewsac_common::algo::sac::Sac;
 use rewsac_common::env::make_task;
-use rewsac_common::ipc::{Channel, Stamp};
-use rewsac_common::pipeline::codec::*;
+use rewsac_common::ipc::Channel;
 use rewsac_common::pipeline::context::ProcessContext;
-use rewsac_common::pipeline::intake::{Freshness, RealIntake, SnapshotReader, recv_at};
+use rewsac_common::pipeline::intake::RealIntake;
 use rewsac_common::pipeline::parts::{WeightMetaPart, part_due, part_path, save_part};
+use rewsac_common::pipeline::ports::{NetworksIn, SetsIn, WeightsOut};
 use rewsac_common::process::{ProcessArgs, exit_code};
-use rewsac_common::replay::{Batch, ReplayBuffer};
-use rewsac_common::rng::{INITIAL, Role, stream};
-use rewsac_common::train::schedule::{iterations, learning, meta_due, policy_of};
-use rewsac_common::train::weight_meta::meta_step;
+use rewsac_common::replay::ReplayBuffer;
+use rewsac_common::train::schedule::{Due, iterations};
+use rewsac_common::train::weight_meta::WeightMeta;
 use rewsac_common::train::{checksum_hex, load_framed};
 
 /// The weight-meta process of a pipeline run (started by `rewsac launch`).
@@ -38,92 +36,58 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let mut ctx = ProcessContext::join("weight-meta", args)?;
     let config = ctx.config.clone();
     let spec = make_task(&config.run.task)?.spec().clone();
-    let (obs, act) = (spec.obs_dim, spec.act_dim);
-    let seed = config.run.seed;
-    let mut sac = Sac::initial(obs, act, &config.sac, seed);
-    let mut replay = ReplayBuffer::new(obs, act, config.replay.capacity)?;
-    let mut rng = stream(seed, Role::WeightMeta, INITIAL);
-    let mut reweighter = Reweighter::new(obs, act, &config.reweight, &mut rng);
+    let dims = (spec.obs_dim, spec.act_dim);
+    let mut sac = Sac::initial(dims.0, dims.1, &config.sac, config.run.seed);
+    let mut replay = ReplayBuffer::new(dims.0, dims.1, config.replay.capacity)?;
+    let mut weight_meta = WeightMeta::new(&config, dims.0, dims.1);
     let mut first = 0;
     if let Some(t) = args.resume_at {
         let part: WeightMetaPart = load_framed(&part_path(&ctx.dir, "weight-meta", t))?;
-        replay = part.replay;
-        reweighter = Reweighter::restore(obs, act, &config.reweight, part.reweight)
-            .map_err(anyhow::Error::msg)?;
-        sac.state = part.sac;
-        first = t + 1;
+        weight_meta = WeightMeta::restore(&config, dims.0, dims.1, part.reweight)?;
+        (replay, sac.state, first) = (part.replay, part.sac, t + 1);
     }
-    let dims = (obs, act, set_samples(&config));
     let e = &ctx.endpoint;
-    let mut real = RealIntake::new(e, config.pipeline.actors, obs, act)?;
-    let [policy, critic, meta, train] =
-        [Channel::Policy, Channel::Critic, Channel::ImaginedMeta, Channel::ImaginedTrain]
-            .map(|c| e.subscriber::<f32>(c));
-    let (meta, train) = (meta?, train?);
-    let freshness = Freshness::of(&config, false);
-    let mut policy = SnapshotReader::new(policy?, freshness);
-    let mut critic = SnapshotReader::new(critic?, freshness);
-    let mut payload = Vec::new();
-    encode_weights(&reweighter.state, &Default::default(), &mut payload);
-    let weights =
-        e.publisher::<f32>(Channel::Weights, max_payload(&config, obs, act, Channel::Weights), 0)?;
+    let mut real = RealIntake::new(e, config.pipeline.actors, dims.0, dims.1)?;
+    let mut networks = NetworksIn::new(e, &config, Channel::Policy, true)?;
+    let meta = SetsIn::new(e, &config, dims, Channel::ImaginedMeta)?;
+    let train = SetsIn::new(e, &config, dims, Channel::ImaginedTrain)?;
+    let mut weights = WeightsOut::new(e, &config, dims)?;
     ctx.start(|| {
         real.connect()?;
-        [policy.subscriber(), critic.subscriber(), &meta, &train]
-            .iter()
-            .try_for_each(|s| s.connect())?;
+        networks.connect()?;
+        meta.connect()?;
+        train.connect()?;
         weights.connect()
     })?;
-    let (mut sets, mut batch) = (TransitionSets::default(), Batch::default());
-    let per_iteration = config.pipeline.steps_per_iteration();
+    let mut sets = TransitionSets::default();
     for t in first..iterations(&config) {
+        let due = Due::of(&config, t);
         real.receive(t)?.push_into(&mut replay)?;
-        let env_steps = (t + 1) * per_iteration;
-        if let Some(previous) = policy_of(&config, t) {
-            if let Some(frame) = policy.take(previous)? {
-                decode_policy(frame.payload(), &mut sac.state)?;
+        networks.take(&due, &mut sac.state)?;
+        if due.learning {
+            if due.meta {
+                meta.receive(t, 0, &mut sets)?;
+                if let Some(stats) = weight_meta.meta_step(&due, &replay, &sac, &sets)? {
+                    weights.send(weight_meta.state(), &stats, t)?;
+                }
             }
-            if let Some(frame) = critic.take(previous)? {
-                decode_critic(frame.payload(), &mut sac.state)?;
-            }
-        }
-        if learning(&config, env_steps) {
-            if meta_due(&config, env_steps) {
-                decode_sets_frame(&recv_at(&meta, t)?, dims, &mut sets)?;
-                let stats = meta_step(
-                    &mut reweighter,
-                    &config,
-                    env_steps,
-                    &replay,
-                    &sac,
-                    &sets,
-                    &mut batch,
-                )?;
-                encode_weights(&reweighter.state, &stats, &mut payload);
-                weights.send(
-                    Stamp { version: reweighter.state.version, iteration: t, rows: 1 },
-                    &payload,
-                )?;
-            }
-            // The training rollouts' features join the statistics, as in the learner's replica.
-            decode_sets_frame(&recv_at(&train, t)?, dims, &mut sets)?;
-            reweighter.observe(&sets);
+            train.receive(t, 0, &mut sets)?;
+            weight_meta.observe(&sets);
         }
         if part_due(&config, t) {
-            let (reweight, sac) = (reweighter.state.clone(), sac.state.clone());
+            let (reweight, sac) = (weight_meta.state().clone(), sac.state.clone());
             let part = WeightMetaPart { replay: replay.clone(), reweight, sac };
             save_part(&config, &ctx.dir, "weight-meta", t, &part)?;
         }
         ctx.progress(|b| {
             b.iterations = t + 1;
-            b.env_steps = env_steps;
-            b.updates = reweighter.state.meta_steps;
-            let due = t.saturating_sub(1);
-            b.max_staleness = b.max_staleness.max(policy.staleness(due)).max(critic.staleness(due));
+            b.env_steps = due.env_steps;
+            b.updates = weight_meta.state().meta_steps;
+            b.max_staleness = b.max_staleness.max(networks.staleness(t));
         })?;
         ctx.check_stop()?;
     }
-    let report = serde_json::json!({ "weights": checksum_hex(&reweighter.state.theta_w) });
+    let report = serde_json::json!({ "weights": checksum_hex(&weight_meta.state().theta_w) });
     std::fs::write(ctx.dir.checkpoints_dir().join("weight-meta.json"), report.to_string())?;
     ctx.finish()
 }

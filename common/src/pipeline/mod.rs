@@ -9,4 +9,5 @@ pub mod context;
 pub mod control;
 pub mod intake;
 pub mod parts;
+pub mod ports;
 pub mod shared_memory;

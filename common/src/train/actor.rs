@@ -92,6 +92,24 @@ impl Actor {
         self.task.spec()
     }
 
+    /// Algorithm 1's "interact with the environment" in iteration `iteration`: the actor's
+    /// `pipeline.steps_per_actor` env steps, numbered after those of the iterations before
+    /// and of the actors of lower id, appended to `out`.
+    ///
+    /// # Errors
+    /// From the task's step.
+    pub fn interact(
+        &mut self,
+        sac: &mut Sac<f32>,
+        config: &Config,
+        iteration: u64,
+        out: &mut RealBatch,
+    ) -> anyhow::Result<()> {
+        let steps = config.pipeline.steps_per_actor;
+        let first = iteration * config.pipeline.steps_per_iteration() + self.id as u64 * steps;
+        self.collect(sac, config, first, steps, out)
+    }
+
     /// Takes `steps` env steps with `sac`'s policy (uniform random actions before
     /// `sac.random_steps`), numbered from `first`; appends the transitions to `out`. A
     /// finished episode is reset at once.

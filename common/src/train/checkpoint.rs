@@ -12,9 +12,11 @@ use serde::{Deserialize, Serialize};
 use super::actor::ActorState;
 use super::episodes::Episodes;
 use super::evaluate::EvalResult;
-use super::model_based::ModelBasedState;
+use super::learner::{IntervalStats, LearnerState};
 use super::run_dir::write_atomically;
-use super::trainer::IntervalStats;
+use crate::algo::model::ModelState;
+use crate::algo::pool::ImaginaryPool;
+use crate::algo::reweight::ReweightState;
 use crate::algo::sac::SacState;
 use crate::checksum::fnv1a;
 use crate::replay::ReplayBuffer;
@@ -59,6 +61,83 @@ pub struct Checkpoint {
     pub wall_s: f64,
     /// Byte length of every metrics stream at this checkpoint (resume truncates to it).
     pub metrics_bytes: Vec<(String, u64)>,
+}
+
+/// What a checkpoint holds of the model-based part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelBasedState {
+    /// The ensemble (the model-trainer's).
+    pub model: ModelState,
+    /// The imaginary pool (the learner's).
+    pub pool: ImaginaryPool,
+    /// Fits so far.
+    pub fits: u64,
+    /// The weight network (weight-meta's; ReW-PE-SAC with `reweight.learn`).
+    pub reweight: Option<ReweightState>,
+}
+
+impl Checkpoint {
+    /// The single process's checkpoint from its roles' states: the learner's, the actors',
+    /// and the model-trainer's ensemble with its fits and weight-meta's weight network.
+    pub fn compose(
+        learner: LearnerState,
+        actors: Vec<ActorState>,
+        model: Option<(ModelState, u64)>,
+        reweight: Option<ReweightState>,
+    ) -> Self {
+        let model_based = match (model, learner.pool) {
+            (Some((model, fits)), Some(pool)) => {
+                Some(ModelBasedState { model, pool, fits, reweight })
+            }
+            _ => None,
+        };
+        Self {
+            algo: learner.algo,
+            task: learner.task,
+            seed: learner.seed,
+            env_steps: learner.env_steps,
+            episodes: learner.episodes,
+            evals: learner.evals,
+            sac: learner.sac,
+            replay: learner.replay,
+            actors,
+            episodes_in_flight: learner.episodes_in_flight,
+            interval: learner.interval,
+            last_eval: learner.last_eval,
+            best_eval_mean: learner.best_eval_mean,
+            model_based,
+            wall_s: learner.wall_s,
+            metrics_bytes: learner.metrics_bytes,
+        }
+    }
+
+    /// The roles' states again: the learner's (its replica of the weight network is
+    /// weight-meta's), the actors', and the ensemble with its fits.
+    pub fn into_roles(self) -> (LearnerState, Vec<ActorState>, Option<(ModelState, u64)>) {
+        let (pool, reweight, model) = match self.model_based {
+            Some(m) => (Some(m.pool), m.reweight, Some((m.model, m.fits))),
+            None => (None, None, None),
+        };
+        let learner = LearnerState {
+            algo: self.algo,
+            task: self.task,
+            seed: self.seed,
+            env_steps: self.env_steps,
+            episodes: self.episodes,
+            evals: self.evals,
+            sac: self.sac,
+            replay: self.replay,
+            episodes_in_flight: self.episodes_in_flight,
+            interval: self.interval,
+            last_eval: self.last_eval,
+            best_eval_mean: self.best_eval_mean,
+            pool,
+            reweight,
+            wall_s: self.wall_s,
+            metrics_bytes: self.metrics_bytes,
+        };
+        (learner, self.actors, model)
+    }
 }
 
 /// Why a checkpoint could not be read.

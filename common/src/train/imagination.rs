@@ -23,9 +23,19 @@ use crate::rng::{INITIAL, Role, stream};
 pub struct ModelRow<'a> {
     env_step: u64,
     fit: u64,
+    /// The fit's report.
     #[serde(flatten)]
-    report: &'a FitReport,
+    pub report: &'a FitReport,
     holdout_mse_mean: f64,
+}
+
+impl<'a> ModelRow<'a> {
+    /// The row of fit number `fit` (from 1), which `report` describes.
+    pub fn new(env_step: u64, fit: u64, report: &'a FitReport) -> Self {
+        let n = report.holdout_mse.len().max(1) as f64;
+        let holdout_mse_mean = report.holdout_mse.iter().sum::<f64>() / n;
+        Self { env_step, fit, report, holdout_mse_mean }
+    }
 }
 
 /// The ensemble and the buffers of imagination.
@@ -86,6 +96,11 @@ impl Imagination {
         &self.meta_sets
     }
 
+    /// The probes of the last [`Imagination::imagine_probes`].
+    pub fn probe_sets(&self) -> &[TransitionSets] {
+        &self.probe_sets
+    }
+
     /// Refits on all real data (bootstrap draws from the stream of this fit).
     pub fn refit(&mut self, config: &Config, replay: &ReplayBuffer) -> FitReport {
         let never = AtomicBool::new(false);
@@ -105,17 +120,6 @@ impl Imagination {
         let report = self.model.fit_unless_stopped(&data, &config.model, &mut rng, stop)?;
         self.fits += 1;
         Some(report)
-    }
-
-    /// The `model.jsonl` row of the fit just made.
-    pub fn row<'a>(&self, env_step: u64, report: &'a FitReport) -> ModelRow<'a> {
-        let n = report.holdout_mse.len().max(1) as f64;
-        ModelRow {
-            env_step,
-            fit: self.fits,
-            report,
-            holdout_mse_mean: report.holdout_mse.iter().sum::<f64>() / n,
-        }
     }
 
     /// `N_e` rollouts from real start states along their real action sequences (Algorithm

@@ -28,9 +28,10 @@ mod evaluate;
 pub mod footprint;
 pub mod imaginary_learner;
 pub mod imagination;
+pub mod learner;
 mod metric_streams;
 mod metrics;
-mod model_based;
+pub mod model_trainer;
 pub mod real_batch;
 pub mod resources;
 mod run_dir;
@@ -43,10 +44,10 @@ mod trainer;
 pub mod weight_meta;
 
 pub use checkpoint::{
-    CHECKPOINT_VERSION, Checkpoint, CheckpointError, load_framed, read_framed, save_framed,
+    CHECKPOINT_VERSION, Checkpoint, CheckpointError, ModelBasedState, load_framed, read_framed,
+    save_framed,
 };
 pub use evaluate::{CriticCheck, EvalResult, evaluate};
 pub use metrics::MetricsWriter;
-pub use model_based::ModelBasedState;
 pub use run_dir::{ParamChecksums, RunDir, RunLock, Summary, checksum_hex, write_atomically};
-pub use trainer::{Outcome, PartSink, Progress, TrainOptions, Trainer, train};
+pub use trainer::{Outcome, Progress, TrainOptions, Trainer, train};

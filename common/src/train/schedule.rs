@@ -4,6 +4,49 @@
 
 use crate::config::{Algo, Config};
 
+/// What falls due in one iteration of a run: the schedule of Algorithm 1 as every role asks
+/// it, so the single process and each process of a pipeline agree by construction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Due {
+    /// The iteration, from 0.
+    pub iteration: u64,
+    /// Env steps taken by its end.
+    pub env_steps: u64,
+    /// It learns: the random steps are done (Algorithm 1's loop body runs).
+    pub learning: bool,
+    /// The ensemble is refitted on all real data (every `model.train_every` env steps).
+    pub fit: bool,
+    /// The weight network takes a meta step (every `reweight.meta_every` env steps).
+    pub meta: bool,
+    /// The probe rollouts are imagined and weighed (every `reweight.probe_every`).
+    pub probes: bool,
+    /// The iteration whose networks a process other than the learner starts it with.
+    pub policy_of: Option<u64>,
+}
+
+impl Due {
+    /// The schedule of iteration `iteration` of `config`'s run.
+    pub fn of(config: &Config, iteration: u64) -> Self {
+        let env_steps = (iteration + 1) * config.pipeline.steps_per_iteration();
+        let learning = learning(config, env_steps);
+        Self {
+            iteration,
+            env_steps,
+            learning,
+            fit: learning && fit_due(config, env_steps),
+            meta: learning && meta_due(config, env_steps),
+            probes: learning && probes_due(config, env_steps),
+            policy_of: policy_of(config, iteration),
+        }
+    }
+
+    /// The schedule of the iteration that ended at `env_steps`.
+    pub fn ending_at(config: &Config, env_steps: u64) -> Self {
+        let spi = config.pipeline.steps_per_iteration();
+        Self::of(config, (env_steps / spi).saturating_sub(1))
+    }
+}
+
 /// Iterations of a run: enough to take `run.steps` env steps.
 pub fn iterations(config: &Config) -> u64 {
     config.run.steps.div_ceil(config.pipeline.steps_per_iteration())

@@ -85,6 +85,24 @@ pub struct ReweightState {
     pub version: u64,
 }
 
+impl ReweightState {
+    /// Takes what a weights snapshot carries from `other` — `θ_w`, the feature statistics, the
+    /// meta steps and the version — reusing its buffers; the optimiser stays (only
+    /// weight-meta steps it).
+    pub fn copy_snapshot_from(&mut self, other: &ReweightState) {
+        self.theta_w.clone_from(&other.theta_w);
+        let (count, mean, m2, scale) = self.features.sums_mut();
+        let (other_count, other_mean, other_m2, other_scale) = other.features.sums();
+        *count = other_count;
+        for (to, from) in [(mean, other_mean), (m2, other_m2), (scale, other_scale)] {
+            to.clear();
+            to.extend_from_slice(from);
+        }
+        self.meta_steps = other.meta_steps;
+        self.version = other.version;
+    }
+}
+
 /// The weight network, its state and the meta step's buffers.
 #[derive(Debug, Clone)]
 pub struct Reweighter {
