@@ -8,7 +8,7 @@
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
-use rewsac_common::algo::imagine::{Actions, Imaginer, TransitionSets};
+use rewsac_common::algo::imagine::{Actions, Imaginer, Rollouts, TransitionSets};
 use rewsac_common::algo::model::DynamicsModel;
 use rewsac_common::algo::sac::Sac;
 use rewsac_common::config::{Preset, resolve};
@@ -38,7 +38,13 @@ fn rollouts(c: &mut Criterion) {
     g.bench_function("explore N50 H5 B7 M2 HalfCheetah", |b| {
         b.iter(|| {
             let actions = Actions::Explore { sac: &mut sac, temperature: 10.0 };
-            imaginer.rollout(&model, task.as_ref(), &starts, h, m, actions, &mut rng, &mut sets);
+            imaginer.rollout(
+                Rollouts { model: &model, task: task.as_ref(), horizon: h, per_member: m },
+                &starts,
+                actions,
+                &mut rng,
+                &mut sets,
+            );
         })
     });
     g.bench_function("explore N50 H5 B7 M2 HalfCheetah 2 threads", |b| {
@@ -46,7 +52,13 @@ fn rollouts(c: &mut Criterion) {
             with_gemm_threads(2, || {
                 let actions = Actions::Explore { sac: &mut sac, temperature: 10.0 };
                 let (task, out) = (task.as_ref(), &mut sets);
-                imaginer.rollout(&model, task, &starts, h, m, actions, &mut rng, out)
+                imaginer.rollout(
+                    Rollouts { model: &model, task, horizon: h, per_member: m },
+                    &starts,
+                    actions,
+                    &mut rng,
+                    out,
+                )
             })
         })
     });

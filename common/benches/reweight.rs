@@ -10,7 +10,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use rewsac_common::algo::imagine::{Actions, Imaginer, TransitionSets};
+use rewsac_common::algo::imagine::{Actions, Imaginer, Rollouts, TransitionSets};
 use rewsac_common::algo::model::DynamicsModel;
 use rewsac_common::algo::reweight::Reweighter;
 use rewsac_common::algo::sac::{Sac, SacBatch};
@@ -65,11 +65,13 @@ fn meta_step(c: &mut Criterion) {
         .collect();
     let mut sets = TransitionSets::default();
     Imaginer::default().rollout(
-        &model,
-        task.as_ref(),
+        Rollouts {
+            model: &model,
+            task: task.as_ref(),
+            horizon: im.horizon,
+            per_member: im.samples_per_member,
+        },
         &starts,
-        im.horizon,
-        im.samples_per_member,
         Actions::Replayed(&sequences.actions),
         &mut rng,
         &mut sets,

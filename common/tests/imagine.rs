@@ -4,7 +4,7 @@
 
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use rewsac_common::algo::imagine::{Actions, Imaginer, TransitionSets};
+use rewsac_common::algo::imagine::{Actions, Imaginer, Rollouts, TransitionSets};
 use rewsac_common::algo::model::DynamicsModel;
 use rewsac_common::algo::sac::Sac;
 use rewsac_common::config::{ModelConfig, SacConfig};
@@ -69,11 +69,8 @@ fn sets_have_their_shapes_follow_a_sampled_next_state_and_use_the_tasks_reward()
     let seq = random_actions(n, act, &mut rng);
     let mut sets = TransitionSets::default();
     Imaginer::default().rollout(
-        &model,
-        task.as_ref(),
+        Rollouts { model: &model, task: task.as_ref(), horizon: H, per_member: M },
         &s0,
-        H,
-        M,
         Actions::Replayed(&seq),
         &mut rng,
         &mut sets,
@@ -157,11 +154,8 @@ fn a_rollout_stops_after_a_terminal_state() {
     let seq = random_actions(n, task.spec().act_dim, &mut rng);
     let mut sets = TransitionSets::default();
     Imaginer::default().rollout(
-        &model,
-        task.as_ref(),
+        Rollouts { model: &model, task: task.as_ref(), horizon: H, per_member: M },
         &s0,
-        H,
-        M,
         Actions::Replayed(&seq),
         &mut rng,
         &mut sets,
@@ -172,11 +166,8 @@ fn a_rollout_stops_after_a_terminal_state() {
     // From healthy starts, rollouts that end early end on a set with a terminal sample.
     let s0 = starts(task.as_mut(), n, &mut rng);
     Imaginer::default().rollout(
-        &model,
-        task.as_ref(),
+        Rollouts { model: &model, task: task.as_ref(), horizon: H, per_member: M },
         &s0,
-        H,
-        M,
         Actions::Replayed(&seq),
         &mut rng,
         &mut sets,
@@ -225,11 +216,8 @@ fn explore_rollouts_are_reproducible_by_seed() {
         let mut sets = TransitionSets::default();
         let actions = Actions::Explore { sac: &mut sac, temperature: 10.0 };
         Imaginer::default().rollout(
-            &model,
-            task.as_ref(),
+            Rollouts { model: &model, task: task.as_ref(), horizon: H, per_member: M },
             &s0,
-            H,
-            M,
             actions,
             &mut StdRng::seed_from_u64(seed),
             &mut sets,

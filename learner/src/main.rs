@@ -6,13 +6,11 @@
 //! single-process run. Started by `rewsac launch`, not by hand.
 
 use clap::Parser;
-use rewsac_common::algo::imagine::TransitionSets;
 use rewsac_common::env::make_task;
-use rewsac_common::ipc::Channel;
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::RealIntake;
 use rewsac_common::pipeline::parts::{part_due, part_path, save_part};
-use rewsac_common::pipeline::ports::{NetworksOut, SetsIn, WeightsIn};
+use rewsac_common::pipeline::ports::{ImaginedIn, NetworksOut};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::train::learner::{Deployment, Learner};
 use rewsac_common::train::load_framed;
@@ -45,46 +43,25 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     };
     let e = &ctx.endpoint;
     let mut real = RealIntake::new(e, config.pipeline.actors, dims.0, dims.1)?;
-    let mut weights = WeightsIn::new(e, &config)?;
-    let train = SetsIn::new(e, &config, dims, Channel::ImaginedTrain)?;
-    let probe = SetsIn::new(e, &config, dims, Channel::ImaginedProbe)?;
+    let mut imagined = ImaginedIn::new(e, &config, dims)?;
     let mut networks = NetworksOut::new(e, &config, dims)?;
     ctx.start(|| {
         real.connect()?;
-        weights.connect()?;
-        train.connect()?;
-        probe.connect()?;
+        imagined.connect()?;
         networks.connect()
     })?;
     // Resumed: the others start by reading the networks of the iteration before theirs.
     if first > 0 && Due::of(&config, first - 1).learning {
         networks.publish(&learner.sac().state, first - 1)?;
     }
-    let (mut max_staleness, mut sets) = (0, TransitionSets::default());
-    let mut probes = vec![TransitionSets::default(); config.reweight.probe_temperatures.len()];
+    let mut max_staleness = 0;
     for t in first..iterations(&config) {
         let due = Due::of(&config, t);
         learner.take_real(real.receive(t)?)?;
+        // During the random steps the networks do not change, and nobody reads them.
         if due.learning {
-            let mut meta = None;
-            if due.meta
-                && let Some(state) = learner.weights_mut()
-            {
-                meta = weights.take(t, state)?;
-            }
-            max_staleness = max_staleness.max(weights.staleness(t));
-            if config.run.algo.is_model_based() {
-                train.receive(t, 0, &mut sets)?;
-                learner.take_train_sets(&mut sets, meta)?;
-            }
-            if due.probes {
-                for (k, sets) in probes.iter_mut().enumerate() {
-                    probe.receive(t, k as u64, sets)?;
-                }
-                learner.take_probes(&probes)?;
-            }
+            max_staleness = max_staleness.max(imagined.feed(&due, &mut learner)?);
             learner.update()?;
-            // During the random steps the networks do not change, and nobody reads them.
             networks.publish(&learner.sac().state, t)?;
         }
         if learner.end_iteration()? {

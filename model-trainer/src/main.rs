@@ -11,7 +11,7 @@ use rewsac_common::ipc::{Channel, IpcError};
 use rewsac_common::pipeline::context::ProcessContext;
 use rewsac_common::pipeline::intake::RealIntake;
 use rewsac_common::pipeline::parts::{ModelTrainerPart, part_due, part_path, save_part};
-use rewsac_common::pipeline::ports::{NetworksIn, SetsOut};
+use rewsac_common::pipeline::ports::{ImaginedOut, NetworksIn};
 use rewsac_common::process::{ProcessArgs, exit_code};
 use rewsac_common::replay::ReplayBuffer;
 use rewsac_common::train::model_trainer::ModelTrainer;
@@ -53,14 +53,11 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
     let e = &ctx.endpoint;
     let mut real = RealIntake::new(e, config.pipeline.actors, dims.0, dims.1)?;
     let mut networks = NetworksIn::new(e, &config, Channel::Policy, false)?;
-    let [meta, train, probe] =
-        [Channel::ImaginedMeta, Channel::ImaginedTrain, Channel::ImaginedProbe]
-            .map(|c| SetsOut::new(e, &config, dims, c));
-    let (mut meta, mut train, mut probe) = (meta?, train?, probe?);
+    let mut out = ImaginedOut::new(e, &config, dims)?;
     ctx.start(|| {
         real.connect()?;
         networks.connect()?;
-        [&meta, &train, &probe].iter().try_for_each(|p| p.connect())
+        out.connect()
     })?;
     let mut sets = TransitionSets::default();
     for t in first..iterations(&config) {
@@ -75,13 +72,7 @@ fn run(args: &ProcessArgs) -> anyhow::Result<()> {
             if let Some(row) = imagined.model_row(due.env_steps) {
                 model_rows.write(&row)?;
             }
-            if let Some(sets) = imagined.meta {
-                meta.send(sets, 0, t)?;
-            }
-            train.send(&sets, 0, t)?;
-            for (k, sets) in imagined.probes.unwrap_or_default().iter().enumerate() {
-                probe.send(sets, k as u64, t)?;
-            }
+            out.send(&imagined, &sets, t)?;
         }
         if part_due(&config, t) {
             let (model, fits) = model_trainer.state();

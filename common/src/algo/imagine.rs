@@ -95,6 +95,20 @@ pub enum Actions<'a> {
     },
 }
 
+/// What every rollout of one imagination shares (MBPO's branched rollouts from real states,
+/// PETS' trajectory sampling over the ensemble's members).
+#[derive(Clone, Copy)]
+pub struct Rollouts<'a> {
+    /// The ensemble.
+    pub model: &'a DynamicsModel,
+    /// The task whose reward and termination functions score each imagined step.
+    pub task: &'a dyn Task,
+    /// `H`: steps per rollout at most.
+    pub horizon: usize,
+    /// `M`: draws from every member per start state and step.
+    pub per_member: usize,
+}
+
 /// Reusable buffers of [`Imaginer::rollout`].
 #[derive(Debug, Default)]
 pub struct Imaginer {
@@ -114,21 +128,18 @@ pub struct Imaginer {
 }
 
 impl Imaginer {
-    /// Rolls out `starts.len() / obs` rollouts for up to `horizon` steps with `per_member`
-    /// draws (`M`) from every member, appending one set per imagined step to `out` (cleared
-    /// first). Draws come from `rng`.
-    #[allow(clippy::too_many_arguments)]
+    /// Rolls out `starts.len() / obs` rollouts of `with` for up to `horizon` steps with
+    /// `per_member` draws from every member, appending one set per imagined step to `out`
+    /// (cleared first). Draws come from `rng`.
     pub fn rollout(
         &mut self,
-        model: &DynamicsModel,
-        task: &dyn Task,
+        with: Rollouts<'_>,
         starts: &[f32],
-        horizon: usize,
-        per_member: usize,
         mut actions: Actions<'_>,
         rng: &mut dyn Rng,
         out: &mut TransitionSets,
     ) {
+        let Rollouts { model, task, horizon, per_member } = with;
         let spec = task.spec();
         let (obs, act) = (spec.obs_dim, spec.act_dim);
         let members = model.ensemble.members();

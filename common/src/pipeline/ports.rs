@@ -7,6 +7,8 @@ use crate::algo::reweight::{MetaStats, ReweightState};
 use crate::algo::sac::SacState;
 use crate::config::Config;
 use crate::ipc::{Channel, Endpoint, FramePublisher, FrameSubscriber, IpcError, Stamp};
+use crate::train::learner::Learner;
+use crate::train::model_trainer::Imagined;
 use crate::train::schedule::Due;
 
 use super::codec::{
@@ -310,5 +312,117 @@ impl WeightsIn {
     /// How many iterations older than `iteration` the snapshot in use is.
     pub fn staleness(&self, iteration: u64) -> u64 {
         self.reader.staleness(iteration)
+    }
+}
+
+/// What the learner reads of the model-based processes: the weights after a meta step, the
+/// training rollouts and the probes.
+pub struct ImaginedIn {
+    weights: WeightsIn,
+    train: SetsIn,
+    probe: SetsIn,
+    sets: TransitionSets,
+    probes: Vec<TransitionSets>,
+}
+
+impl ImaginedIn {
+    /// The subscribers.
+    ///
+    /// # Errors
+    /// If one cannot be made.
+    pub fn new(endpoint: &Endpoint, config: &Config, dims: Dims) -> Result<Self, IpcError> {
+        Ok(Self {
+            weights: WeightsIn::new(endpoint, config)?,
+            train: SetsIn::new(endpoint, config, dims, Channel::ImaginedTrain)?,
+            probe: SetsIn::new(endpoint, config, dims, Channel::ImaginedProbe)?,
+            sets: TransitionSets::default(),
+            probes: vec![TransitionSets::default(); config.reweight.probe_temperatures.len()],
+        })
+    }
+
+    /// Connects them.
+    ///
+    /// # Errors
+    /// If a connection cannot be made.
+    pub fn connect(&self) -> Result<(), IpcError> {
+        self.weights.connect()?;
+        self.train.connect()?;
+        self.probe.connect()
+    }
+
+    /// Hands `learner` the model-based inputs of the learning iteration `due`, in
+    /// [`Learner`]'s order; returns how stale the weights in use are.
+    ///
+    /// # Errors
+    /// If an input does not arrive in time or is malformed, or the learner refuses it.
+    pub fn feed(&mut self, due: &Due, learner: &mut Learner) -> anyhow::Result<u64> {
+        let t = due.iteration;
+        let mut meta = None;
+        if due.meta
+            && let Some(state) = learner.weights_mut()
+        {
+            meta = self.weights.take(t, state)?;
+        }
+        if learner.is_model_based() {
+            self.train.receive(t, 0, &mut self.sets)?;
+            learner.take_train_sets(&mut self.sets, meta)?;
+        }
+        if due.probes {
+            for (k, sets) in self.probes.iter_mut().enumerate() {
+                self.probe.receive(t, k as u64, sets)?;
+            }
+            learner.take_probes(&self.probes)?;
+        }
+        Ok(self.weights.staleness(t))
+    }
+}
+
+/// The model-trainer's three `imagined/*` channels.
+pub struct ImaginedOut {
+    meta: SetsOut,
+    train: SetsOut,
+    probe: SetsOut,
+}
+
+impl ImaginedOut {
+    /// The publishers.
+    ///
+    /// # Errors
+    /// If one cannot be made.
+    pub fn new(endpoint: &Endpoint, config: &Config, dims: Dims) -> Result<Self, IpcError> {
+        Ok(Self {
+            meta: SetsOut::new(endpoint, config, dims, Channel::ImaginedMeta)?,
+            train: SetsOut::new(endpoint, config, dims, Channel::ImaginedTrain)?,
+            probe: SetsOut::new(endpoint, config, dims, Channel::ImaginedProbe)?,
+        })
+    }
+
+    /// Connects them.
+    ///
+    /// # Errors
+    /// If a connection cannot be made.
+    pub fn connect(&self) -> Result<(), IpcError> {
+        [&self.meta, &self.train, &self.probe].iter().try_for_each(|p| p.connect())
+    }
+
+    /// Sends what the model-trainer imagined in iteration `iteration`: the meta sets when
+    /// there are, the training rollouts `train`, the probes when there are.
+    ///
+    /// # Errors
+    /// If a frame cannot be sent.
+    pub fn send(
+        &mut self,
+        imagined: &Imagined<'_>,
+        train: &TransitionSets,
+        iteration: u64,
+    ) -> Result<(), IpcError> {
+        if let Some(sets) = imagined.meta {
+            self.meta.send(sets, 0, iteration)?;
+        }
+        self.train.send(train, 0, iteration)?;
+        for (k, sets) in imagined.probes.unwrap_or_default().iter().enumerate() {
+            self.probe.send(sets, k as u64, iteration)?;
+        }
+        Ok(())
     }
 }

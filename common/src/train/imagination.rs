@@ -9,7 +9,7 @@ use std::sync::atomic::AtomicBool;
 use serde::Serialize;
 
 use super::schedule::{learns_weights, probes_due};
-use crate::algo::imagine::{Actions, Imaginer, TransitionSets};
+use crate::algo::imagine::{Actions, Imaginer, Rollouts, TransitionSets};
 use crate::algo::model::{DynamicsModel, FitReport, ModelData, ModelState};
 use crate::algo::sac::Sac;
 use crate::config::Config;
@@ -148,7 +148,15 @@ impl Imagination {
         }
         let actions = Actions::Replayed(&self.sequences.actions);
         let (model, starts, out) = (&self.model, &self.starts.obs, &mut self.meta_sets);
-        roll(&mut self.imaginer, model, task, config, starts, actions, &mut rng, out);
+        roll(
+            &mut self.imaginer,
+            rollouts_of(model, task, config),
+            config.model.threads,
+            starts,
+            actions,
+            &mut rng,
+            out,
+        );
         Ok(Some(&self.meta_sets))
     }
 
@@ -172,7 +180,15 @@ impl Imagination {
         replay.sample(rollouts, &mut rng, &mut self.starts)?;
         let actions = Actions::Explore { sac, temperature: c.explore_temperature as f32 };
         let (model, starts) = (&self.model, &self.starts.obs);
-        roll(&mut self.imaginer, model, task, config, starts, actions, &mut rng, out);
+        roll(
+            &mut self.imaginer,
+            rollouts_of(model, task, config),
+            config.model.threads,
+            starts,
+            actions,
+            &mut rng,
+            out,
+        );
         Ok(())
     }
 
@@ -200,27 +216,36 @@ impl Imagination {
             replay.sample(r.probe_rollouts, &mut rng, &mut self.starts)?;
             let actions = Actions::Explore { sac: &mut *sac, temperature: temperature as f32 };
             let (model, starts) = (&self.model, &self.starts.obs);
-            roll(&mut self.imaginer, model, task, config, starts, actions, &mut rng, out);
+            roll(
+                &mut self.imaginer,
+                rollouts_of(model, task, config),
+                config.model.threads,
+                starts,
+                actions,
+                &mut rng,
+                out,
+            );
         }
         Ok(Some(&self.probe_sets))
     }
 }
 
-/// Rollouts of `imagine.horizon` steps with `imagine.samples_per_member` draws per member
-/// from every start state, on `model.threads` (the members' and the policy's products split).
-#[allow(clippy::too_many_arguments)]
+/// The rollouts of `config`'s imagination: `imagine.horizon` steps with
+/// `imagine.samples_per_member` draws per member from every start state.
+fn rollouts_of<'a>(model: &'a DynamicsModel, task: &'a dyn Task, config: &Config) -> Rollouts<'a> {
+    let c = &config.imagine;
+    Rollouts { model, task, horizon: c.horizon, per_member: c.samples_per_member }
+}
+
+/// [`Imaginer::rollout`] on `model.threads` (the members' and the policy's products split).
 fn roll(
     imaginer: &mut Imaginer,
-    model: &DynamicsModel,
-    task: &dyn Task,
-    config: &Config,
+    with: Rollouts<'_>,
+    threads: usize,
     starts: &[f32],
     actions: Actions<'_>,
     rng: &mut dyn rand::Rng,
     out: &mut TransitionSets,
 ) {
-    let c = &config.imagine;
-    with_gemm_threads(config.model.threads, || {
-        imaginer.rollout(model, task, starts, c.horizon, c.samples_per_member, actions, rng, out)
-    });
+    with_gemm_threads(threads, || imaginer.rollout(with, starts, actions, rng, out));
 }

@@ -1,20 +1,22 @@
-//! The single-process trainer, the reference loop of every algorithm, writing the run
-//! directory of docs/design.md §7; and the role functions of Algorithm 1 that it and the
-//! pipeline's processes both run.
+//! The roles of Algorithm 1, one type each with one method per iteration, and the
+//! single-process trainer, their composition, writing the run directory of
+//! docs/design.md §7; the pipeline's processes run the same roles one each.
 //!
+//! - The roles: [`actor::Actor`] (an actor's env steps, into a [`real_batch`]),
+//!   [`model_trainer::ModelTrainer`] (the ensemble's fit and the rollouts, through
+//!   [`imagination`]), [`weight_meta::WeightMeta`] (the meta step) and [`learner::Learner`]
+//!   (the replay buffer, the pool and the weighted updates of [`imaginary_learner`], the
+//!   metrics); [`schedule::Due`]: what falls due in an iteration, which every role asks.
+//! - [`Trainer`]: the roles composed in one process; [`train`]: its loop.
 //! - [`RunDir`]: the directory layout, `config.toml`, metrics streams, `summary.json`.
 //! - [`Checkpoint`]: everything a run needs to continue bit-exactly (`--resume`).
-//! - [`evaluate()`]: deterministic evaluation episodes.
-//! - [`Trainer`]: Algorithm 1 as one type with public phase functions; [`train`]: its loop.
+//! - [`evaluate()`]: deterministic evaluation episodes; [`episodes`]: returns followed from
+//!   the rows.
 //! - [`diagnostics`]: the weights' metrics rows (quantiles, by depth, probes).
 //! - [`resources`]: a run's cost per checkpoint: env steps/s, fit share, memory, checkpoint size.
 //! - [`tensorboard`]: every metrics stream as TensorBoard scalars, in `RUN_DIR/tensorboard/`.
 //! - [`trace`]: SAC's loop with every draw written down, for lockstep comparisons with a
 //!   reference implementation.
-//! - The roles: [`actor`] (an actor's env steps) and [`real_batch`] (their rows),
-//!   [`episodes`] (returns followed from the rows), [`imagination`] (the model-trainer's
-//!   fit and rollouts), [`weight_meta`] (the meta step), [`imaginary_learner`] (the pool and
-//!   the weighted updates), [`schedule`] (when periodic phases fall due).
 //!
 //! Every random draw comes from a stream keyed by the run's seed and a counter — the env step
 //! for actions, the episode for resets, the update for minibatches and noise — so a resumed

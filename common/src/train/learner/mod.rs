@@ -307,6 +307,11 @@ impl Learner {
         self.last_eval.as_ref().map(|e| e.return_mean)
     }
 
+    /// Whether it learns from imagined rollouts too (PE-SAC, ReW-PE-SAC).
+    pub fn is_model_based(&self) -> bool {
+        self.imaginary.is_some()
+    }
+
     /// The SAC learner (critics, policy, temperature).
     pub fn sac(&self) -> &Sac<f32> {
         &self.sac
