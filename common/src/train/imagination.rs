@@ -147,16 +147,11 @@ impl Imagination {
             self.starts.obs.extend_from_slice(&self.sequences.obs[first..first + obs]);
         }
         let actions = Actions::Replayed(&self.sequences.actions);
-        let (model, starts, out) = (&self.model, &self.starts.obs, &mut self.meta_sets);
-        roll(
-            &mut self.imaginer,
-            rollouts_of(model, task, config),
-            config.model.threads,
-            starts,
-            actions,
-            &mut rng,
-            out,
-        );
+        let (with, starts) = (rollouts_of(&self.model, task, config), &self.starts.obs);
+        let (imaginer, out) = (&mut self.imaginer, &mut self.meta_sets);
+        with_gemm_threads(config.model.threads, || {
+            imaginer.rollout(with, starts, actions, &mut rng, out)
+        });
         Ok(Some(&self.meta_sets))
     }
 
@@ -179,16 +174,11 @@ impl Imagination {
         let rollouts = c.rollouts * config.pipeline.steps_per_iteration() as usize;
         replay.sample(rollouts, &mut rng, &mut self.starts)?;
         let actions = Actions::Explore { sac, temperature: c.explore_temperature as f32 };
-        let (model, starts) = (&self.model, &self.starts.obs);
-        roll(
-            &mut self.imaginer,
-            rollouts_of(model, task, config),
-            config.model.threads,
-            starts,
-            actions,
-            &mut rng,
-            out,
-        );
+        let (with, starts) = (rollouts_of(&self.model, task, config), &self.starts.obs);
+        let imaginer = &mut self.imaginer;
+        with_gemm_threads(config.model.threads, || {
+            imaginer.rollout(with, starts, actions, &mut rng, out)
+        });
         Ok(())
     }
 
@@ -215,37 +205,20 @@ impl Imagination {
         for (&temperature, out) in r.probe_temperatures.iter().zip(&mut self.probe_sets) {
             replay.sample(r.probe_rollouts, &mut rng, &mut self.starts)?;
             let actions = Actions::Explore { sac: &mut *sac, temperature: temperature as f32 };
-            let (model, starts) = (&self.model, &self.starts.obs);
-            roll(
-                &mut self.imaginer,
-                rollouts_of(model, task, config),
-                config.model.threads,
-                starts,
-                actions,
-                &mut rng,
-                out,
-            );
+            let (with, starts) = (rollouts_of(&self.model, task, config), &self.starts.obs);
+            let imaginer = &mut self.imaginer;
+            with_gemm_threads(config.model.threads, || {
+                imaginer.rollout(with, starts, actions, &mut rng, out)
+            });
         }
         Ok(Some(&self.probe_sets))
     }
 }
 
 /// The rollouts of `config`'s imagination: `imagine.horizon` steps with
-/// `imagine.samples_per_member` draws per member from every start state.
+/// `imagine.samples_per_member` draws per member from every start state, run on
+/// `model.threads` (the members' and the policy's products split).
 fn rollouts_of<'a>(model: &'a DynamicsModel, task: &'a dyn Task, config: &Config) -> Rollouts<'a> {
     let c = &config.imagine;
     Rollouts { model, task, horizon: c.horizon, per_member: c.samples_per_member }
-}
-
-/// [`Imaginer::rollout`] on `model.threads` (the members' and the policy's products split).
-fn roll(
-    imaginer: &mut Imaginer,
-    with: Rollouts<'_>,
-    threads: usize,
-    starts: &[f32],
-    actions: Actions<'_>,
-    rng: &mut dyn rand::Rng,
-    out: &mut TransitionSets,
-) {
-    with_gemm_threads(threads, || imaginer.rollout(with, starts, actions, rng, out));
 }

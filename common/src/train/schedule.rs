@@ -119,7 +119,7 @@ pub fn crossed(env_steps: u64, steps_per_iteration: u64, offset: u64, period: u6
 
 #[cfg(test)]
 mod tests {
-    use super::{crossed, policy_of};
+    use super::{Due, crossed, fit_due, meta_due, policy_of};
     use crate::config::{Overrides, Preset, resolve};
 
     #[test]
@@ -135,6 +135,27 @@ mod tests {
         assert_eq!(taken[6], (6, Some(5)));
         config.sac.random_steps = 0;
         assert_eq!((policy_of(&config, 0), policy_of(&config, 1)), (None, Some(0)));
+    }
+
+    #[test]
+    fn an_iterations_schedule_is_the_one_of_the_env_steps_it_ends_at() {
+        let mut config = resolve(Preset::Smoke, &Overrides::default()).unwrap();
+        config.run.algo = crate::config::Algo::RewPeSac;
+        (config.sac.random_steps, config.pipeline.actors, config.pipeline.steps_per_actor) =
+            (10, 2, 3);
+        (config.model.train_every, config.reweight.meta_every) = (12, 6);
+        let due: Vec<Due> = (0..12).map(|t| Due::of(&config, t)).collect();
+        for d in &due {
+            assert_eq!(d.env_steps, (d.iteration + 1) * 6);
+            assert_eq!(Due::ending_at(&config, d.env_steps), *d);
+            assert_eq!(d.learning, d.env_steps >= 10);
+            assert_eq!(d.fit, d.learning && fit_due(&config, d.env_steps));
+            assert_eq!(d.meta, d.learning && meta_due(&config, d.env_steps));
+        }
+        // Learning from iteration 1 (12 env steps); fits where 10 + 12m falls in the iteration.
+        let fits: Vec<u64> = due.iter().filter(|d| d.fit).map(|d| d.iteration).collect();
+        assert_eq!(fits, [1, 3, 5, 7, 9, 11]);
+        assert_eq!((due[1].policy_of, due[2].policy_of), (None, Some(1)));
     }
 
     #[test]

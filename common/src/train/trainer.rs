@@ -250,9 +250,8 @@ impl Trainer {
         let Some(model_trainer) = self.model_trainer.as_mut() else { return Ok(None) };
         let (sac, replay) = self.learner.shared();
         let train = &mut self.train_sets;
-        let Some(imagined) = model_trainer.imagine(due, replay, sac, train, &self.never)? else {
-            unreachable!("nothing stops a single process's fit")
-        };
+        let imagined = model_trainer.imagine(due, replay, sac, train, &self.never)?;
+        let imagined = imagined.ok_or_else(|| anyhow::anyhow!("a model fit was stopped"))?;
         let mut meta = None;
         if let Some(weight_meta) = self.weight_meta.as_mut() {
             if let Some(meta_sets) = imagined.meta {
