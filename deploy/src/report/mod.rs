@@ -2,8 +2,8 @@
 //! directories of one experiment or several (a comparison that spans grids, such as the model
 //! depth's 2-layer runs beside another grid's 4-layer ones), into `EXPERIMENT_DIR/report/`. The table: per task and algorithm (with its
 //! variant), the final performance, the evaluation return averaged over each run's last 5000
-//! env steps (the paper's Table 1), as mean ± std over seeds (`table.md`, `table.csv`, and
-//! printed). The figures, per task: learning curves (`curves-<task>.png`), the real-sample
+//! env steps (the paper's Table 1), as mean ± std over seeds, and Welch's t-tests of the
+//! orderings the paper claims (`table.md`, `table.csv`, and printed). The figures, per task: learning curves (`curves-<task>.png`), the real-sample
 //! critic loss (`critic-loss-<task>.png`), and ReW-PE-SAC's weight quartiles over training
 //! (`weights-<task>.png`) and median weights by rollout depth and by `λ_e` over the final
 //! window (`weight-by-depth-<task>.png`, `weight-by-temperature-<task>.png`); where model-based
@@ -14,6 +14,7 @@
 mod figures;
 mod results;
 mod table;
+mod welch;
 
 use std::path::{Path, PathBuf};
 

@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 
 use super::RunResult;
+use super::welch::welch;
 
 /// Mean and sample standard deviation (0 for one value).
 pub(crate) fn mean_std(xs: &[f64]) -> (f64, f64) {
@@ -67,7 +68,54 @@ pub(crate) fn tables(results: &[RunResult]) -> (String, String) {
         }
         md.push('\n');
     }
+    md.push_str(&comparisons(results));
     (md, csv)
+}
+
+/// Whether the paper's claims compare runs labelled `a` and `b` of algorithms `algo_a` and
+/// `algo_b`: ReW-PE-SAC against PE-SAC and PE-SAC against SAC within one variant, and an
+/// algorithm's variant against the algorithm (the model depth).
+fn compared((a, algo_a): (&str, &str), (b, algo_b): (&str, &str)) -> bool {
+    let variant = |label: &str, algo: &str| label.strip_prefix(algo).unwrap_or("").to_string();
+    let (va, vb) = (variant(a, algo_a), variant(b, algo_b));
+    let ordered = matches!((algo_a, algo_b), ("rew-pe-sac", "pe-sac") | ("pe-sac", "sac"));
+    (ordered && va == vb) || (algo_a == algo_b && !va.is_empty() && vb.is_empty())
+}
+
+/// Welch's tests of the final performance between the labels [`compared`] pairs, per task;
+/// empty when no pair has two seeds or more on both sides.
+fn comparisons(results: &[RunResult]) -> String {
+    let mut rows = String::new();
+    for task in distinct(results.iter().map(|r| &r.task)) {
+        let of_task: Vec<&RunResult> = results.iter().filter(|r| &r.task == task).collect();
+        let labels = distinct(of_task.iter().map(|r| &r.label));
+        let algo = |label: &str| of_task.iter().find(|r| r.label == label).map(|r| r.algo.clone());
+        let values = |label: &str| -> Vec<f64> {
+            of_task.iter().filter(|r| r.label == label).map(|r| r.final_return).collect()
+        };
+        for a in &labels {
+            for b in &labels {
+                let (Some(algo_a), Some(algo_b)) = (algo(a), algo(b)) else { continue };
+                if !compared((a, &algo_a), (b, &algo_b)) {
+                    continue;
+                }
+                let (xs, ys) = (values(a), values(b));
+                if let Some(w) = welch(&xs, &ys) {
+                    let (n_a, n_b) = (xs.len(), ys.len());
+                    let _ = writeln!(
+                        rows,
+                        "| {task} | {a} vs {b} (n = {n_a}, {n_b}) | {:.1} | {:.2} | {:.1} | {:.3} |",
+                        w.difference, w.t, w.df, w.p
+                    );
+                }
+            }
+        }
+    }
+    if rows.is_empty() {
+        return rows;
+    }
+    let head = "\nWelch's t-tests of the final performance (two-sided), for the orderings the paper claims and for each variant against its algorithm:\n\n| task | comparison | difference of means | t | df | p |\n|---|---|---|---|---|---|\n";
+    format!("{head}{rows}")
 }
 
 #[cfg(test)]
@@ -111,5 +159,32 @@ mod tests {
         assert_eq!(lines[4], "| Hopper | 2.0 ± 1.4 (n = 2) | 10.0 ± 0.0 (n = 1) |");
         assert_eq!(lines[5], "| Swimmer | 5.0 ± 0.0 (n = 1) | – |");
         assert!(csv.contains("Hopper,sac,2,2,1.4142135623730951,0,1:1 2:3\n"), "{csv}");
+        assert!(!md.contains("Welch"), "one PE-SAC seed: no test");
+    }
+
+    #[test]
+    fn the_paper_s_orderings_and_each_variant_against_its_algorithm_are_tested() {
+        let mut results = Vec::new();
+        for (seed, (pe, rew, sac)) in [(1, (1.0, 4.0, 0.0)), (2, (2.0, 6.0, 1.0))] {
+            results.push(result("Ant", "pe-sac", seed, pe));
+            results.push(result("Ant", "rew-pe-sac", seed, rew));
+            results.push(result("Ant", "sac", seed, sac));
+            let mut shallow = result("Ant", "pe-sac", seed, pe - 1.0);
+            shallow.label = "pe-sac-model-2-layers".into();
+            results.push(shallow);
+        }
+        let (md, _) = tables(&results);
+        let rows: Vec<&str> = md.lines().filter(|l| l.contains(" vs ")).collect();
+        // Spreads 0.5 (PE-SAC, SAC) and 2 (ReW-PE-SAC), two seeds each: with equal spreads
+        // ν = 2 and p = 1 − t/√(2 + t²); ReW-PE-SAC's p by integrating Student's density.
+        assert_eq!(
+            rows,
+            [
+                "| Ant | pe-sac vs sac (n = 2, 2) | 1.0 | 1.41 | 2.0 | 0.293 |",
+                "| Ant | rew-pe-sac vs pe-sac (n = 2, 2) | 3.5 | 3.13 | 1.5 | 0.129 |",
+                "| Ant | pe-sac-model-2-layers vs pe-sac (n = 2, 2) | -1.0 | -1.41 | 2.0 | 0.293 |",
+            ],
+            "{md}"
+        );
     }
 }
