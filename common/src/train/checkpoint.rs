@@ -22,8 +22,11 @@ use crate::checksum::fnv1a;
 use crate::replay::ReplayBuffer;
 
 const MAGIC: &[u8; 8] = b"RWSCKPT\0";
-/// The checkpoint format this build writes and reads.
-pub const CHECKPOINT_VERSION: u32 = 4;
+/// The checkpoint format this build writes (and the only one it reads for a pipeline's parts).
+pub const CHECKPOINT_VERSION: u32 = 5;
+/// The oldest format of a run's `latest.bin` this build reads: format 5 changed only the
+/// pipeline learner's part (the learner's state, where it was a whole checkpoint).
+const OLDEST_RUN_CHECKPOINT: u32 = 4;
 const HEADER: usize = 8 + 4 + 8 + 8;
 
 /// Everything a run needs to continue exactly where it stopped.
@@ -161,12 +164,14 @@ pub enum CheckpointError {
         reason: String,
     },
     /// Another format version.
-    #[error("{} is checkpoint format version {found}; this build reads version {CHECKPOINT_VERSION}", path.display())]
+    #[error("{} is checkpoint format version {found}; this build reads {}", path.display(), readable(*oldest))]
     Version {
         /// The file.
         path: PathBuf,
         /// The version in the file.
         found: u32,
+        /// The oldest version this build reads for such a file.
+        oldest: u32,
     },
     /// The payload was altered.
     #[error("{} is corrupted: checksum {found:#018x} in the header, {computed:#018x} computed", path.display())]
@@ -196,7 +201,7 @@ impl Checkpoint {
 
     /// Reads and checks a checkpoint.
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        load_framed(path)
+        decode(path, &read_framed_since(path, OLDEST_RUN_CHECKPOINT)?)
     }
 }
 
@@ -220,6 +225,19 @@ pub fn save_framed<T: Serialize>(value: &T, path: &Path) -> anyhow::Result<()> {
 /// If it cannot be read, is not in the checkpoint format, is of another version or was
 /// altered.
 pub fn read_framed(path: &Path) -> Result<Vec<u8>, CheckpointError> {
+    read_framed_since(path, CHECKPOINT_VERSION)
+}
+
+/// The versions `oldest` to [`CHECKPOINT_VERSION`], in words.
+fn readable(oldest: u32) -> String {
+    match oldest == CHECKPOINT_VERSION {
+        true => format!("version {CHECKPOINT_VERSION}"),
+        false => format!("versions {oldest} to {CHECKPOINT_VERSION}"),
+    }
+}
+
+/// [`read_framed`], accepting the format versions from `oldest` on.
+fn read_framed_since(path: &Path, oldest: u32) -> Result<Vec<u8>, CheckpointError> {
     let bytes = std::fs::read(path)
         .map_err(|error| CheckpointError::Read { path: path.to_path_buf(), error })?;
     let not = |reason: String| CheckpointError::NotACheckpoint { path: path.to_path_buf(), reason };
@@ -230,8 +248,8 @@ pub fn read_framed(path: &Path) -> Result<Vec<u8>, CheckpointError> {
         bytes[at..at + n].iter().rev().fold(0, |v, &b| v << 8 | u64::from(b))
     };
     let version = word(8, 4) as u32;
-    if version != CHECKPOINT_VERSION {
-        return Err(CheckpointError::Version { path: path.to_path_buf(), found: version });
+    if !(oldest..=CHECKPOINT_VERSION).contains(&version) {
+        return Err(CheckpointError::Version { path: path.to_path_buf(), found: version, oldest });
     }
     let (len, found) = (word(12, 8), word(20, 8));
     let payload = &bytes[HEADER..];
@@ -251,10 +269,43 @@ pub fn read_framed(path: &Path) -> Result<Vec<u8>, CheckpointError> {
 /// If it cannot be read, is not in the checkpoint format, is of another version, was altered,
 /// or does not decode as a `T`.
 pub fn load_framed<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, CheckpointError> {
-    let bytes = read_framed(path)?;
+    decode(path, &read_framed(path)?)
+}
+
+/// The payload of `bytes`, a file [`read_framed`] checked, as a `T`.
+fn decode<T: serde::de::DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, CheckpointError> {
     let (value, _) =
         bincode::serde::decode_from_slice(&bytes[HEADER..], bincode::config::standard()).map_err(
             |e| CheckpointError::Decode { path: path.to_path_buf(), message: e.to_string() },
         )?;
     Ok(value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{CHECKPOINT_VERSION, read_framed, read_framed_since, save_framed};
+
+    /// A framed file at `path` whose header names format `version`.
+    fn framed_as(version: u32, path: &std::path::Path) {
+        save_framed(&(7u64, "part".to_string()), path).unwrap();
+        let mut bytes = std::fs::read(path).unwrap();
+        bytes[8..12].copy_from_slice(&version.to_le_bytes());
+        std::fs::write(path, bytes).unwrap();
+    }
+
+    #[test]
+    fn a_part_must_be_of_this_format_and_a_run_checkpoint_may_be_of_the_one_before() {
+        let dir = std::env::temp_dir().join(format!("rewsac-framed-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("part.bin");
+        assert_eq!(CHECKPOINT_VERSION, 5);
+        framed_as(4, &path);
+        let refused = read_framed(&path).unwrap_err().to_string();
+        assert!(refused.ends_with("is checkpoint format version 4; this build reads version 5"));
+        assert!(read_framed_since(&path, 4).is_ok(), "a version-4 latest.bin still loads");
+        framed_as(3, &path);
+        let refused = read_framed_since(&path, 4).unwrap_err().to_string();
+        assert!(refused.ends_with("version 3; this build reads versions 4 to 5"), "{refused}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
