@@ -10,8 +10,10 @@ finished: its last evaluation, marked) with mean ± std over finished seeds, and
 averaged over the last 5000 env steps as the paper's Table 1 does; then ReW-PE-SAC's
 weights against the paper's three findings: median weight by depth h, median weight of the
 probe sets by λ_e, and the real-sample critic loss per episode against PE-SAC's; the critics'
-largest q_mean against the discounted return to go (overestimation); and a summary of each
-finding per seed (how often it holds), so that the closing note can quote one line. The
+largest q_mean against the discounted return to go (overestimation); a summary of each
+finding per seed (how often it holds), so that the closing note can quote one line; and the
+tests across seeds: exact permutation tests of ReW-PE-SAC against PE-SAC (final return, mean
+real-sample critic loss) and exact sign-flip tests of the per-seed depth and λ_e statistics. The
 ablation (rew-pe-sac-normalized) gets ReW-PE-SAC's rows wherever it has a run.
 """
 import argparse
@@ -66,6 +68,28 @@ def spearman(xs, ys):
     return 1 - 6 * sum((a - b) ** 2 for a, b in zip(rx, ry)) / (n * (n * n - 1))
 
 
+def permutation_p(xs, ys):
+    """Exact two-sided permutation test of mean(xs) − mean(ys): the share of the splits of the
+    pooled values into groups of their sizes whose difference is at least as large."""
+    pooled, n = xs + ys, len(xs)
+    observed = abs(statistics.mean(xs) - statistics.mean(ys))
+    splits = list(itertools.combinations(range(len(pooled)), n))
+    extreme = 0
+    for chosen in splits:
+        a = [pooled[i] for i in chosen]
+        b = [pooled[i] for i in range(len(pooled)) if i not in chosen]
+        extreme += abs(statistics.mean(a) - statistics.mean(b)) >= observed - 1e-12
+    return extreme / len(splits)
+
+
+def sign_flip_p(ds):
+    """Exact two-sided sign-flip test of mean(ds) = 0 (per-seed differences)."""
+    observed = abs(statistics.mean(ds))
+    flips = list(itertools.product((1, -1), repeat=len(ds)))
+    extreme = sum(abs(statistics.mean(s * d for s, d in zip(f, ds))) >= observed - 1e-12 for f in flips)
+    return extreme / len(flips)
+
+
 def mean_std(xs):
     if not xs:
         return "–"
@@ -106,6 +130,7 @@ def returns_table(task, title, cell):
 
 for task in TASKS:
     findings = []  # one line per seed and finding, printed at the end of the task
+    seed_losses, seed_depth, seed_rhos = {}, [], []  # per-seed statistics for the tests across seeds
     returns_table(task, "evaluation return at 20k env steps", at_20k)
     returns_table(task, "evaluation return averaged over the last 5000 env steps (evaluations ≥ 15k)",
                   last_5000)
@@ -153,6 +178,9 @@ for task in TASKS:
             cells = " ".join(f"{b * 2.5:g}k–: {statistics.mean(v):.3g}" for b, v in sorted(bins.items()))
             overall = f"mean {statistics.mean(by_step.values()):.3g} over {len(by_step)}"
             print(f"  {algo:<10} {overall}; {cells}")
+        for algo in ("rew-pe-sac", "pe-sac"):
+            if losses[algo]:
+                seed_losses.setdefault(algo, []).append(statistics.mean(losses[algo].values()))
         for algo in REWEIGHTED:
             common = sorted(set(losses[algo]) & set(losses["pe-sac"]))
             if common:
@@ -180,6 +208,8 @@ for task in TASKS:
         if w:
             # Compared, not differenced, as the weights span decades: deepest against shallowest.
             lower = sum(r["median_weight_by_depth"][-1] < r["median_weight_by_depth"][0] for r in w)
+            if algo == "rew-pe-sac":
+                seed_depth.append(lower / len(w) - 0.5)
             findings.append((0, seed, f"{algo}: median weight at depth H−1 below depth 0 in "
                                       f"{lower} of {len(w)} iterations"
                                       + sampled(run(algo, task, seed), "weights")))
@@ -187,9 +217,31 @@ for task in TASKS:
         if probes:
             rhos = [spearman(p["temperatures"], p["median_weight"]) for p in probes]
             negative = sum(rho < 0 for rho in rhos)
+            if algo == "rew-pe-sac":
+                seed_rhos.append(statistics.mean(rhos))
             findings.append((1, seed, f"{algo}: weights fall with λ_e (Spearman ρ < 0) in "
                                       f"{negative} of {len(rhos)} probes, mean ρ "
                                       f"{statistics.mean(rhos):+.2f}"))
     # By finding (depth, λ_e, critic loss), then by seed; ReW-PE-SAC before the ablation.
     for _, seed, text in sorted(findings, key=lambda f: f[:2]):
         print(f"seed {seed}: {text}")
+
+    # With 3 seeds a side the smallest two-sided p is 0.1 (permutation) and 0.25 (sign flip).
+    print(f"\n## {task}: across seeds (exact tests)")
+    finals = {a: [v for seed in SEEDS if (v := last_5000(run(a, task, seed))[1]) is not None]
+              for a in ("rew-pe-sac", "pe-sac")}
+    pairs = [("final return, last 5000 env steps", finals),
+             ("mean real-sample critic loss per episode", seed_losses)]
+    for what, by_algo in pairs:
+        rew, pe = by_algo.get("rew-pe-sac", []), by_algo.get("pe-sac", [])
+        if len(rew) >= 2 and len(pe) >= 2:
+            num = lambda x: f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}"
+            spread = lambda v: f"{num(statistics.mean(v))} ± {num(statistics.stdev(v))}"
+            print(f"{what}: ReW-PE-SAC {spread(rew)} vs PE-SAC {spread(pe)} (n = {len(rew)}, "
+                  f"{len(pe)}), permutation p = {permutation_p(rew, pe):.2f}")
+    if len(seed_depth) >= 2:
+        print(f"weights fall with depth: share of iterations with w(H−1) < w(0), minus 1/2, per seed "
+              f"{', '.join(f'{d:+.2f}' for d in seed_depth)}; sign-flip p = {sign_flip_p(seed_depth):.2f}")
+    if len(seed_rhos) >= 2:
+        print(f"weights fall with λ_e: mean Spearman ρ per seed {', '.join(f'{r:+.2f}' for r in seed_rhos)};"
+              f" sign-flip p = {sign_flip_p(seed_rhos):.2f}")
