@@ -1,6 +1,7 @@
 //! The learner's half of one iteration of Algorithm 1, in the order both the single process
-//! and the learner process call it: [`Learner::take_real`], [`Learner::take_weights`] after a
-//! meta step, [`Learner::take_train_sets`], [`Learner::take_probes`], [`Learner::update`],
+//! and the learner process call it: [`Learner::take_real`]; after a meta step the weights
+//! ([`Learner::take_weights`], or a snapshot decoded into [`Learner::weights_mut`]);
+//! [`Learner::take_train_sets`], [`Learner::take_probes`], [`Learner::update`],
 //! [`Learner::end_iteration`].
 
 use super::Learner;

@@ -340,7 +340,7 @@ impl Learner {
         self.events.clone()
     }
 
-    /// The `model` stream (the single process writes the model-trainer's rows to it).
+    /// Its metrics streams (the single process writes the model-trainer's rows to `model`).
     pub(super) fn streams_mut(&mut self) -> &mut MetricStreams {
         &mut self.streams
     }
