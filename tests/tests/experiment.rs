@@ -72,10 +72,19 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     let report = Command::new(bin("rewsac")).arg("report").arg(&out).output().unwrap();
     assert!(report.status.success(), "{}", stderr(&report));
     let table = std::fs::read_to_string(out.join("report/table.md")).unwrap();
-    let lines: Vec<&str> = table.lines().filter(|l| l.starts_with('|')).collect();
+    // The performance table, then Welch's tests: blocks of `|` lines.
+    let blocks: Vec<Vec<&str>> = table
+        .split("\n\n")
+        .map(|b| b.lines().filter(|l| l.starts_with('|')).collect::<Vec<_>>())
+        .filter(|b| !b.is_empty())
+        .collect();
+    let lines = &blocks[0];
     assert_eq!(lines[0], "| task | sac | pe-sac | pe-sac-model-1-layer | rew-pe-sac |", "{table}");
     assert_eq!(lines.len(), 3, "a header, its rule and one row per task: {table}");
     assert!(lines[2].starts_with("| InvertedPendulum-v5 |"), "{table}");
+    let tests: Vec<&str> = blocks[1][2..].iter().map(|l| l.split(" | ").nth(1).unwrap()).collect();
+    let pairs = ["pe-sac vs sac", "pe-sac-model-1-layer vs pe-sac", "rew-pe-sac vs pe-sac"];
+    assert_eq!(tests, pairs.map(|p| format!("{p} (n = 2, 2)")), "the claimed pairs: {table}");
     // The CSV's SAC cell from the runs' own evaluations (all within the last 5000 steps).
     let final_return = |run: &str| {
         let evals = std::fs::read_to_string(out.join(run).join("metrics/eval.jsonl")).unwrap();
