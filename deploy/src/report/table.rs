@@ -102,10 +102,14 @@ fn comparisons(results: &[RunResult]) -> String {
                 let (xs, ys) = (values(a), values(b));
                 if let Some(w) = welch(&xs, &ys) {
                     let (n_a, n_b) = (xs.len(), ys.len());
+                    let p = match w.p < 0.001 {
+                        true => "< 0.001".to_string(),
+                        false => format!("{:.3}", w.p),
+                    };
                     let _ = writeln!(
                         rows,
-                        "| {task} | {a} vs {b} (n = {n_a}, {n_b}) | {:.1} | {:.2} | {:.1} | {:.3} |",
-                        w.difference, w.t, w.df, w.p
+                        "| {task} | {a} vs {b} (n = {n_a}, {n_b}) | {:.1} | {:.2} | {:.1} | {p} |",
+                        w.difference, w.t, w.df
                     );
                 }
             }
@@ -160,6 +164,20 @@ mod tests {
         assert_eq!(lines[5], "| Swimmer | 5.0 ± 0.0 (n = 1) | – |");
         assert!(csv.contains("Hopper,sac,2,2,1.4142135623730951,0,1:1 2:3\n"), "{csv}");
         assert!(!md.contains("Welch"), "one PE-SAC seed: no test");
+    }
+
+    #[test]
+    fn a_p_value_below_a_thousandth_is_said_so() {
+        let results = [(1, 100.0, 0.0), (2, 101.0, 1.0), (3, 100.5, 0.5)]
+            .map(|(seed, pe, sac)| {
+                [result("Ant", "pe-sac", seed, pe), result("Ant", "sac", seed, sac)]
+            })
+            .concat();
+        let (md, _) = tables(&results);
+        assert!(
+            md.contains("| Ant | pe-sac vs sac (n = 3, 3) | 100.0 | 244.95 | 4.0 | < 0.001 |"),
+            "{md}"
+        );
     }
 
     #[test]
