@@ -8,7 +8,6 @@ use std::sync::atomic::AtomicBool;
 
 use serde::Serialize;
 
-use super::schedule::{learns_weights, probes_due};
 use crate::algo::imagine::{Actions, Imaginer, Rollouts, TransitionSets};
 use crate::algo::model::{DynamicsModel, FitReport, ModelData, ModelState};
 use crate::algo::sac::Sac;
@@ -42,7 +41,6 @@ impl<'a> ModelRow<'a> {
 pub struct Imagination {
     model: DynamicsModel,
     fits: u64,
-    reweighting: bool,
     imaginer: Imaginer,
     meta_sets: TransitionSets,
     probe_sets: Vec<TransitionSets>,
@@ -57,7 +55,6 @@ impl Imagination {
         Self {
             model: DynamicsModel::new(obs_dim, act_dim, &config.model, &mut rng),
             fits: 0,
-            reweighting: learns_weights(config),
             imaginer: Imaginer::default(),
             meta_sets: TransitionSets::default(),
             probe_sets: Vec::new(),
@@ -123,7 +120,7 @@ impl Imagination {
     }
 
     /// `N_e` rollouts from real start states along their real action sequences (Algorithm
-    /// 1's first imagination): the sets of the meta step. `None` without a weight network.
+    /// 1's first imagination): the sets of the meta step, when one is due.
     ///
     /// # Errors
     /// If the replay buffer holds no run of `imagine.horizon` steps yet.
@@ -133,10 +130,7 @@ impl Imagination {
         env_step: u64,
         task: &dyn Task,
         replay: &ReplayBuffer,
-    ) -> anyhow::Result<Option<&TransitionSets>> {
-        if !self.reweighting {
-            return Ok(None);
-        }
+    ) -> anyhow::Result<()> {
         let (h, r) = (config.imagine.horizon, &config.reweight);
         let mut rng = stream(config.run.seed, Role::MetaImagine, env_step);
         replay.sample_subsequences(h, r.meta_rollouts, &mut rng, &mut self.sequences)?;
@@ -152,7 +146,7 @@ impl Imagination {
         with_gemm_threads(config.model.threads, || {
             imaginer.rollout(with, starts, actions, &mut rng, out)
         });
-        Ok(Some(&self.meta_sets))
+        Ok(())
     }
 
     /// `N_t` explore rollouts per env step of the iteration from real start states, into
@@ -184,7 +178,7 @@ impl Imagination {
 
     /// ReW-PE-SAC, every `reweight.probe_every` env steps: `reweight.probe_rollouts` explore
     /// rollouts at each of `reweight.probe_temperatures`, from their own stream (probes never
-    /// feed training); `None` when none is due.
+    /// feed training), when they are due.
     ///
     /// # Errors
     /// If the replay buffer is empty.
@@ -195,10 +189,7 @@ impl Imagination {
         task: &dyn Task,
         replay: &ReplayBuffer,
         sac: &mut Sac<f32>,
-    ) -> anyhow::Result<Option<&[TransitionSets]>> {
-        if !probes_due(config, env_step) {
-            return Ok(None);
-        }
+    ) -> anyhow::Result<()> {
         let r = &config.reweight;
         let mut rng = stream(config.run.seed, Role::Probe, env_step);
         self.probe_sets.resize_with(r.probe_temperatures.len(), TransitionSets::default);
@@ -211,7 +202,7 @@ impl Imagination {
                 imaginer.rollout(with, starts, actions, &mut rng, out)
             });
         }
-        Ok(Some(&self.probe_sets))
+        Ok(())
     }
 }
 

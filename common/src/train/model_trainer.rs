@@ -109,21 +109,19 @@ impl ModelTrainer {
             };
             fit = Some(report);
         }
-        let meta = match due.meta {
-            true => imagination.imagine_meta(config, step, task, replay)?.is_some(),
-            false => false,
-        };
+        if due.meta {
+            imagination.imagine_meta(config, step, task, replay)?;
+        }
         imagination.imagine_train(config, step, task, replay, sac, train)?;
-        let probes = match due.probes {
-            true => imagination.imagine_probes(config, step, task, replay, sac)?.is_some(),
-            false => false,
-        };
+        if due.probes {
+            imagination.imagine_probes(config, step, task, replay, sac)?;
+        }
         let imagination = &self.imagination;
         Ok(Some(Imagined {
             fit,
             fits: imagination.fits(),
-            meta: meta.then(|| imagination.meta_sets()),
-            probes: probes.then(|| imagination.probe_sets()),
+            meta: due.meta.then(|| imagination.meta_sets()),
+            probes: due.probes.then(|| imagination.probe_sets()),
         }))
     }
 }

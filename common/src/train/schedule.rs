@@ -39,12 +39,6 @@ impl Due {
             policy_of: policy_of(config, iteration),
         }
     }
-
-    /// The schedule of the iteration that ended at `env_steps`.
-    pub fn ending_at(config: &Config, env_steps: u64) -> Self {
-        let spi = config.pipeline.steps_per_iteration();
-        Self::of(config, (env_steps / spi).saturating_sub(1))
-    }
 }
 
 /// Iterations of a run: enough to take `run.steps` env steps.
@@ -147,7 +141,6 @@ mod tests {
         let due: Vec<Due> = (0..12).map(|t| Due::of(&config, t)).collect();
         for d in &due {
             assert_eq!(d.env_steps, (d.iteration + 1) * 6);
-            assert_eq!(Due::ending_at(&config, d.env_steps), *d);
             assert_eq!(d.learning, d.env_steps >= 10);
             assert_eq!(d.fit, d.learning && fit_due(&config, d.env_steps));
             assert_eq!(d.meta, d.learning && meta_due(&config, d.env_steps));

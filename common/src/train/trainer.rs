@@ -81,8 +81,6 @@ pub struct Trainer {
     /// The iteration's real rows, then its training rollouts (buffers reused).
     real: RealBatch,
     train_sets: TransitionSets,
-    /// A single process's fit is never given up half-way: a stop waits for the iteration.
-    never: AtomicBool,
 }
 
 /// Trains `config` (SAC, PE-SAC or ReW-PE-SAC), writing the run directory, which it holds
@@ -202,7 +200,6 @@ impl Trainer {
             resources,
             real: RealBatch::new(obs, act),
             train_sets: TransitionSets::default(),
-            never: AtomicBool::new(false),
         }
     }
 
@@ -232,7 +229,7 @@ impl Trainer {
             actor.interact(sac, &self.config, iteration, &mut self.real)?;
         }
         self.learner.take_real(&self.real)?;
-        let due = self.learner.due();
+        let due = Due::of(&self.config, iteration);
         let mut fit = None;
         if due.learning {
             fit = self.imagine(&due)?;
@@ -250,7 +247,9 @@ impl Trainer {
         let Some(model_trainer) = self.model_trainer.as_mut() else { return Ok(None) };
         let (sac, replay) = self.learner.shared();
         let train = &mut self.train_sets;
-        let imagined = model_trainer.imagine(due, replay, sac, train, &self.never)?;
+        // A single process's fit is never given up half-way: a stop waits for the iteration.
+        let never = AtomicBool::new(false);
+        let imagined = model_trainer.imagine(due, replay, sac, train, &never)?;
         let imagined = imagined.ok_or_else(|| anyhow::anyhow!("a model fit was stopped"))?;
         let mut meta = None;
         if let Some(weight_meta) = self.weight_meta.as_mut() {

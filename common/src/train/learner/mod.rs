@@ -23,7 +23,7 @@ use super::imaginary_learner::ImaginaryLearner;
 use super::metric_streams::MetricStreams;
 use super::run_dir::{ParamChecksums, RunDir, Summary, checksum_hex};
 use super::sac_step::Minibatch;
-use super::schedule::{Due, learns_weights};
+use super::schedule::learns_weights;
 use super::tensorboard::{self, SharedEventFile};
 use super::weight_meta::initial_reweighter;
 use crate::algo::pool::ImaginaryPool;
@@ -285,11 +285,6 @@ impl Learner {
             wall_s: self.wall_s(),
             metrics_bytes,
         })
-    }
-
-    /// The schedule of the iteration that ended at the env steps taken.
-    pub fn due(&self) -> Due {
-        Due::ending_at(&self.config, self.env_steps)
     }
 
     /// Env steps taken.
