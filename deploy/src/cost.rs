@@ -36,9 +36,11 @@ pub struct Args {
     /// Epochs of the timed fit at each size.
     #[arg(long, default_value_t = 3)]
     fit_epochs: usize,
-    /// Env steps of the run whose wall time is predicted (the paper's 200 000).
-    #[arg(long = "predict-steps", default_value_t = 200_000)]
-    predict_steps: u64,
+    /// Env steps of the runs whose wall time is predicted, comma-separated (the paper's
+    /// 200 000; several give the elapsed time at each, to check against a run's
+    /// `resources.jsonl`).
+    #[arg(long = "predict-steps", value_delimiter = ',', default_value = "200000")]
+    predict_steps: Vec<u64>,
     /// Run or experiment directories whose `model.jsonl` say how many epochs a fit takes
     /// (the task's runs if any, else all of them).
     #[arg(long = "epochs-from", value_delimiter = ',')]
@@ -83,6 +85,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if args.sizes.is_empty() || args.iterations == 0 || args.fit_epochs == 0 {
         anyhow::bail!("--sizes, --iterations and --fit-epochs must be given and positive");
     }
+    if args.predict_steps.is_empty() {
+        anyhow::bail!("--predict-steps must name at least one run length, e.g. 200000");
+    }
     if args.config.algo.is_some() || args.config.steps.is_some() || args.config.run_dir.is_some() {
         anyhow::bail!(
             "rewsac cost sets --algo, --steps and --run-dir itself: give --algos and --out"
@@ -100,13 +105,16 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let epochs = epochs(args, &task);
     let mut md = format!(
-        "{task}, {} iterations and a {}-epoch fit at each replay size; prediction for {} env steps \
-         ({random} random, a fit every {every}); fit epochs: {}\n\n",
-        args.iterations, args.fit_epochs, args.predict_steps, epochs.source
+        "{task}, {} iterations and a {}-epoch fit at each replay size; predictions for {} env \
+         steps ({random} random, a fit every {every}); fit epochs: {}\n\n",
+        args.iterations,
+        args.fit_epochs,
+        args.predict_steps.iter().map(u64::to_string).collect::<Vec<_>>().join(", "),
+        epochs.source
     );
     md += "| algorithm | replay | fill env steps/s | s per epoch | ms per iteration (min / median) | peak RSS MiB (so far) |\n|---|---|---|---|---|---|\n";
     let mut predictions = String::from(
-        "\n| algorithm | predicted wall time | of it fits | of it iterations |\n|---|---|---|---|\n",
+        "\n| algorithm | env steps | predicted wall time | of it fits | of it iterations |\n|---|---|---|---|---|\n",
     );
     for &algo in &args.algos {
         let mut measured = Vec::new();
@@ -124,15 +132,17 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             );
             measured.push(m);
         }
-        let p = predict(&measured, &epochs, random, every, args.predict_steps);
-        let _ = writeln!(
-            predictions,
-            "| {} | {:.1} h | {:.1} h | {:.1} h |",
-            algo.name(),
-            p.total() / 3600.0,
-            p.fits / 3600.0,
-            (p.iterations + p.random) / 3600.0
-        );
+        for &steps in &args.predict_steps {
+            let p = predict(&measured, &epochs, random, every, steps);
+            let _ = writeln!(
+                predictions,
+                "| {} | {steps} | {:.2} h | {:.2} h | {:.2} h |",
+                algo.name(),
+                p.total() / 3600.0,
+                p.fits / 3600.0,
+                (p.iterations + p.random) / 3600.0
+            );
+        }
     }
     md += &predictions;
     std::fs::write(out.join("cost.md"), &md)?;
@@ -142,7 +152,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
 
 /// Fills a fresh run of `algo` to `size` real transitions and times a fit and iterations.
 fn measure(args: &Args, algo: Algo, size: u64, dir: &Path) -> anyhow::Result<Measured> {
-    let never = 100 * size.max(args.predict_steps);
+    let longest = args.predict_steps.iter().copied().max().unwrap_or(0);
+    let never = 100 * size.max(longest);
     let sets = [
         format!("run.algo={}", algo.name()),
         format!("run.steps={}", size + args.iterations),
@@ -193,7 +204,8 @@ impl Prediction {
 }
 
 /// The sum over a run of `steps` env steps: the random ones at the fill rate, a fit of
-/// `epochs.first` at `random` and of `epochs.refit` every `every` steps after it, each epoch
+/// `epochs.first` at `random` and of `epochs.refit` every `every` steps after it (none in a run
+/// that ends within its random steps), each epoch
 /// costing the fitted line at that replay size, and an iteration per learning step at the
 /// fitted line of iteration costs.
 fn predict(
@@ -210,7 +222,7 @@ fn predict(
     let epoch = line(&points(&|m| m.epoch_s));
     let iteration = line(&points(&|m| Some(median(&m.iteration_s))));
     let learning = steps.saturating_sub(random);
-    let fits = if epoch == (0.0, 0.0) {
+    let fits = if epoch == (0.0, 0.0) || learning == 0 {
         0.0
     } else {
         let at = |n: u64| (epoch.0 + epoch.1 * n as f64).max(0.0);
@@ -219,7 +231,7 @@ fn predict(
     };
     let iterations: f64 =
         (random..steps).map(|n| (iteration.0 + iteration.1 * n as f64).max(0.0)).sum();
-    Prediction { random: fill * random as f64, fits, iterations }
+    Prediction { random: fill * random.min(steps) as f64, fits, iterations }
 }
 
 /// Least-squares `(a, b)` of `y = a + b x` with `a ≥ 0`; a constant through one point; `(0, 0)`
@@ -355,5 +367,9 @@ mod tests {
         let fits = 100.0 * 0.1 + 10.0 * (0.15 + 0.2 + 0.25 + 0.3);
         assert!((p.fits - fits).abs() < 1e-9, "{} {fits}", p.fits);
         assert!((p.iterations - 2000.0 * 0.5).abs() < 1e-9);
+        // A run that ends within its random steps has neither a fit nor an iteration.
+        let short = predict(&[m(2000), m(4000)], &epochs, 1000, 500, 600);
+        assert!((short.random - 0.6).abs() < 1e-9, "{}", short.random);
+        assert_eq!((short.fits, short.iterations), (0.0, 0.0));
     }
 }
