@@ -22,6 +22,8 @@ import json
 import pathlib
 import statistics
 
+from runs import last_5000, permutation_p, rows, sign_flip_p, spearman
+
 parser = argparse.ArgumentParser(description="The reweighting findings per seed.")
 parser.add_argument("--tasks", default="Hopper,Swimmer", help="comma-separated task names")
 parser.add_argument("dirs", nargs="*", type=pathlib.Path, default=[
@@ -43,51 +45,11 @@ def run(algo, task, seed):
     return next((d / name for d in dirs if (d / name).exists()), dirs[0] / name)
 
 
-def rows(d, stream):
-    path = d / "metrics" / f"{stream}.jsonl"
-    return [json.loads(l) for l in path.read_text().splitlines()] if path.exists() else []
-
-
 def sampled(d, stream):
     """How a stream was thinned by `rewsac compact` ("" if it is whole)."""
     path = d / "metrics" / "compacted.json"
     record = json.loads(path.read_text()).get(stream) if path.exists() else None
     return f" (one every {record['every']} env steps)" if record else ""
-
-
-def spearman(xs, ys):
-    """Rank correlation (no ties expected in λ_e; tied weights get their first rank)."""
-    def ranks(v):
-        order = sorted(range(len(v)), key=lambda i: v[i])
-        r = [0] * len(v)
-        for rank, i in enumerate(order):
-            r[i] = rank
-        return r
-    rx, ry = ranks(xs), ranks(ys)
-    n = len(xs)
-    return 1 - 6 * sum((a - b) ** 2 for a, b in zip(rx, ry)) / (n * (n * n - 1))
-
-
-def permutation_p(xs, ys):
-    """Exact two-sided permutation test of mean(xs) − mean(ys): the share of the splits of the
-    pooled values into groups of their sizes whose difference is at least as large."""
-    pooled, n = xs + ys, len(xs)
-    observed = abs(statistics.mean(xs) - statistics.mean(ys))
-    splits = list(itertools.combinations(range(len(pooled)), n))
-    extreme = 0
-    for chosen in splits:
-        a = [pooled[i] for i in chosen]
-        b = [pooled[i] for i in range(len(pooled)) if i not in chosen]
-        extreme += abs(statistics.mean(a) - statistics.mean(b)) >= observed - 1e-12
-    return extreme / len(splits)
-
-
-def sign_flip_p(ds):
-    """Exact two-sided sign-flip test of mean(ds) = 0 (per-seed differences)."""
-    observed = abs(statistics.mean(ds))
-    flips = list(itertools.product((1, -1), repeat=len(ds)))
-    extreme = sum(abs(statistics.mean(s * d for s, d in zip(f, ds))) >= observed - 1e-12 for f in flips)
-    return extreme / len(flips)
 
 
 def mean_std(xs):
@@ -107,15 +69,6 @@ def at_20k(d):
     if (d / "summary.json").exists():
         return f"{last:.0f}", last
     return f"({last:.0f} at {ev[-1]['env_step'] // 1000}k)", None
-
-
-def last_5000(d):
-    """The paper's Table 1 averages each run over its last 5000 env steps: here the
-    evaluations at 15k, 17.5k and 20k, of a finished run."""
-    window = [e["return_mean"] for e in rows(d, "eval") if e["env_step"] >= 15000]
-    if not (d / "summary.json").exists() or not window:
-        return "–", None
-    return f"{statistics.mean(window):.0f}", statistics.mean(window)
 
 
 def returns_table(task, title, cell):

@@ -20,6 +20,7 @@ use rewsac_common::train::resources::memory;
 
 use crate::config_args::{ConfigArgs, numbered};
 use crate::report::jsonl;
+use crate::report::{machine, now_utc};
 
 /// Arguments of `rewsac cost`.
 #[derive(clap::Args)]
@@ -145,6 +146,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         }
     }
     md += &predictions;
+    let _ = writeln!(
+        md,
+        "\nMeasured on {}, {} GEMM kernel, {}, {}.",
+        machine(),
+        rewsac_common::nn::gemm_kernel(),
+        env!("REWSAC_BUILD"),
+        now_utc()
+    );
     std::fs::write(out.join("cost.md"), &md)?;
     print!("{md}");
     Ok(ExitCode::SUCCESS)

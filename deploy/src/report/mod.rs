@@ -16,6 +16,8 @@ mod results;
 mod table;
 mod welch;
 
+pub(crate) use results::{machine, now_utc};
+
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;

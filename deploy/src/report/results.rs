@@ -143,7 +143,7 @@ fn counted(values: Vec<String>) -> String {
 }
 
 /// CPU model, logical CPUs, memory and kernel, from `/proc` (what is missing is left out).
-fn machine() -> String {
+pub(crate) fn machine() -> String {
     let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
     let cpuinfo = read("/proc/cpuinfo");
     let field = |text: &str, key: &str| {
@@ -169,7 +169,7 @@ fn machine() -> String {
 }
 
 /// The current time to the minute, UTC: `2026-12-22 06:40 UTC`.
-fn now_utc() -> String {
+pub(crate) fn now_utc() -> String {
     let stamp = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
     // `2026-12-22T06:40:12Z`
     format!("{} {} UTC", &stamp[..10], &stamp[11..16])
