@@ -30,7 +30,7 @@ pub(crate) fn header(dirs: &[&Path], results: &[RunResult]) -> String {
         results.len(),
         dirs.iter().map(|d| missing(d, results)).collect::<String>()
     );
-    let _ = writeln!(md, "- **Machine:** {}.", machine());
+    let _ = writeln!(md, "- **Report made on:** {}.", machine());
     let builds = results.iter().filter_map(|r| r.build.as_ref()).map(|b| format!("rewsac {b}"));
     let kernels = results.iter().filter_map(|r| r.gemm_kernel.clone());
     let _ = writeln!(
