@@ -1,5 +1,5 @@
 //! `metrics/resources.jsonl`: what a run costs as it goes — env steps per second, the share of
-//! wall time the ensemble's fits took, the process's memory and the checkpoint's size — one
+//! wall time the ensemble's fits took, CPU time, the process's memory and the checkpoint's size — one
 //! row per checkpoint. Wall time is not part of a run's reproducible state, so this stream is
 //! not rewound on `--resume` like the others: rows of a segment that died after its last
 //! checkpoint stay, and a resumed segment's rows follow them.
@@ -25,6 +25,10 @@ pub struct ResourceRow {
     pub model_fit_s: f64,
     /// `model_fit_s` over the wall time since the previous row.
     pub model_fit_share: f64,
+    /// CPU seconds the process used since the previous row, user and system, every thread.
+    /// Unlike wall time it does not count while the process is stopped (`SIGSTOP`) or waits
+    /// for a core, so it is what a cost prediction is checked against on a shared machine.
+    pub cpu_s: f64,
     /// Seconds the checkpoint just written took.
     pub checkpoint_s: f64,
     /// Bytes of that checkpoint.
@@ -44,6 +48,7 @@ pub struct ResourceLog {
     writer: MetricsWriter,
     since: Instant,
     since_step: u64,
+    since_cpu: f64,
     fit_s: f64,
 }
 
@@ -56,7 +61,13 @@ impl ResourceLog {
         let kept = std::fs::metadata(path).map_or(0, |m| m.len());
         let writer = MetricsWriter::open(path, kept)
             .map_err(|e| anyhow::anyhow!("cannot open {}: {e}", path.display()))?;
-        Ok(Self { writer, since: Instant::now(), since_step: env_step, fit_s: 0.0 })
+        Ok(Self {
+            writer,
+            since: Instant::now(),
+            since_step: env_step,
+            since_cpu: cpu_seconds(),
+            fit_s: 0.0,
+        })
     }
 
     /// Writes every row from now on to `events` too, as stream `resources`.
@@ -83,12 +94,14 @@ impl ResourceLog {
     ) -> anyhow::Result<()> {
         let secs = self.since.elapsed().as_secs_f64().max(1e-9);
         let (rss_bytes, peak_rss_bytes) = memory();
+        let cpu = cpu_seconds();
         let row = ResourceRow {
             env_step,
             wall_s,
             env_steps_per_s: env_step.saturating_sub(self.since_step) as f64 / secs,
             model_fit_s: self.fit_s,
             model_fit_share: self.fit_s / secs,
+            cpu_s: (cpu - self.since_cpu).max(0.0),
             checkpoint_s,
             checkpoint_bytes,
             rss_bytes,
@@ -96,9 +109,26 @@ impl ResourceLog {
             replay_size,
         };
         self.writer.write(&row)?;
-        (self.since, self.since_step, self.fit_s) = (Instant::now(), env_step, 0.0);
+        (self.since, self.since_step, self.since_cpu, self.fit_s) =
+            (Instant::now(), env_step, cpu, 0.0);
         Ok(())
     }
+}
+
+/// CPU seconds this process has used so far, user and system, over all its threads
+/// (`getrusage`; 0 if it fails).
+pub fn cpu_seconds() -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: `getrusage` writes a whole `rusage` through the pointer, which points at one;
+    // on failure the zeroed value stays, which is a valid `rusage` too.
+    let usage = unsafe {
+        if libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()) != 0 {
+            return 0.0;
+        }
+        usage.assume_init()
+    };
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
 }
 
 /// `VmRSS` and `VmHWM` of this process in bytes (0 where `/proc` does not tell).
@@ -117,6 +147,21 @@ pub fn memory() -> (u64, u64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Work shows up as CPU time; a wall-clock bound keeps a starved test from hanging.
+    #[test]
+    fn cpu_time_advances_with_work() {
+        let before = cpu_seconds();
+        let t = Instant::now();
+        let mut x = 1u64;
+        while cpu_seconds() - before < 0.2 && t.elapsed().as_secs() < 60 {
+            for _ in 0..10_000 {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
+        }
+        let after = cpu_seconds();
+        assert!(before > 0.0 && after - before >= 0.2, "CPU seconds {before} then {after}");
+    }
 
     #[test]
     fn memory_is_read_from_proc() {
@@ -151,6 +196,7 @@ mod tests {
             "no env step since the last row"
         );
         assert!(rows[1]["peak_rss_bytes"].as_u64().unwrap() > 0);
+        assert!(rows.iter().all(|r| r["cpu_s"].as_f64().is_some_and(|s| s >= 0.0)));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
