@@ -31,7 +31,8 @@ GRIDS = {"quick": ["Hopper", "Swimmer", "HalfCheetah"],
          "complex": ["Walker2d", "SlimHumanoid", "Ant"]}
 SEEDS = [1, 2, 3]
 RANDOM_STEPS = 5000
-# The learning phase of a 20 000-step run in thirds: the paper's early, middle and late stage.
+# The learning phase of a 20 000-step run in thirds, as its early, middle and late stage (the
+# paper's stages span its whole run, so these thirds all lie in its first tenth).
 STAGES = [(5000, 10000), (10000, 15000), (15000, 20001)]
 LEVEL = 0.05
 
@@ -112,8 +113,8 @@ for better, worse in (("rew-pe-sac", "pe-sac"), ("pe-sac", "sac")):
                 wins, pairs = wins + (x > y), pairs + 1
     if pairs:
         pooled(f"Table 1: {better} above {worse}", "all tasks, paired by seed", pairs,
-              f"above in {wins} of {pairs} pairs", "sign test", binomial_p(wins, pairs, 0.5),
-              wins - pairs / 2)
+               f"above in {wins} of {pairs} pairs", "sign test", binomial_p(wins, pairs, 0.5),
+               wins - pairs / 2)
 
 # Robustness to the model's depth (Ant): PE-SAC drops with a 2-hidden-layer ensemble,
 # ReW-PE-SAC holds, so ReW-PE-SAC's lead over PE-SAC is larger there.
@@ -153,10 +154,11 @@ highest = [sum(max(range(3), key=lambda i: m[i]) == i for m in shapes) for i in 
 falling = sum(m[0] > m[1] > m[2] for m in shapes)
 rising = sum(m[0] < m[1] < m[2] for m in shapes)
 if n:
-    pooled("weights: low early, higher in the middle, lower late", "all tasks, ReW-PE-SAC seeds",
-          n, f"highest stage early / middle / late in {highest[0]} / {highest[1]} / {highest[2]} "
-          f"(chance 1/3 each); falling throughout in {falling}, rising throughout in {rising}",
-          "binomial vs 1/3 (middle highest)", binomial_p(highest[1], n, 1 / 3), highest[1] - n / 3)
+    pooled("weights: low early, higher in the middle, lower late (thirds of 5k–20k)",
+           "all tasks, ReW-PE-SAC seeds", n,
+           f"highest stage early / middle / late in {highest[0]} / {highest[1]} / {highest[2]} "
+           f"(chance 1/3 each); falling throughout in {falling}, rising throughout in {rising}",
+           "binomial vs 1/3 (middle highest)", binomial_p(highest[1], n, 1 / 3), highest[1] - n / 3)
 
 # The weights fall with the depth h of an imagined transition set.
 depth_share = []
@@ -168,9 +170,9 @@ for _, _, d in reweighted:
 if depth_share:
     d = [x - 0.5 for x in depth_share]
     pooled("weights fall with depth", "all tasks, ReW-PE-SAC seeds", len(d),
-          f"share of learning iterations with w(H−1) < w(0): {spread(depth_share, 2)}; above "
-          f"1/2 in {sum(x > 0 for x in d)} of {len(d)}", "sign-flip", sign_flip_p(d),
-          statistics.mean(d))
+           f"share of learning iterations with w(H−1) < w(0): {spread(depth_share, 2)}; above "
+           f"1/2 in {sum(x > 0 for x in d)} of {len(d)}", "sign-flip", sign_flip_p(d),
+           statistics.mean(d))
 
 # The weights fall with the exploration temperature λ_e of the probe rollouts.
 rhos = []
@@ -180,8 +182,8 @@ for _, _, d in reweighted:
         rhos.append(statistics.mean(spearman(p["temperatures"], p["median_weight"]) for p in probes))
 if rhos:
     pooled("weights fall with λ_e", "all tasks, ReW-PE-SAC seeds", len(rhos),
-          f"mean Spearman ρ per seed {spread(rhos, 2)}; negative in {sum(r < 0 for r in rhos)} "
-          f"of {len(rhos)}", "sign-flip", sign_flip_p(rhos), -statistics.mean(rhos))
+           f"mean Spearman ρ per seed {spread(rhos, 2)}; negative in {sum(r < 0 for r in rhos)} "
+           f"of {len(rhos)}", "sign-flip", sign_flip_p(rhos), -statistics.mean(rhos))
 
 
 def real_critic_loss(d):
@@ -199,9 +201,9 @@ for grid, task in tasks():
             ratios.append(math.log(a / b))
 if ratios:
     pooled("real-sample critic loss below PE-SAC's", "all tasks, paired by seed", len(ratios),
-          f"ReW/PE ratio of mean loss: geometric mean {math.exp(statistics.mean(ratios)):.2f}; "
-          f"below in {sum(r < 0 for r in ratios)} of {len(ratios)}", "sign-flip on log ratio",
-          sign_flip_p(ratios), -statistics.mean(ratios))
+           f"ReW/PE ratio of mean loss: geometric mean {math.exp(statistics.mean(ratios)):.2f}; "
+           f"below in {sum(r < 0 for r in ratios)} of {len(ratios)}", "sign-flip on log ratio",
+           sign_flip_p(ratios), -statistics.mean(ratios))
 
 # Algorithm 1's plain weight step (SGD) against Adam, on HalfCheetah; no direction is the
 # paper's, so "holds" reads "SGD is better".
