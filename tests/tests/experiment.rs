@@ -103,9 +103,14 @@ fn the_smoke_grid_runs_end_to_end_and_a_second_call_redoes_nothing() {
     // The Results section: provenance, the table, and links that reach the figures.
     let results = std::fs::read_to_string(out.join("report/results.md")).unwrap();
     assert!(results.starts_with("## Results\n"), "{results}");
-    for part in
-        ["- **Report made on:** ", "logical CPUs", "MuJoCo 3.", "rustc ", "(8 runs)", table.as_str()]
-    {
+    for part in [
+        "- **Report made on:** ",
+        "logical CPUs",
+        "MuJoCo 3.",
+        "rustc ",
+        "(8 runs)",
+        table.as_str(),
+    ] {
         assert!(results.contains(part), "no {part:?} in {results}");
     }
     let readme = out.join("README.md");
