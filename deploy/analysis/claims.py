@@ -216,7 +216,8 @@ a, b = [stage_medians(d)[2] for d in sgd], [stage_medians(d)[2] for d in adam]
 compare("weight step: SGD's late weights above Adam's", "HalfCheetah", a, b,
         f"median weight 15k–20k {spread(a, 3)} vs {spread(b, 3)}")
 
-print("| claim | scope | n | measured | test | verdict |")
-print("|---|---|---|---|---|---|")
-for row in CLAIMS:
-    print("| " + " | ".join(str(c) for c in row) + " |")
+print("| claim | runs | measured | test | verdict |")
+print("|---|---|---|---|---|")
+for name, scope, n, measured, test, verdict in CLAIMS:
+    shown = f"**{verdict}**" if verdict in ("holds", "does not hold") else verdict
+    print(f"| {name} ({scope}) | {n} | {measured} | {test} | {shown} |")
