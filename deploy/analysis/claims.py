@@ -88,8 +88,9 @@ def number(x):
 
 def compare(name, scope, a, b, measured):
     """A claim that group `a` is above group `b`: Welch's test, the permutation p beside it."""
-    if len(a) < 2 or len(b) < 2:
-        claim(name, scope, "–", "runs pending", "Welch", None, 0)
+    if len(a) < 2 or len(b) < 2 or statistics.variance(a) + statistics.variance(b) == 0:
+        claim(name, scope, f"{len(a)}, {len(b)}", f"{measured} (too few runs to test)",
+              "Welch", None, 0)
         return
     diff = statistics.mean(a) - statistics.mean(b)
     t, df, p = welch(a, b)
