@@ -243,11 +243,14 @@ fn predict(
     Prediction { random: fill * random.min(steps) as f64, fits, iterations }
 }
 
-/// Least-squares `(a, b)` of `y = a + b x` with `a ≥ 0`; a constant through one point; `(0, 0)`
-/// for none. A cost does not fall below nothing at a small replay: where the free line would
-/// cross zero (an epoch's cost grows a little faster than the buffer between the sizes
-/// measured), the best line through the origin is taken instead, so that the first fit, at
-/// the smallest buffer of a run, is not predicted to cost nothing.
+/// Least-squares `(a, b)` of `y = a + b x` with `a ≥ 0` and `b ≥ 0`; a constant through one
+/// point; `(0, 0)` for none. A cost does not fall as the buffer grows: a negative slope is
+/// timing noise around a constant (an iteration's cost), so the mean is taken, which keeps a
+/// prediction past the largest size from falling to nothing. Nor does a cost fall below
+/// nothing at a small replay: where the free line would cross zero (an epoch's cost grows a
+/// little faster than the buffer between the sizes measured), the best line through the origin
+/// is taken instead, so that the first fit, at the smallest buffer of a run, is not predicted
+/// to cost nothing.
 fn line(points: &[(f64, f64)]) -> (f64, f64) {
     let n = points.len() as f64;
     match points.len() {
@@ -258,6 +261,9 @@ fn line(points: &[(f64, f64)]) -> (f64, f64) {
             let sxx: f64 = points.iter().map(|(x, _)| (x - mx).powi(2)).sum();
             let sxy: f64 = points.iter().map(|(x, y)| (x - mx) * (y - my)).sum();
             let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+            if b < 0.0 {
+                return (my, 0.0);
+            }
             if my - b * mx >= 0.0 {
                 return (my - b * mx, b);
             }
@@ -342,6 +348,16 @@ mod tests {
         let (a, b) = line(&[(1.0, 3.0), (2.0, 5.0), (4.0, 9.0)]);
         assert!((a - 1.0).abs() < 1e-12 && (b - 2.0).abs() < 1e-12, "{a} {b}");
         assert_eq!(line(&[(5.0, 7.0)]), (7.0, 0.0));
+    }
+
+    /// ReW-PE-SAC's iteration costs on HalfCheetah (s at 20k, 50k, 100k, 200k rows) fall a
+    /// little with the buffer: noise, so the line kept is their mean, not a fall to zero.
+    #[test]
+    fn a_cost_line_never_falls() {
+        let points = [(2e4, 0.0865), (5e4, 0.0854), (1e5, 0.0859), (2e5, 0.0842)];
+        let (a, b) = line(&points);
+        assert_eq!(b, 0.0);
+        assert!((a - 0.0855).abs() < 1e-12, "{a}");
     }
 
     /// PE-SAC's epoch costs on HalfCheetah (s at 20k, 50k, 100k, 200k rows): the free line
