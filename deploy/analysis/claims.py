@@ -141,7 +141,8 @@ def learning_weights(d):
 
 def stage_medians(d):
     w = learning_weights(d)
-    return [statistics.median([r["weight_q50"] for r in w if lo <= r["env_step"] < hi] or [math.nan])
+    return [statistics.median([r["weight_q50"] for r in w if lo <= r["env_step"] < hi]
+                              or [math.nan])
             for lo, hi in STAGES]
 
 
@@ -180,7 +181,8 @@ rhos = []
 for _, _, d in reweighted:
     probes = [p for p in rows(d, "probes") if p["env_step"] > RANDOM_STEPS]
     if probes:
-        rhos.append(statistics.mean(spearman(p["temperatures"], p["median_weight"]) for p in probes))
+        rhos.append(statistics.mean(spearman(p["temperatures"], p["median_weight"])
+                                    for p in probes))
 if rhos:
     pooled("weights fall with λ_e", "all tasks, ReW-PE-SAC seeds", len(rhos),
            f"mean Spearman ρ per seed {spread(rhos, 2)}; negative in {sum(r < 0 for r in rhos)} "
