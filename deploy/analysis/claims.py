@@ -103,13 +103,13 @@ def compare(name, scope, a, b, measured):
 for better, worse in (("rew-pe-sac", "pe-sac"), ("pe-sac", "sac")):
     wins, pairs = 0, 0
     for grid, task in tasks():
-        a = [v for s in SEEDS if (v := final(run(grid, better, task, s))) is not None]
-        b = [v for s in SEEDS if (v := final(run(grid, worse, task, s))) is not None]
+        above = [final(run(grid, better, task, s)) for s in SEEDS]
+        below = [final(run(grid, worse, task, s)) for s in SEEDS]
+        a, b = [v for v in above if v is not None], [v for v in below if v is not None]
         if a or b:
             compare(f"Table 1: {better} above {worse}", task, a, b,
                     f"{spread(a)} vs {spread(b)}")
-        for s in SEEDS:
-            x, y = final(run(grid, better, task, s)), final(run(grid, worse, task, s))
+        for x, y in zip(above, below):
             if x is not None and y is not None:
                 wins, pairs = wins + (x > y), pairs + 1
     if pairs:

@@ -18,7 +18,7 @@ leaves out evaluations and checkpoints, whose time is in both measures.
 import argparse
 import json
 import pathlib
-import re
+import tomllib
 
 parser = argparse.ArgumentParser(description="Measured against predicted cost.")
 parser.add_argument("run", type=pathlib.Path)
@@ -26,8 +26,8 @@ parser.add_argument("cost", type=pathlib.Path)
 parser.add_argument("--every", type=int, default=5000)
 args = parser.parse_args()
 
-config = (args.run / "config.toml").read_text()
-algo = re.search(r'^algo\s*=\s*"([^"]+)"', config, re.M).group(1)
+with open(args.run / "config.toml", "rb") as f:
+    algo = tomllib.load(f)["run"]["algo"]
 predicted = {}
 for line in args.cost.read_text().splitlines():
     cells = [c.strip() for c in line.strip("|").split("|")]

@@ -22,7 +22,7 @@ import json
 import pathlib
 import statistics
 
-from runs import last_5000, permutation_p, rows, sign_flip_p, spearman
+from runs import finished, last_5000, permutation_p, rows, sign_flip_p, spearman
 
 parser = argparse.ArgumentParser(description="The reweighting findings per seed.")
 parser.add_argument("--tasks", default="Hopper,Swimmer", help="comma-separated task names")
@@ -66,7 +66,7 @@ def at_20k(d):
     if not ev:
         return "–", None
     last = ev[-1]["return_mean"]
-    if (d / "summary.json").exists():
+    if finished(d):
         return f"{last:.0f}", last
     return f"({last:.0f} at {ev[-1]['env_step'] // 1000}k)", None
 

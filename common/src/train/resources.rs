@@ -1,8 +1,8 @@
 //! `metrics/resources.jsonl`: what a run costs as it goes — env steps per second, the share of
 //! wall time the ensemble's fits took, CPU time, the process's memory and the checkpoint's size
-//! — one row per checkpoint. Wall time is not part of a run's reproducible state, so this stream is
-//! not rewound on `--resume` like the others: rows of a segment that died after its last
-//! checkpoint stay, and a resumed segment's rows follow them.
+//! — one row per checkpoint. Wall time is not part of a run's reproducible state, so this
+//! stream is not rewound on `--resume` like the others: rows of a segment that died after its
+//! last checkpoint stay, and a resumed segment's rows follow them.
 
 use std::path::Path;
 use std::time::Instant;
