@@ -30,7 +30,7 @@ fn a_killed_actor_stops_the_run_cleanly() {
     assert!(message.contains("actor-1") && message.contains("killed by signal 9"), "{message}");
     assert!(message.contains("last lines"), "{message}");
     assert_nothing_left(&dir, &run_id);
-    assert_checkpoint_loads(&dir, false, "actor-1 killed");
+    assert_checkpoint_loads(&dir, "pe-sac", false, "actor-1 killed");
 }
 
 /// A hang, not a death: each kind of process frozen with SIGSTOP in turn. The process that
@@ -63,7 +63,7 @@ fn a_stopped_process_is_named_as_hung() {
             "{message}"
         );
         assert_nothing_left(&dir, &run_id);
-        assert_checkpoint_loads(&dir, false, &format!("{victim} hung"));
+        assert_checkpoint_loads(&dir, "rew-pe-sac", false, &format!("{victim} hung"));
     }
 }
 
@@ -105,7 +105,7 @@ fn a_sigkill_of_any_process_or_the_supervisor_leaves_nothing() {
                 assert!(message.contains(&named), "{case}: {message}");
                 assert_nothing_left(&dir, &run_id);
             }
-            assert_checkpoint_loads(&dir, seed == 1, &case);
+            assert_checkpoint_loads(&dir, "rew-pe-sac", seed == 1, &case);
         }
     }
 }
@@ -127,33 +127,44 @@ fn process_with(dir: &Path, needle: &str) -> String {
     found.unwrap_or_else(|| panic!("no process of {} has {needle:?}", dir.display())).0
 }
 
-/// Once a run in `dir` has written checkpoint parts, its newest complete iteration is intact
-/// (each part's header, length and checksum), and with `resume` the run resumes from it.
-fn assert_checkpoint_loads(dir: &Path, resume: bool, case: &str) {
-    use rewsac_common::pipeline::parts::latest_intact;
+/// Once every process of the run in `dir` (`algo`, two actors, as `launch_training` starts
+/// it) has written its part of some iteration, the newest such iteration is intact (each
+/// part's header, length and checksum), and with `resume` the run resumes from it. A kill
+/// can land before the first checkpoint is complete (some processes wrote their part, the
+/// victim did not): then there is nothing to resume from, and a resume must say so.
+fn assert_checkpoint_loads(dir: &Path, algo: &str, resume: bool, case: &str) {
+    use rewsac_common::pipeline::parts::{latest_complete, latest_intact};
     use rewsac_common::train::RunDir;
-    if !dir.join("checkpoints/parts").read_dir().is_ok_and(|mut d| d.next().is_some()) {
+    let mut processes = vec!["learner", "model-trainer", "actor-0", "actor-1"];
+    if algo == "rew-pe-sac" {
+        processes.push("weight-meta");
+    }
+    let run_dir = RunDir::at(dir);
+    if latest_complete(&run_dir, &processes).is_none() {
+        if resume {
+            let refused = resume_refused(dir);
+            let named = "has no iteration of which every process wrote its checkpoint part";
+            assert!(refused.contains(named), "{case}: {refused}");
+        }
         return;
     }
-    // The run's processes, from their parts' names `<process>-<iteration>.bin`.
-    let mut processes: Vec<String> = std::fs::read_dir(dir.join("checkpoints/parts"))
-        .unwrap()
-        .flatten()
-        .filter_map(|e| {
-            let name = e.file_name().to_string_lossy().into_owned();
-            Some(name.strip_suffix(".bin")?.rsplit_once('-')?.0.to_string())
-        })
-        .collect();
-    processes.sort();
-    processes.dedup();
-    let processes: Vec<&str> = processes.iter().map(String::as_str).collect();
-    let (at, passed_over) = latest_intact(&RunDir::at(dir), &processes);
+    let (at, passed_over) = latest_intact(&run_dir, &processes);
     assert!(at.is_some() && passed_over.is_empty(), "{case}: {at:?} {passed_over:?}");
     if resume {
         let resumed = resume_and_stop(dir);
         let from = format!("after iteration {}", at.unwrap_or_default());
         assert!(resumed.contains("resuming") && resumed.contains(&from), "{case}: {resumed}");
     }
+}
+
+/// `rewsac launch --resume dir` of a run that has nothing to resume from: it must exit 1
+/// without starting anything. Its stderr.
+fn resume_refused(dir: &Path) -> String {
+    let out = Command::new(bin("rewsac")).args(["launch", "--resume"]).arg(dir).output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{message}");
+    assert!(processes_of(dir).is_empty(), "a refused resume started processes");
+    message
 }
 
 /// A `/dev/shm` too small for the run's services (a 256 KiB tmpfs in a private mount
