@@ -10,6 +10,8 @@
 //! runs differ in the depth of their ensemble, the learning curves by that depth
 //! (`model-depth-<task>.png`). And `results.md`: all of it as a README's Results section, with
 //! the machine, the date and the versions; `--readme FILE` writes that section into `FILE`.
+//! A run of another length than most of the report's (a long run beside a grid) is a column
+//! of its own, its label ending in its length (`rew-pe-sac-50k`).
 
 mod figures;
 mod results;
@@ -54,6 +56,8 @@ pub(crate) struct RunResult {
     /// The algorithm, with the variant's name if the run has one.
     label: String,
     seed: u64,
+    /// The env steps it was configured to run.
+    steps: u64,
     /// The mean evaluation return over the final window.
     final_return: f64,
     /// Every evaluation: env step and mean return.
@@ -90,16 +94,22 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         std::iter::once(&args.dir).chain(&args.more).map(|d| d.as_path()).collect();
     let mut results = Vec::new();
     for dir in &dirs {
-        for run in collect(dir)? {
-            if let Some(twin) = results.iter().find(|r: &&RunResult| r.run == run.run) {
-                anyhow::bail!(
-                    "run {} is in both {} and {}: a grid cell counts once; leave one directory out",
-                    run.run,
-                    twin.dir.display(),
-                    dir.display()
-                );
-            }
-            results.push(run);
+        results.extend(collect(dir)?);
+    }
+    // A run of another length than most (a long run beside a grid) is a cell of its own.
+    let usual = usual_length(results.iter().map(|r| r.steps));
+    for r in &mut results {
+        r.label.push_str(&length_suffix(r.steps, usual));
+    }
+    for (i, run) in results.iter().enumerate() {
+        let cell = |r: &RunResult| (r.task.clone(), r.label.clone(), r.seed);
+        if let Some(twin) = results[..i].iter().find(|r| cell(r) == cell(run)) {
+            anyhow::bail!(
+                "run {} is in both {} and {}: a grid cell counts once; leave one directory out",
+                run.run,
+                twin.dir.display(),
+                run.dir.display()
+            );
         }
     }
     if results.is_empty() {
@@ -131,6 +141,24 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         eprintln!("rewsac report: the Results section of {} rewritten", readme.display());
     }
     Ok(())
+}
+
+/// The run length most of `steps` have (the shorter on a tie).
+fn usual_length(steps: impl Iterator<Item = u64>) -> u64 {
+    let mut counts = std::collections::BTreeMap::new();
+    steps.for_each(|s| *counts.entry(s).or_insert(0usize) += 1);
+    let most = counts.values().copied().max().unwrap_or(0);
+    counts.into_iter().find(|&(_, n)| n == most).map_or(0, |(s, _)| s)
+}
+
+/// What a run of `steps` env steps adds to its label in a report whose runs mostly have
+/// `usual`: nothing, or its length (`-50k`).
+fn length_suffix(steps: u64, usual: u64) -> String {
+    match (steps == usual, steps % 1000) {
+        (true, _) => String::new(),
+        (false, 0) => format!("-{}k", steps / 1000),
+        (false, _) => format!("-{steps}"),
+    }
 }
 
 /// The rows of a JSON-lines file (none if there is no such file).
@@ -208,6 +236,7 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
             algo: algo.to_string(),
             label: format!("{algo}{variant}"),
             seed: config.run.seed,
+            steps: config.run.steps,
             final_return: window.iter().sum::<f64>() / window.len() as f64,
             evals,
             critic_loss: series(&run, "episodes", "real_critic_loss"),
@@ -232,4 +261,20 @@ fn collect(dir: &Path) -> anyhow::Result<Vec<RunResult>> {
         });
     }
     Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_of_another_length_than_most_is_labelled_with_it() {
+        let usual = usual_length([20_000, 50_000, 20_000, 20_000].into_iter());
+        assert_eq!(usual, 20_000);
+        assert_eq!(length_suffix(20_000, usual), "");
+        assert_eq!(length_suffix(50_000, usual), "-50k");
+        assert_eq!(length_suffix(2_500, usual), "-2500");
+        assert_eq!(usual_length([300, 200].into_iter()), 200, "a tie goes to the shorter");
+        assert_eq!(usual_length(std::iter::empty()), 0);
+    }
 }

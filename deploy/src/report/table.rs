@@ -134,6 +134,7 @@ mod tests {
             algo: label.into(),
             label: label.into(),
             seed,
+            steps: 20_000,
             final_return,
             evals: Vec::new(),
             critic_loss: Vec::new(),
