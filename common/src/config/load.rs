@@ -190,8 +190,8 @@ fn fill_added_keys(table: &mut Table, origin: &str) {
         let Some(Value::Table(section_table)) = table.get_mut(section) else { continue };
         if !section_table.contains_key(key) {
             tracing::warn!(
-                "{origin} predates `{section}.{key}`; resuming with `{key} = {old_behaviour}`, \
-                 the behaviour it was written with"
+                "{origin} predates `{section}.{key}`; reading it as `{key} = {old_behaviour}`, \
+                 the way it ran"
             );
             section_table.insert(key.to_string(), parse_set_value(old_behaviour));
         }
