@@ -85,6 +85,13 @@ pub(crate) struct RunResult {
     order: (usize, usize),
 }
 
+impl RunResult {
+    /// The grid cell the run fills: its task, label and seed.
+    fn cell(&self) -> (&str, &str, u64) {
+        (&self.task, &self.label, self.seed)
+    }
+}
+
 /// Writes and prints the experiment's table.
 ///
 /// # Errors
@@ -102,8 +109,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         r.label.push_str(&length_suffix(r.steps, usual));
     }
     for (i, run) in results.iter().enumerate() {
-        let cell = |r: &RunResult| (r.task.clone(), r.label.clone(), r.seed);
-        if let Some(twin) = results[..i].iter().find(|r| cell(r) == cell(run)) {
+        if let Some(twin) = results[..i].iter().find(|r| r.cell() == run.cell()) {
             anyhow::bail!(
                 "run {} is in both {} and {}: a grid cell counts once; leave one directory out",
                 run.run,
